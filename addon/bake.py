@@ -1,6 +1,7 @@
 """Bake: simulate an armature's animation over a frame range and key the result."""
 
 import time
+from dataclasses import dataclass
 
 import bpy
 import numpy as np
@@ -17,7 +18,7 @@ from .armature_io import basis_channels, orthonormal_frames, require_armature
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .load_io import key_load_copy
 from .physics_rig import ensure_physics_rig
-from .session import RagdollSession, scene_fps
+from .session import build_sessions, scene_fps
 from .world_io import ball_object
 
 REPORT_VERSION = 2
@@ -36,6 +37,29 @@ def frame_range(source, scene, frame_start=None, frame_end=None):
         raise RagdollError(f"Frame range {start}-{end} is empty: the end frame must be after "
                            "the start frame")
     return start, end
+
+
+def shared_frame_range(sources, scene, frame_start=None, frame_end=None):
+    """(start, end) covering every armature's frame_range: one world steps them all."""
+    ranges = [frame_range(source, scene, frame_start, frame_end) for source in sources]
+    return min(start for start, _ in ranges), max(end for _, end in ranges)
+
+
+@dataclass(eq=False)
+class CharacterFrames:
+    """What one armature's animation asks for at every frame of the bake.
+
+    Attributes:
+        poses: (F, n, 4, 4) pose matrices of every bone (armature space).
+        targets: many-frame physics.TargetPose.
+        world: (F, n, 4, 4) world frames of every bone.
+        grabs: (F,) the load's grab switch.
+    """
+
+    poses: np.ndarray
+    targets: object
+    world: np.ndarray
+    grabs: np.ndarray
 
 
 def bake(source, scene, frame_start=None, frame_end=None, config=None, progress=None):
@@ -58,40 +82,79 @@ def bake(source, scene, frame_start=None, frame_end=None, config=None, progress=
     Raises:
         RagdollError: for bad input or an unstable simulation; nothing is written then.
     """
+    return bake_together([source], scene, frame_start, frame_end, [config], progress)[0]
+
+
+def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
+                  progress=None):
+    """Simulate several armatures in one MuJoCo world and key each one's physics rig.
+
+    They collide with each other and share the scene's colliders; see ``bake`` for what is
+    read and written. The range covers every armature's (see shared_frame_range).
+
+    Args:
+        sources: distinct animated armature objects (one is a plain ``bake``).
+        configs: one physics.RagdollConfig or None per armature (None: all from settings).
+
+    Returns:
+        One report per armature, in order; each names the others in ``world``.
+
+    Raises:
+        RagdollError: for bad input or an unstable simulation; nothing is written then.
+    """
     started = time.perf_counter()
-    require_armature(source)
-    start, end = frame_range(source, scene, frame_start, frame_end)
+    if not sources:
+        raise RagdollError("No armature to bake: select or name at least one")
+    for source in sources:
+        require_armature(source)
+    start, end = shared_frame_range(sources, scene, frame_start, frame_end)
     progress = progress or (lambda fraction, text: None)
-    session = RagdollSession(source, scene_fps(scene), config)
+    sessions = build_sessions(sources, scene_fps(scene), configs)
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
 
     with live.suspended():
         try:
             blender_started = time.perf_counter()
-            poses, targets, world, grabs = _read_targets(session, source, scene, frames,
-                                                         progress)
+            characters = _read_targets(sessions, sources, scene, frames, progress)
             blender_s = time.perf_counter() - blender_started
         finally:
             scene.frame_set(original_frame)
 
     physics_started = time.perf_counter()
-    if session.feet is not None:
-        world, _ = session.feet.place(world)
-        targets = target_from_world(session.ragdoll, world)
-    interactive = session.load is not None or session.ball is not None or session.collider_poses
-    if interactive:
-        log, carry, ball_pose = _simulate_interactive(session, frames, targets, world, grabs,
-                                                      progress)
-    else:
-        log, carry, ball_pose = _simulate(session, frames, targets, progress), None, None
+    for session, character in zip(sessions, characters):
+        if session.feet is not None:
+            character.world, _ = session.feet.place(character.world)
+            character.targets = target_from_world(session.ragdoll, character.world)
+    interactive = bool(sessions[0].collider_poses) or any(
+        session.load is not None or session.ball is not None for session in sessions)
+    simulate = _simulate_interactive if interactive else _simulate
+    records = simulate(sessions, frames, characters, progress)
     physics_s = time.perf_counter() - physics_started
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
+    reports = [_key_character(session, source, frames, character, record)
+               for session, source, character, record
+               in zip(sessions, sources, characters, records)]
+    keys_s = time.perf_counter() - keys_started
+    progress(1.0, "done")
+    timing = {"total": time.perf_counter() - started, "physics": physics_s,
+              "blender": blender_s, "keys": keys_s}
+    for report in reports:
+        report["timing_s"] = dict(timing)
+        report["world"] = {"armatures": [source.name for source in sources],
+                           "shared": len(sources) > 1}
+    return reports
+
+
+def _key_character(session, source, frames, character, record):
+    """Key one armature's physics rig, load copy and ball; returns its report (no timing)."""
+    log, carry, ball_pose = record.log, record.load_report(), record.ball_poses()
+    targets = character.targets
     rig = ensure_physics_rig(source)
-    basis = session.bridge.compose_basis(poses, session.layout.bones, log.body_world(),
-                                         np.array(rig.matrix_world))
+    basis = session.bridge.compose_basis(character.poses, session.layout.bones,
+                                         log.body_world(), np.array(rig.matrix_world))
     location, quaternion, scale = basis_channels(basis)
     action = write_bone_action(
         rig, session.bridge.names, frames,
@@ -111,28 +174,24 @@ def bake(source, scene, frame_start=None, frame_end=None, config=None, progress=
         ball = ball_object(source, session.ball.radius_m)
         write_object_action(ball, frames, ball_pose, f"{ball.name}{ACTION_SUFFIX}")
     world_report = world_summary(session.simulation, log, targets, session.feet)
-    keys_s = time.perf_counter() - keys_started
-    progress(1.0, "done")
 
     ragdoll = session.ragdoll
     report = {
         "version": REPORT_VERSION,
         "armature": source.name,
         "physics_rig": rig.name,
-        "frame_start": int(start),
-        "frame_end": int(end),
+        "frame_start": int(frames[0]),
+        "frame_end": int(frames[-1]),
         "frames": int(len(frames)),
         "fps": float(session.fps),
         "substeps": int(ragdoll.substeps),
         "physics_dt_s": float(ragdoll.physics_dt_s),
         "bodies": len(session.layout.bones),
-        "dofs": int(ragdoll.model.nv),
+        "dofs": int(len(ragdoll.joint_dof_adr) * 3 + 6),
         "simulated_bones": list(session.layout.names),
         "humanoid": bool(session.layout.humanoid),
         "total_mass_kg": float(session.layout.masses_kg.sum()),
         "settings": {s.name: float(getattr(session.config, s.name)) for s in SETTINGS},
-        "timing_s": {"total": time.perf_counter() - started, "physics": physics_s,
-                     "blender": blender_s, "keys": keys_s},
         "root_rest_height_m": float(session.skeleton.rest_world[session.layout.bones[0], 2, 3]),
         "output_action": action.name,
         "warnings": warnings,
@@ -161,122 +220,175 @@ def _key_diagnostics(source, rig, action, frames, measures, errors, joint_names)
             "highlighted_bones": worst}
 
 
-def _read_targets(session, source, scene, frames, progress):
-    """Evaluate the source at every frame.
+def _read_targets(sessions, sources, scene, frames, progress):
+    """Evaluate every armature at every frame (one ``frame_set`` per frame for all).
+
+    The animated colliders' poses go to the sessions' shared ``collider_poses``.
 
     Returns:
-        pose matrices (F, n, 4, 4), a many-frame TargetPose, bone world frames
-        (F, n, 4, 4) and the grab switch per frame (F,) bool.
+        One CharacterFrames per session.
     """
-    bridge = session.bridge
-    poses = np.empty((len(frames), len(bridge.names), 4, 4))
-    object_matrices = np.empty((len(frames), 4, 4))
-    grabs = np.zeros(len(frames), dtype=bool)
-    settings = source.active_ragdoll.load
-    collider_matrices = {obj.name: np.empty((len(frames), 4, 4))
-                         for obj in session.animated_colliders}
+    count = len(frames)
+    poses = [np.empty((count, len(session.bridge.names), 4, 4)) for session in sessions]
+    object_matrices = np.empty((len(sessions), count, 4, 4))
+    grabs = np.zeros((len(sessions), count), dtype=bool)
+    load_settings = [source.active_ragdoll.load for source in sources]
+    animated = sessions[0].animated_colliders
+    collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in animated}
     depsgraph = bpy.context.evaluated_depsgraph_get()
     for index, frame in enumerate(frames):
         scene.frame_set(int(frame))
-        evaluated = source.evaluated_get(depsgraph)
-        poses[index] = bridge.pose_matrices(evaluated)
-        object_matrices[index] = evaluated.matrix_world
-        grabs[index] = settings.grab
-        for obj in session.animated_colliders:
+        for character, (session, source) in enumerate(zip(sessions, sources)):
+            evaluated = source.evaluated_get(depsgraph)
+            poses[character][index] = session.bridge.pose_matrices(evaluated)
+            object_matrices[character, index] = evaluated.matrix_world
+            grabs[character, index] = load_settings[character].grab
+        for obj in animated:
             collider_matrices[obj.name][index] = np.array(obj.matrix_world)
         if index % 100 == 0:
-            progress(0.3 * index / len(frames), f"reading frame {frame}")
-    world = bridge.world_frames(object_matrices[:, None], poses)
-    session.collider_poses = {name: orthonormal_frames(matrices)
-                              for name, matrices in collider_matrices.items()}
-    return poses, target_from_world(session.ragdoll, world), world, grabs
+            progress(0.3 * index / count, f"reading frame {frame}")
+    sessions[0].collider_poses.update(
+        {name: orthonormal_frames(matrices) for name, matrices in collider_matrices.items()})
+    characters = []
+    for character, session in enumerate(sessions):
+        world = session.bridge.world_frames(object_matrices[character][:, None], poses[character])
+        characters.append(CharacterFrames(poses[character],
+                                          target_from_world(session.ragdoll, world), world,
+                                          grabs[character]))
+    return characters
 
 
-def _simulate_interactive(session, frames, targets, world, grabs, progress):
+class _Record:
+    """What one armature's simulation leaves for its keys and report, frame by frame.
+
+    Args:
+        session: the armature's RagdollSession.
+        frames: (F,) frame numbers.
+        character: its CharacterFrames.
+    """
+
+    def __init__(self, session, frames, character):
+        self.session, self.frames, self.character = session, frames, character
+        simulation = session.simulation
+        self.simulation, self.hold, self.posture = simulation, simulation.hold, simulation.posture
+        self.log = TrackingLog(simulation, frames)
+        count = len(frames)
+        self.load_pose = np.empty((count, 4, 4))
+        self.ball_pose = np.empty((count, 4, 4))
+        self.held = np.zeros(count, dtype=bool)
+        self.lean = np.zeros(count)
+        self.support = np.zeros(count)
+        self.ball = simulation.throwers[0] if simulation.throwers else None
+        self.trunk_body = None
+        if self.posture is not None:
+            posture = self.posture
+            self.trunk_body = posture.chest if posture.chest is not None else posture.spine
+        self.trunk_bone = (session.layout.bones[self.trunk_body]
+                           if self.trunk_body is not None else None)
+
+    def record(self, index):
+        """Copy the state at frame ``index`` (and the hold's measures once it carries)."""
+        simulation, hold, posture = self.simulation, self.hold, self.posture
+        self.log.record()
+        if self.ball is not None:
+            data = simulation.data
+            self.ball_pose[index] = rigid(data.xmat[self.ball.body].reshape(3, 3),
+                                          data.xpos[self.ball.body])
+        if hold is None:
+            return
+        self.load_pose[index] = simulation.load_pose()
+        self.held[index] = hold.held
+        if index and hold.held and self.trunk_bone is not None:
+            self.support[index] = posture.support_distance_m()
+            if posture.direction is not None:
+                simulated_up = simulation.body_world()[self.trunk_body, :3, 1]
+                animated_up = self.character.world[index, self.trunk_bone, :3, 1]
+                self.lean[index] = float(np.dot(animated_up - simulated_up, posture.direction))
+
+    def ball_poses(self):
+        """(F, 4, 4) world pose of the thrown ball, or None without one."""
+        return self.ball_pose if self.ball is not None else None
+
+    def load_report(self):
+        """The report's ``load`` part (with the raw ``load_pose``), or None without a load."""
+        hold, posture, held = self.hold, self.posture, self.held
+        if hold is None:
+            return None
+        drops = [event for event in hold.events if event[0] == "dropped"]
+        grab_frames = self.frames[self.character.grabs]
+        lean, support = self.lean[held], self.support[held]
+        return {
+            "object": self.session.load.name,
+            "mass_kg": float(self.session.load.mass_kg),
+            "posture": posture.method,
+            "grab_frames": ([int(grab_frames[0]), int(grab_frames[-1])]
+                            if len(grab_frames) else None),
+            "held_frames": int(held.sum()),
+            "dropped": bool(drops),
+            "drop_frame": int(drops[0][1]) if drops else None,
+            "events": [{"event": kind, "frame": int(frame), "force_n": round(float(force), 1)}
+                       for kind, frame, force in hold.events],
+            "mean_trunk_lean_rad": float(lean.mean()) if held.any() else 0.0,
+            "com_support_distance_m": {
+                "mean": float(support.mean()) if held.any() else 0.0,
+                "max": float(support.max()) if held.any() else 0.0},
+            "com_in_support_fraction": float(np.mean(support == 0.0)) if held.any() else 0.0,
+            "load_pose": self.load_pose,
+        }
+
+
+def _simulate_interactive(sessions, frames, characters, progress):
     """Step frame by frame with a load, thrown balls or animated colliders.
 
     The hold, the posture and the hits depend on the state, so controls are planned one
     frame at a time here (about 0.3 ms per frame more than the batched path).
 
     Returns:
-        (TrackingLog, load report or None, ball world poses (F, 4, 4) or None).
+        One _Record per session.
     """
-    simulation = session.simulation
-    hold, posture = simulation.hold, simulation.posture
-    log = TrackingLog(simulation, frames)
-    load_pose = np.empty((len(frames), 4, 4))
-    ball_pose = np.empty((len(frames), 4, 4))
-    held = np.zeros(len(frames), dtype=bool)
-    lean = np.zeros(len(frames))
-    support = np.zeros(len(frames))
-    trunk_body = None
-    if posture is not None:
-        trunk_body = posture.chest if posture.chest is not None else posture.spine
-    trunk_bone = session.layout.bones[trunk_body] if trunk_body is not None else None
-    ball = simulation.throwers[0] if simulation.throwers else None
-
-    def record(index):
-        log.record()
-        if hold is not None:
-            load_pose[index] = simulation.load_pose()
-            held[index] = hold.held
-        if ball is not None:
-            ball_pose[index] = rigid(simulation.data.xmat[ball.body].reshape(3, 3),
-                                     simulation.data.xpos[ball.body])
-
-    simulation.reset(int(frames[0]), targets[0])
-    record(0)
+    world = sessions[0].simulation.world
+    records = [_Record(session, frames, character)
+               for session, character in zip(sessions, characters)]
+    collider_poses = sessions[0].collider_poses
+    simulation = sessions[0].simulation
+    world.reset(int(frames[0]), [character.targets[0] for character in characters])
+    for record in records:
+        record.record(0)
     for index in range(1, len(frames)):
-        for name, poses in session.collider_poses.items():
+        for name, poses in collider_poses.items():
             simulation.set_mocap_pose(name, poses[index])
-        simulation.step_frame(targets[index - 1], targets[index], grab=bool(grabs[index - 1]))
-        record(index)
-        if hold is not None and hold.held and trunk_bone is not None:
-            support[index] = posture.support_distance_m()
-            if posture.direction is not None:
-                simulated_up = simulation.body_world()[trunk_body, :3, 1]
-                animated_up = world[index, trunk_bone, :3, 1]
-                lean[index] = float(np.dot(animated_up - simulated_up, posture.direction))
+        world.step_frame([character.targets[index - 1] for character in characters],
+                         [character.targets[index] for character in characters],
+                         [bool(character.grabs[index - 1]) for character in characters])
+        for record in records:
+            record.record(index)
         if index % 50 == 0:
             progress(0.3 + 0.65 * index / len(frames), f"simulating frame {frames[index]}")
-    if hold is None:
-        return log, None, ball_pose if ball is not None else None
-    drops = [event for event in hold.events if event[0] == "dropped"]
-    grab_frames = frames[grabs]
-    return log, {
-        "object": session.load.name,
-        "mass_kg": float(session.load.mass_kg),
-        "posture": posture.method,
-        "grab_frames": [int(grab_frames[0]), int(grab_frames[-1])] if len(grab_frames) else None,
-        "held_frames": int(held.sum()),
-        "dropped": bool(drops),
-        "drop_frame": int(drops[0][1]) if drops else None,
-        "events": [{"event": kind, "frame": int(frame), "force_n": round(float(force), 1)}
-                   for kind, frame, force in hold.events],
-        "mean_trunk_lean_rad": float(lean[held].mean()) if held.any() else 0.0,
-        "com_support_distance_m": {
-            "mean": float(support[held].mean()) if held.any() else 0.0,
-            "max": float(support[held].max()) if held.any() else 0.0},
-        "com_in_support_fraction": float(np.mean(support[held] == 0.0)) if held.any() else 0.0,
-        "load_pose": load_pose,
-    }, ball_pose if ball is not None else None
+    return records
 
 
-def _simulate(session, frames, targets, progress, chunk=256):
-    """Step the ragdoll through the targets; returns the TrackingLog of every frame.
+def _simulate(sessions, frames, characters, progress, chunk_rows=256):
+    """Step the ragdolls through their targets; returns one _Record per session.
 
-    Controls are planned for ``chunk`` frames at a time in one vectorised pass, so the
-    per-frame Python work is a copy of the state and nothing else.
+    Controls are planned for a chunk of frames at a time in one vectorised pass (about
+    ``chunk_rows`` frames for one character, fewer for several), so the per-frame Python
+    work is a copy of the state and nothing else.
     """
-    simulation = session.simulation
-    log = TrackingLog(simulation, frames)
-    simulation.reset(int(frames[0]), targets[0])
-    log.record()
+    world = sessions[0].simulation.world
+    records = [_Record(session, frames, character)
+               for session, character in zip(sessions, characters)]
+    chunk = max(16, chunk_rows // len(sessions))
+    world.reset(int(frames[0]), [character.targets[0] for character in characters])
+    for record in records:
+        record.log.record()
     for start in range(0, len(frames) - 1, chunk):
         stop = min(start + chunk, len(frames) - 1)
-        rows = simulation.control_rows(targets[start:stop], targets[start + 1:stop + 1])
+        rows = world.control_rows([character.targets[start:stop] for character in characters],
+                                  [character.targets[start + 1:stop + 1]
+                                   for character in characters])
         for frame_rows in rows:
-            simulation.step_controls(frame_rows)
-            log.record()
+            world.step_controls(frame_rows)
+            for record in records:
+                record.log.record()
         progress(0.3 + 0.65 * stop / len(frames), f"simulating frame {frames[stop]}")
-    return log
+    return records

@@ -1,11 +1,13 @@
-"""One armature's ragdoll: its skeleton, MuJoCo model and simulation, built from Blender data."""
+"""Armatures' ragdolls (skeleton, MuJoCo model, simulation) built from Blender data, alone or
+sharing one world."""
 
 from dataclasses import replace
 
 import bpy
 import numpy as np
 
-from ..physics import Simulation, build_model, plan_bodies, target_from_world
+from ..physics import (CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world,
+                       target_from_world)
 from ..physics.foot_placement import FootPlacer
 from .armature_io import ArmatureBridge
 from .load_io import read_load
@@ -37,7 +39,7 @@ def rest_signature(source):
 
 
 class RagdollSession:
-    """Build the ragdoll of ``source`` and keep what stepping it needs.
+    """Build the ragdoll of ``source``, alone in its MuJoCo world, and keep what stepping it needs.
 
     Args:
         source: the animated armature object.
@@ -46,38 +48,59 @@ class RagdollSession:
 
     Raises:
         RagdollError: for an unusable armature or invalid settings.
+
+    Several armatures sharing one world are built with ``build_sessions``.
     """
 
     def __init__(self, source, fps, config=None):
+        self._read(source, fps, config, prefix="")
+        _build_world([self], bpy.context.scene, [source])
+
+    @classmethod
+    def read(cls, source, fps, config=None, prefix=""):
+        """A session with the armature's data read but no model yet (see build_sessions)."""
+        session = cls.__new__(cls)
+        session._read(source, fps, config, prefix)
+        return session
+
+    def _read(self, source, fps, config, prefix):
         bpy.context.evaluated_depsgraph_get()  # flush pending edits into matrix_world
+        self.source_name = source.name
         self.config = config_from_object(source) if config is None else config
         self.fps = fps
+        self.prefix = prefix
         self.bridge = ArmatureBridge(source)
         self.skeleton = self.bridge.skeleton(source)
         self.layout = plan_bodies(self.skeleton, self.config.total_mass_kg,
                                   role_overrides=role_overrides(source))
         self.warnings = []
         self.load = read_load(source, self.warnings)
-        scene = bpy.context.scene
-        self.colliders, self.animated_colliders = read_colliders(scene, source, self.warnings)
         self.ball = read_ball(source, self.layout)
-        self.ragdoll = build_model(self.layout, self.config, fps, load=self.load,
-                                   colliders=self.colliders,
-                                   projectiles=[self.ball] if self.ball else [],
-                                   drag=float(source.active_ragdoll.world.drag_coefficient))
-        self.simulation = Simulation(self.ragdoll, self.config)
-        if self.load is not None:
-            self.simulation.attach_load(self.load, source.active_ragdoll.load.posture)
-        self.simulation.attach_world(balance_settings(source),
-                                     [self.ball] if self.ball else [])
-        uneven = [c for c in self.colliders if not c.is_floor()]
-        self.feet = FootPlacer(self.ragdoll, foot_settings(source)) if uneven else None
+        self.drag = float(source.active_ragdoll.world.drag_coefficient)
+        self.posture_method = source.active_ragdoll.load.posture
+        self.balance = balance_settings(source)
+        self.foot_settings = foot_settings(source)
         self.feet_surfaces = None
         self.last_target = None
         self.last_grab = False
-        self.collider_poses = {}
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
+
+    def character(self):
+        """The physics.CharacterSpec of this armature."""
+        return CharacterSpec(self.layout, self.config, self.load,
+                             (self.ball,) if self.ball else (), self.prefix)
+
+    def _attach(self, ragdoll, simulation, colliders, animated_colliders, collider_poses):
+        """Take this armature's part of a built world."""
+        self.ragdoll, self.simulation = ragdoll, simulation
+        self.colliders, self.animated_colliders = colliders, animated_colliders
+        self.collider_poses = collider_poses
+        if self.load is not None:
+            simulation.attach_load(self.load, self.posture_method)
+        simulation.attach_world(self.balance, [self.ball] if self.ball else [])
+        uneven = [c for c in colliders if not c.is_floor()]
+        self.feet = FootPlacer(ragdoll, self.foot_settings) if uneven else None
 
     def matches(self, source, fps, config):
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
@@ -111,3 +134,59 @@ class RagdollSession:
             self.feet_surfaces = self.feet.place_one(
                 world, self.feet_surfaces if continuing else None)
         return pose, target_from_world(self.ragdoll, world), bool(source.active_ragdoll.load.grab)
+
+
+def character_prefix(source):
+    """Name prefix of an armature's elements in a world shared with other armatures (an
+    armature alone in its world has none)."""
+    return f"{source.name}/"
+
+
+def build_sessions(sources, fps, configs=None):
+    """RagdollSessions of one or more armatures that share one MuJoCo world.
+
+    They collide with each other, the scene's colliders and each other's loads. The world
+    steps at the highest physics rate and the strongest air drag any of them asks for (a
+    warning says so when they differ).
+
+    Args:
+        sources: distinct armature objects.
+        fps: animation frame rate.
+        configs: one physics.RagdollConfig (or None: the armature's settings) per armature.
+
+    Raises:
+        RagdollError: for an unusable armature, invalid settings, or an armature given twice.
+    """
+    names = [source.name for source in sources]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise RagdollError(f"Armature {', '.join(twice)} is given more than once: name each "
+                           "armature once")
+    configs = [None] * len(sources) if configs is None else configs
+    sessions = [RagdollSession.read(source, fps, config,
+                                    character_prefix(source) if len(sources) > 1 else "")
+                for source, config in zip(sources, configs, strict=True)]
+    _build_world(sessions, bpy.context.scene, sources)
+    return sessions
+
+
+def _build_world(sessions, scene, sources):
+    """Compile one world of ``sessions`` (read from ``sources``) and hand each its part."""
+    warnings = []
+    colliders, animated = read_colliders(scene, sources, warnings)
+    drag = max(session.drag for session in sessions)
+    world = build_world([session.character() for session in sessions], sessions[0].fps,
+                        colliders, drag)
+    if len(sessions) > 1:
+        rates = {session.config.physics_hz for session in sessions}
+        if len(rates) > 1:
+            warnings.append(f"The armatures ask for physics rates {sorted(rates)} Hz: they "
+                            f"share one world, which steps at {max(rates):g} Hz")
+        if len({session.drag for session in sessions}) > 1:
+            warnings.append(f"The armatures ask for different air drag: they share one world, "
+                            f"which uses the strongest, {drag:g}")
+    simulations = simulate_world(world, [session.config for session in sessions])
+    collider_poses = {}
+    for session, ragdoll, simulation in zip(sessions, world.characters, simulations):
+        session.warnings += warnings
+        session._attach(ragdoll, simulation, colliders, animated, collider_poses)

@@ -34,10 +34,12 @@ def is_animated(obj):
     return False
 
 
-def colliders_in(scene, source):
-    """Collider objects of the scene, minus anything that belongs to the character."""
+def colliders_in(scene, sources):
+    """Collider objects of the scene, minus anything that belongs to one of the characters."""
+    own = {id(source) for source in sources}
+    loads = {id(source.active_ragdoll.load.object) for source in sources}
     return [obj for obj in scene.objects if is_collider(obj) and not obj.get(SOURCE_KEY)
-            and obj.parent is not source and obj is not source.active_ragdoll.load.object]
+            and id(obj.parent) not in own and id(obj) not in loads]
 
 
 def read_collider(obj, warnings):
@@ -100,10 +102,10 @@ def _sample_heights(obj, low, high):
     return heights - 0.5 * (low[2] + high[2])
 
 
-def read_colliders(scene, source, warnings):
-    """(ColliderSpecs, animated collider objects) of the scene."""
+def read_colliders(scene, sources, warnings):
+    """(ColliderSpecs, animated collider objects) of the scene around the armatures ``sources``."""
     specs, animated = [], []
-    for obj in colliders_in(scene, source):
+    for obj in colliders_in(scene, sources):
         spec = read_collider(obj, warnings)
         if spec is None:
             continue

@@ -54,9 +54,8 @@ class WeakBalance:
 
     def __init__(self, simulation, settings, hitter_geoms):
         self.simulation, self.settings = simulation, settings
-        model = simulation.model
         self.hitters = set(int(g) for g in hitter_geoms)
-        self.ragdoll_geoms = set(np.flatnonzero(model.geom_group == RAGDOLL_GROUP).tolist())
+        self.ragdoll_geoms = set(simulation.ragdoll.geoms.tolist())
         self.impacts = []
         self._frame_impulse = {}
         self._speed = {}
@@ -101,10 +100,10 @@ class WeakBalance:
     def after_frame(self, frame, frame_dt):
         """Turn this frame's hits into impacts and update the strength schedule."""
         self.time_s += frame_dt
-        model = self.simulation.model
+        model, prefix = self.simulation.model, self.simulation.ragdoll.prefix
         for body, impulse in self._frame_impulse.items():
             broke = impulse > self.settings.threshold_ns
-            self.impacts.append({"frame": int(frame), "body": model.body(body).name,
+            self.impacts.append({"frame": int(frame), "body": model.body(body).name[len(prefix):],
                                  "impulse_ns": round(float(impulse), 3),
                                  "speed_ms": round(self._speed.get(body, 0.0), 3),
                                  "broke_balance": bool(broke)})

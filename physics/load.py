@@ -63,24 +63,28 @@ class LoadSpec:
                                "volume to be carried")
 
 
-def add_load(spec, load, hand_names):
-    """Add ``load`` as a free body with one inactive weld per hand body named in ``hand_names``."""
+def add_load(spec, load, hand_names, prefix=""):
+    """Add ``load`` as a free body with one inactive weld per hand body named in ``hand_names``.
+
+    ``prefix`` is the character's name prefix (physics.model_builder.CharacterSpec).
+    """
     pose = load.pose_world
-    body = spec.worldbody.add_body(name=LOAD_BODY, pos=pose[:3, 3],
+    name = prefix + LOAD_BODY
+    body = spec.worldbody.add_body(name=name, pos=pose[:3, 3],
                                    quat=quat_from_matrix(pose[:3, :3]))
-    body.add_freejoint(name=f"{LOAD_BODY}_joint")
+    body.add_freejoint(name=f"{name}_joint")
     if load.half_extents_m is not None:
-        body.add_geom(name=LOAD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+        body.add_geom(name=prefix + LOAD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
                       size=list(map(float, load.half_extents_m)), mass=float(load.mass_kg),
                       rgba=[0.8, 0.6, 0.3, 1.0], group=LOAD_GROUP)
     else:
-        spec.add_mesh(name=f"{LOAD_BODY}_hull",
+        spec.add_mesh(name=f"{name}_hull",
                       uservert=np.asarray(load.hull_vertices_m, dtype=float).ravel().tolist())
-        body.add_geom(name=LOAD_GEOM, type=mujoco.mjtGeom.mjGEOM_MESH,
-                      meshname=f"{LOAD_BODY}_hull", mass=float(load.mass_kg), group=LOAD_GROUP)
+        body.add_geom(name=prefix + LOAD_GEOM, type=mujoco.mjtGeom.mjGEOM_MESH,
+                      meshname=f"{name}_hull", mass=float(load.mass_kg), group=LOAD_GROUP)
     for hand in hand_names:
-        spec.add_equality(name=f"grab_{hand}", type=mujoco.mjtEq.mjEQ_WELD,
-                          objtype=mujoco.mjtObj.mjOBJ_BODY, name1=hand, name2=LOAD_BODY,
+        spec.add_equality(name=f"{prefix}grab_{hand}", type=mujoco.mjtEq.mjEQ_WELD,
+                          objtype=mujoco.mjtObj.mjOBJ_BODY, name1=prefix + hand, name2=name,
                           active=False, solref=WELD_SOLREF)
 
 
@@ -93,16 +97,16 @@ class Hold:
     """
 
     def __init__(self, simulation, load):
-        model = simulation.model
+        model, named = simulation.model, simulation.ragdoll.named
         self.simulation = simulation
         self.load = load
-        self.body = model.body(LOAD_BODY).id
-        self.geom = model.geom(LOAD_GEOM).id
+        self.body = model.body(named(LOAD_BODY)).id
+        self.geom = model.geom(named(LOAD_GEOM)).id
         layout = simulation.ragdoll.layout
         self.hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
-        self.hand_bodies = [model.body(name).id for name in self.hands]
-        self.hand_geoms = [model.geom(f"{name}_geom").id for name in self.hands]
-        self.welds = [model.equality(f"grab_{name}").id for name in self.hands]
+        self.hand_bodies = [model.body(named(name)).id for name in self.hands]
+        self.hand_geoms = [model.geom(named(f"{name}_geom")).id for name in self.hands]
+        self.welds = [model.equality(named(f"grab_{name}")).id for name in self.hands]
         self.held = False
         self.dropped = False
         self.events = []

@@ -11,6 +11,10 @@ MuJoCo's own actuators, so nothing but target updates runs in Python during a st
 - at the root, an SO(3) servo on the root's orientation and three position servos pulling the
   root's centre of mass toward the target's (the thesis' root force/torque);
 - optional per-bone pins: three position servos on a bone's centre of mass.
+
+Several characters can share one model (``build_world``): each one's bodies, joints,
+actuators, load and balls carry its own name prefix, and they collide with each other and
+with the same colliders.
 """
 
 from dataclasses import dataclass
@@ -61,6 +65,11 @@ class RagdollModel:
         foot_geoms: geom ids of the foot and toe capsules (empty for non-humanoids).
         mocap_bodies: {collider name: mocap id} of animated colliders.
         projectile_bodies: body names of the thrown balls, in ProjectileSpec order.
+        prefix: name prefix of this character's bodies, joints, actuators, load and balls
+            ('' when it is alone in its model).
+        root_qpos_adr: qpos address of the root's free joint (position, then quaternion).
+        root_dof_adr: dof address of the root's free joint (linear, then angular).
+        geoms: (ng,) geom ids of this character's body capsules.
     """
 
     layout: object
@@ -83,11 +92,62 @@ class RagdollModel:
     foot_geoms: np.ndarray
     mocap_bodies: dict
     projectile_bodies: tuple
+    prefix: str
+    root_qpos_adr: int
+    root_dof_adr: int
+    geoms: np.ndarray
+
+    def named(self, name):
+        """The model's name of this character's element ``name`` (a bone, 'load', ...)."""
+        return self.prefix + name
 
     @property
     def physics_dt_s(self):
         """Fixed physics timestep in seconds."""
         return self.frame_dt_s / self.substeps
+
+    def to_xml(self):
+        """The model as MJCF text."""
+        return self.spec.to_xml()
+
+
+@dataclass(frozen=True, eq=False)
+class CharacterSpec:
+    """One character to build into a world.
+
+    Attributes:
+        layout: physics.layout.BodyLayout.
+        config: physics.config.RagdollConfig (physics rate and pinned bones are used here;
+            gains are applied by Simulation.apply_gains and can change without a rebuild).
+        load: optional physics.load.LoadSpec: a free body its hands can grab.
+        projectiles: physics.projectile.ProjectileSpec thrown at it.
+        prefix: name prefix of its elements; must differ between characters of one world.
+    """
+
+    layout: object
+    config: object
+    load: object = None
+    projectiles: tuple = ()
+    prefix: str = ""
+
+
+@dataclass(eq=False)
+class WorldModel:
+    """One compiled model holding one or more characters.
+
+    Attributes:
+        spec: the MjSpec (kept for MJCF export).
+        model: the compiled MjModel, shared by every character.
+        characters: RagdollModel of each character, in CharacterSpec order.
+        substeps: physics steps per animation frame.
+        frame_dt_s: duration of one animation frame in seconds.
+    """
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    characters: tuple
+    substeps: int
+    frame_dt_s: float
 
     def to_xml(self):
         """The model as MJCF text."""
@@ -100,45 +160,86 @@ def substeps_per_frame(physics_hz, fps):
 
 
 def build_model(layout, config, fps, load=None, colliders=(), projectiles=(), drag=0.0):
-    """Compile the MuJoCo model of ``layout`` for an animation at ``fps`` frames per second.
+    """Compile the MuJoCo model of one character alone in its world; see build_world.
+
+    Returns:
+        Its RagdollModel (names carry no prefix).
+    """
+    character = CharacterSpec(layout, config, load, tuple(projectiles))
+    return build_world([character], fps, colliders, drag).characters[0]
+
+
+def build_world(characters, fps, colliders=(), drag=0.0):
+    """Compile one MuJoCo model of ``characters`` for an animation at ``fps`` frames per second.
+
+    All characters step at the highest physics rate any of them asks for.
 
     Args:
-        layout: physics.layout.BodyLayout.
-        config: physics.config.RagdollConfig (physics rate and pinned bones are used here;
-            gains are applied by Simulation.apply_gains and can change without a rebuild).
+        characters: CharacterSpec of each character (distinct prefixes).
         fps: animation frame rate (Blender's fps / fps_base).
-        load: optional physics.load.LoadSpec: a free body the hands can grab.
         colliders: physics.environment.ColliderSpec of the scene; without any, a ground
             plane at z = 0.
-        projectiles: physics.projectile.ProjectileSpec thrown at the character.
         drag: air drag multiplier (0 = none, 1 = still air of density 1.2 kg/m^3).
+
+    Returns:
+        WorldModel.
     """
-    substeps = substeps_per_frame(config.physics_hz, fps)
+    prefixes = [character.prefix for character in characters]
+    if not characters or len(set(prefixes)) != len(prefixes):
+        raise ValueError(f"build_world needs characters with distinct prefixes, got {prefixes}")
+    substeps = max(substeps_per_frame(c.config.physics_hz, fps) for c in characters)
     frame_dt = 1.0 / fps
-    spec = _make_spec(layout, frame_dt / substeps, ground=not colliders)
+    name = characters[0].layout.skeleton.name if len(characters) == 1 else "world"
+    spec = _make_spec(name, frame_dt / substeps, ground=not colliders)
     spec.option.density = AIR_DENSITY_KG_M3 * drag
+    pinned = []
+    for character in characters:
+        _add_bodies(spec, character.layout, character.prefix)
+        names = character.layout.names
+        pinned.append([body for body in range(1, len(names))
+                       if character.config.bone_pin.get(names[body], 0.0) > 0])
+        _add_actuators(spec, names, pinned[-1], character.prefix)
     mocap = add_colliders(spec, colliders)
-    names = layout.names
-    pinned = [body for body in range(1, len(names)) if config.bone_pin.get(names[body], 0.0) > 0]
-    _add_actuators(spec, names, pinned)
-    _exclude_rest_contacts(spec, layout)
-    if load is not None:
-        hands = [name for name, role in zip(names, layout.roles) if role == "hand"]
-        add_load(spec, load, hands)
-        for name, role in zip(names, layout.roles):
-            if role in ("hand", "forearm"):
-                spec.add_exclude(bodyname1=name, bodyname2=LOAD_BODY)
-    projectile_bodies = [add_projectile(spec, p, i) for i, p in enumerate(projectiles)]
+    _exclude_rest_contacts(spec, characters)
+    projectile_bodies = []
+    ball_count = 0
+    for character in characters:
+        prefix, layout = character.prefix, character.layout
+        if character.load is not None:
+            hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
+            add_load(spec, character.load, hands, prefix)
+            for name, role in zip(layout.names, layout.roles):
+                if role in ("hand", "forearm"):
+                    spec.add_exclude(bodyname1=prefix + name, bodyname2=prefix + LOAD_BODY)
+        bodies = []
+        for index, projectile in enumerate(character.projectiles):
+            bodies.append(add_projectile(spec, projectile, index, prefix, ball_count))
+            ball_count += 1
+        projectile_bodies.append(tuple(bodies))
     model = spec.compile()
     inertia = _rest_inertia(model)
+    mocap_ids = {name: model.body(body).mocapid[0] for name, body in mocap.items()}
+    ragdolls = tuple(
+        _locate_character(model, inertia, character, pins, substeps, frame_dt, mocap_ids, balls)
+        for character, pins, balls in zip(characters, pinned, projectile_bodies))
+    for ragdoll in ragdolls:
+        ragdoll.spec = spec
+    return WorldModel(spec, model, ragdolls, substeps, frame_dt)
 
+
+def _locate_character(model, inertia, character, pinned, substeps, frame_dt, mocap, balls):
+    """RagdollModel of one character: where its parts are in the compiled ``model``."""
+    layout, prefix = character.layout, character.prefix
+    names = [prefix + name for name in layout.names]
     body_ids = np.array([model.body(name).id for name in names])
     joints = [model.joint(f"{name}_joint") for name in names[1:]]
-    geoms = [model.geom(f"{name}_geom").id for name, role in zip(names, layout.roles)
-             if role in FOOT_ROLES]
+    root = model.joint(f"{names[0]}_joint")
+    feet = [model.geom(f"{name}_geom").id for name, role in zip(names, layout.roles)
+            if role in FOOT_ROLES]
+    root_dofs = root.dofadr[0] + np.arange(3, 6)
     return RagdollModel(
         layout=layout,
-        spec=spec,
+        spec=None,
         model=model,
         substeps=substeps,
         frame_dt_s=frame_dt,
@@ -148,26 +249,30 @@ def build_model(layout, config, fps, load=None, colliders=(), projectiles=(), dr
         joint_actuators=np.array([model.actuator(f"{n}_servo").id for n in names[1:]], dtype=int),
         joint_motors=np.array([[model.actuator(f"{n}_feedforward_{axis}").id for axis in "xyz"]
                                for n in names[1:]], dtype=int).reshape(-1, 3),
-        root_rotation_actuator=model.actuator("root_orientation_pin").id,
+        root_rotation_actuator=model.actuator(f"{prefix}root_orientation_pin").id,
         root_position_actuators=np.array(
-            [model.actuator(f"root_pin_{axis}").id for axis in "xyz"], dtype=int),
+            [model.actuator(f"{prefix}root_pin_{axis}").id for axis in "xyz"], dtype=int),
         pin_bodies=np.array(pinned, dtype=int),
         pin_actuators=np.array(
             [[model.actuator(f"{names[b]}_pin_{axis}").id for axis in "xyz"] for b in pinned],
             dtype=int).reshape(-1, 3),
         com_local=model.body_ipos[body_ids].copy(),
-        root_inertia_kgm2=float(np.mean(np.diag(inertia)[3:6])),
+        root_inertia_kgm2=float(np.mean(inertia[root_dofs, root_dofs])),
         joint_inertia_kgm2=np.array([np.linalg.eigvalsh(inertia[a:a + 3, a:a + 3]).min()
                                      for a in (j.dofadr[0] for j in joints)]),
-        foot_geoms=np.array(geoms, dtype=int),
-        mocap_bodies={name: model.body(body).mocapid[0] for name, body in mocap.items()},
-        projectile_bodies=tuple(projectile_bodies),
+        foot_geoms=np.array(feet, dtype=int),
+        mocap_bodies=mocap,
+        projectile_bodies=balls,
+        prefix=prefix,
+        root_qpos_adr=int(root.qposadr[0]),
+        root_dof_adr=int(root.dofadr[0]),
+        geoms=np.array([model.geom(f"{name}_geom").id for name in names], dtype=int),
     )
 
 
-def _make_spec(layout, timestep_s, ground=True):
+def _make_spec(name, timestep_s, ground=True):
     spec = mujoco.MjSpec()
-    spec.modelname = f"{layout.skeleton.name}_ragdoll"
+    spec.modelname = f"{name}_ragdoll"
     spec.option.timestep = timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.gravity = [0.0, 0.0, -GRAVITY_MS2]
@@ -176,10 +281,15 @@ def _make_spec(layout, timestep_s, ground=True):
                                 size=[0.0, 0.0, 1.0], rgba=[0.5, 0.5, 0.5, 1.0],
                                 group=ENVIRONMENT_GROUP)
     spec.worldbody.add_site(name=WORLD_SITE)
+    return spec
 
+
+def _add_bodies(spec, layout, prefix):
+    """Add one character's bodies, ball joints, capsules and COM sites under the world."""
     rest_local = layout.rest_local()
     bodies = []
-    for body, name in enumerate(layout.names):
+    for body, bone_name in enumerate(layout.names):
+        name = prefix + bone_name
         parent = spec.worldbody if layout.parents[body] < 0 else bodies[layout.parents[body]]
         frame = rest_local[body]
         spec_body = parent.add_body(name=name, pos=frame[:3, 3],
@@ -196,7 +306,6 @@ def _make_spec(layout, timestep_s, ground=True):
                            **capsule_geometry(length, float(layout.radii_m[body])))
         spec_body.add_site(name=f"{name}_com", pos=[0.0, 0.5 * length, 0.0])
         bodies.append(spec_body)
-    return spec
 
 
 def capsule_geometry(length_m, radius_m):
@@ -213,8 +322,9 @@ def capsule_geometry(length_m, radius_m):
             "fromto": [0.0, radius_m, 0.0, 0.0, length_m - radius_m, 0.0]}
 
 
-def _add_actuators(spec, names, pinned):
+def _add_actuators(spec, bone_names, pinned, prefix):
     quat_chart = mujoco.mjtCtrlChart.mjCHART_QUAT
+    names = [prefix + name for name in bone_names]
     for name in names[1:]:
         servo = spec.add_actuator(name=f"{name}_servo", target=f"{name}_joint",
                                   trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -227,12 +337,12 @@ def _add_actuators(spec, names, pinned):
             spec.add_actuator(name=f"{name}_feedforward_{axis}", target=f"{name}_joint",
                               trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=gear)
     root_site = f"{names[0]}_com"
-    servo = spec.add_actuator(name="root_orientation_pin", target=root_site,
+    servo = spec.add_actuator(name=f"{prefix}root_orientation_pin", target=root_site,
                               trntype=mujoco.mjtTrn.mjTRN_SITE, refsite=WORLD_SITE)
     servo.set_to_orientation(kp=1.0, kv=0.0, ctrlspec=quat_chart)
     servo.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     servo.forcerange = [0.0, 1.0]
-    for label, body in [("root", 0)] + [(names[b], b) for b in pinned]:
+    for label, body in [(f"{prefix}root", 0)] + [(names[b], b) for b in pinned]:
         for axis_index, axis in enumerate("xyz"):
             gear = [0.0] * 6
             gear[axis_index] = 1.0
@@ -244,15 +354,20 @@ def _add_actuators(spec, names, pinned):
             pin.forcerange = [-1.0, 1.0]
 
 
-def _exclude_rest_contacts(spec, layout):
-    """Exclude contacts between bodies whose capsules already touch in the rest pose.
+def _exclude_rest_contacts(spec, characters):
+    """Exclude contacts between a character's bodies whose capsules touch in the rest pose.
 
     MuJoCo already skips parent-child pairs; this also removes e.g. the two thighs meeting
-    the pelvis, which would otherwise push each other apart at every step.
+    the pelvis, which would otherwise push each other apart at every step. Pairs of two
+    characters are kept: characters collide with each other.
     """
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
+    owner = np.full(model.nbody, -1)
+    for index, character in enumerate(characters):
+        for name in character.layout.names:
+            owner[model.body(character.prefix + name).id] = index
     pairs = set()
     for contact in data.contact[: data.ncon]:
         if RAGDOLL_GROUP not in (model.geom_group[contact.geom1], model.geom_group[contact.geom2]):
@@ -260,6 +375,8 @@ def _exclude_rest_contacts(spec, layout):
         if model.geom_group[contact.geom1] != model.geom_group[contact.geom2]:
             continue
         bodies = sorted((model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]))
+        if owner[bodies[0]] != owner[bodies[1]]:
+            continue
         pairs.add(tuple(model.body(b).name for b in bodies))
     for first, second in sorted(pairs):
         spec.add_exclude(bodyname1=first, bodyname2=second)

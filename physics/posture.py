@@ -106,7 +106,7 @@ class Posture:
                 while ancestor > 0 and ancestor != self.spine:
                     ancestor = layout.parents[ancestor]
                 self.upper[body] = ancestor == self.spine
-        self._root_site = model.site(f"{layout.names[0]}_com").id
+        self._root_site = model.site(simulation.ragdoll.named(f"{layout.names[0]}_com")).id
         self._root_site_rest = model.site_pos[self._root_site].copy()
         self.lean_rad = 0.0
         self.direction = None

@@ -40,10 +40,18 @@ class ProjectileSpec:
                                    "number above 0")
 
 
-def add_projectile(spec, projectile, index):
-    """Add the ball as a free body parked far below the world; returns its body name."""
-    name = f"projectile_{index}"
-    body = spec.worldbody.add_body(name=name, pos=[0.0, 0.0, PARKED_Z_M - 10.0 * index])
+def add_projectile(spec, projectile, index, prefix="", slot=None):
+    """Add the ball as a free body parked far below the world; returns its body name.
+
+    Args:
+        index: the ball's index among its character's balls.
+        prefix: the character's name prefix (physics.model_builder.CharacterSpec).
+        slot: the ball's index among all balls of the world, which parks each ball in its
+            own place (default: ``index``).
+    """
+    name = f"{prefix}projectile_{index}"
+    slot = index if slot is None else slot
+    body = spec.worldbody.add_body(name=name, pos=[0.0, 0.0, PARKED_Z_M - 10.0 * slot])
     body.add_freejoint(name=f"{name}_joint")
     body.add_geom(name=f"{name}_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                   size=[projectile.radius_m, 0, 0], mass=projectile.mass_kg,
@@ -57,23 +65,25 @@ class Thrower:
     Args:
         simulation: physics.simulation.Simulation whose model contains the ball.
         projectile: ProjectileSpec.
-        index: the ball's index in the model (projectile_<index>).
+        index: the ball's index among its character's balls (projectile_<index>).
     """
 
     def __init__(self, simulation, projectile, index):
         model = simulation.model
+        name = simulation.ragdoll.named(f"projectile_{index}")
         self.simulation, self.projectile = simulation, projectile
-        self.body = model.body(f"projectile_{index}").id
-        joint = model.joint(f"projectile_{index}_joint")
+        self.body = model.body(name).id
+        joint = model.joint(f"{name}_joint")
         self.qpos, self.dof = joint.qposadr[0], joint.dofadr[0]
-        self.geom = model.geom(f"projectile_{index}_geom").id
+        self.geom = model.geom(f"{name}_geom").id
+        self._parked = model.body_pos[self.body].copy()
         self.launched = False
 
     def before_frame(self, frame, facing_xy):
         """Park the ball, or launch it at ``frame`` == launch frame from in front."""
         data = self.simulation.data
         if frame < self.projectile.launch_frame:
-            data.qpos[self.qpos:self.qpos + 3] = [0.0, 0.0, PARKED_Z_M]
+            data.qpos[self.qpos:self.qpos + 3] = self._parked
             data.qvel[self.dof:self.dof + 6] = 0.0
             return
         if self.launched or frame != self.projectile.launch_frame:

@@ -2,30 +2,17 @@
 
 from dataclasses import dataclass, replace
 
-import mujoco
 import numpy as np
 
 from . import config as cfg
-from .errors import RagdollError
 from . import segments
 from .balance import WeakBalance
 from .load import Hold
 from .posture import Posture
 from .projectile import Thrower
-from .transforms import (matrix_from_quat, quat_angle, quat_conjugate, quat_exp,
-                         quat_from_matrix, quat_log, quat_multiply, rigid, rigid_inverse)
-
-_mujoco_messages = []
-
-
-def _keep_warning(message):
-    """MuJoCo warning callback: keep the text for our error message (no MUJOCO_LOG.TXT)."""
-    _mujoco_messages.append(message.strip())
-    del _mujoco_messages[:-5]
-
-
-_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                        mujoco.mjtWarning.mjWARN_BADQVEL)
+from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
+                         quat_log, quat_multiply, rigid, rigid_inverse)
+from .world import World
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,22 +73,35 @@ def _nlerp(q0, q1, fraction):
     return blend / np.linalg.norm(blend, axis=-1, keepdims=True)
 
 
-class Simulation:
-    """MuJoCo state of one ragdoll and the control that makes it track targets.
+def simulate_world(world_model, configs):
+    """One Simulation per character of ``world_model``, all sharing one physics.world.World.
 
     Args:
-        ragdoll: physics.model_builder.RagdollModel (its MjModel is owned by this object;
-            gains are written into it).
+        world_model: physics.model_builder.WorldModel.
+        configs: one physics.config.RagdollConfig per character.
+    """
+    world = World(world_model.model, world_model.substeps, world_model.frame_dt_s)
+    return [Simulation(ragdoll, config, world)
+            for ragdoll, config in zip(world_model.characters, configs, strict=True)]
+
+
+class Simulation:
+    """The control that makes one ragdoll track targets, and its state in a World.
+
+    Args:
+        ragdoll: physics.model_builder.RagdollModel (gains are written into its MjModel).
         config: physics.config.RagdollConfig.
+        world: the physics.world.World the ragdoll lives in, shared with the other characters
+            of its model; None makes a world of its own (a model built with build_model).
     """
 
-    def __init__(self, ragdoll, config):
+    def __init__(self, ragdoll, config, world=None):
         self.ragdoll = ragdoll
-        mujoco.set_mju_user_warning(_keep_warning)
         self.model = ragdoll.model
-        self.data = mujoco.MjData(self.model)
+        self.world = World(self.model, ragdoll.substeps, ragdoll.frame_dt_s) if world is None \
+            else world
+        self.world.simulations.append(self)
         self.config = config
-        self.frame = None
         self._substep_fractions = (np.arange(ragdoll.substeps) + 0.5) / ragdoll.substeps
         self._ctrl_shape = (ragdoll.substeps, self.model.nu)
         self._joint_ctrl = self.model.actuator_ctrladr[ragdoll.joint_actuators][:, None] + np.arange(4)
@@ -111,13 +111,21 @@ class Simulation:
         self._pin_ctrl = self.model.actuator_ctrladr[ragdoll.pin_actuators]
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
-        self._impulse = None
         self.hold = None
         self.posture = None
         self.balance = None
         self.throwers = []
-        self._warning_counts = self._divergence_warning_count()
         self.apply_gains(config)
+
+    @property
+    def data(self):
+        """The MjData this ragdoll lives in (its world's, shared with other characters)."""
+        return self.world.data
+
+    @property
+    def frame(self):
+        """The animation frame the state belongs to (None before a reset)."""
+        return self.world.frame
 
     # --- gains -------------------------------------------------------------------------
 
@@ -158,7 +166,7 @@ class Simulation:
         c_rot = pin * 2.0 * cfg.PIN_DAMPING_RATIO * ragdoll.root_inertia_kgm2 * omega
         self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,
                         k_rot * cfg.PIN_MAX_TORQUE_ERROR_RAD)
-        model.dof_damping[3:6] = c_rot
+        model.dof_damping[ragdoll.root_dof_adr + 3:ragdoll.root_dof_adr + 6] = c_rot
         self._root_rot_feedforward = c_rot / k_rot if k_rot > 0 else 0.0
         k_lin = pin * mass * omega**2
         c_lin = pin * 2.0 * cfg.PIN_DAMPING_RATIO * mass * omega
@@ -190,22 +198,23 @@ class Simulation:
     # --- state ---------------------------------------------------------------------------
 
     def reset(self, frame, target):
-        """Put the ragdoll exactly in the target pose, at rest, at ``frame``."""
-        data = self.data
-        mujoco.mj_resetData(self.model, data)
-        data.qpos[0:3] = target.root_pos
-        data.qpos[3:7] = target.root_quat
-        data.qpos[self.ragdoll.joint_qpos_adr[:, None] + np.arange(4)] = target.joint_quat
-        mujoco.mj_forward(self.model, data)
-        self.frame = frame
-        self._warning_counts = self._divergence_warning_count()
+        """Put the ragdoll, alone in its world, exactly in the target pose, at rest, at ``frame``."""
+        self.world.reset(frame, [target])
+
+    def place(self, target):
+        """Write the target pose (one frame) into the state; physics.world.World.reset's part."""
+        qpos, root = self.data.qpos, self.ragdoll.root_qpos_adr
+        qpos[root:root + 3] = target.root_pos
+        qpos[root + 3:root + 7] = target.root_quat
+        qpos[self.ragdoll.joint_qpos_adr[:, None] + np.arange(4)] = target.joint_quat
 
     def apply_impulse(self, body, impulse_ns):
         """Give a body a linear impulse (N*s, world frame) at its centre of mass.
 
         It is applied as a force over the first physics step of the next frame.
         """
-        self._impulse = (int(self.ragdoll.body_ids[body]), np.asarray(impulse_ns, dtype=float))
+        self.world.impulses.append((int(self.ragdoll.body_ids[body]),
+                                    np.asarray(impulse_ns, dtype=float)))
 
     def attach_load(self, load, posture_method="whole_body"):
         """Carry ``load`` (a LoadSpec already built into the model); see physics.load/posture."""
@@ -225,9 +234,19 @@ class Simulation:
 
         With a load, the grab switch ``grab`` of this frame first attaches, keeps or releases
         the hold, and the posture correction for the held load is applied to both targets.
+        The ragdoll must be alone in its world (else step the World).
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
+        """
+        self.world.step_frame([target], [next_target], [grab])
+
+    def before_frame(self, target, next_target, grab):
+        """Update the hold, posture and balls before a frame; World.step_frame's part.
+
+        Returns:
+            (target, next target) with the posture correction, and the balance's contact
+            watcher to call after every physics step (None when nothing can hit).
         """
         if self.hold is not None:
             self.hold.update(self.frame, grab)
@@ -237,8 +256,10 @@ class Simulation:
             thrower.before_frame(self.frame + 1, self._facing_xy())
         watch = self.balance is not None and self.balance.watching and (
             any(thrower.launched for thrower in self.throwers) or bool(self.ragdoll.mocap_bodies))
-        self.step_controls(self.control_rows(target, next_target),
-                           self.balance.after_substep if watch else None)
+        return target, next_target, self.balance.after_substep if watch else None
+
+    def after_frame(self):
+        """Let the weak balance see the frame's hits; World.step_frame's part."""
         if self.balance is not None:
             self.balance.after_frame(self.frame, self.ragdoll.frame_dt_s)
 
@@ -274,16 +295,17 @@ class Simulation:
                 return facing
         return -data.xmat[self.ragdoll.body_ids[0]].reshape(3, 3)[:2, 1]
 
-    def control_rows(self, target, next_target):
+    def control_rows(self, target, next_target, out=None):
         """(..., substeps, nu) actuator controls for the frame(s) from ``target`` to ``next_target``.
 
         Within a frame the servo setpoints move linearly from one pose to the next; the
         target's velocity over the frame is fed forward. Takes one-frame or many-frame
         TargetPoses, so a bake can plan every frame's controls in one vectorised pass.
+        With ``out`` (the world's rows) only this ragdoll's columns are written.
         """
         fractions = self._substep_fractions
         frame_dt = self.ragdoll.frame_dt_s
-        rows = np.zeros(target.root_pos.shape[:-1] + self._ctrl_shape)
+        rows = np.zeros(target.root_pos.shape[:-1] + self._ctrl_shape) if out is None else out
 
         q0, q1 = target.joint_quat[..., None, :, :], next_target.joint_quat[..., None, :, :]
         rows[..., self._joint_ctrl] = _nlerp(q0, q1, fractions[:, None, None])
@@ -306,40 +328,8 @@ class Simulation:
         return rows
 
     def step_controls(self, rows, after_substep=None):
-        """Advance one frame with precomputed controls ``rows`` (substeps, nu).
-
-        ``after_substep``, if given, is called after every physics step (contact watching).
-
-        Raises:
-            RagdollError: when MuJoCo reports an unstable state or the state is not finite.
-        """
-        data, model = self.data, self.model
-        for substep, row in enumerate(rows):
-            data.ctrl[:] = row
-            if substep == 0 and self._impulse is not None:
-                body, impulse = self._impulse
-                data.xfrc_applied[body, :3] = impulse / model.opt.timestep
-                mujoco.mj_step(model, data)
-                data.xfrc_applied[body, :3] = 0.0
-                self._impulse = None
-            else:
-                mujoco.mj_step(model, data)
-            if after_substep is not None:
-                after_substep()
-        mujoco.mj_kinematics(model, data)
-        self.frame += 1
-        self._check_stable()
-
-    def _divergence_warning_count(self):
-        return sum(int(self.data.warning[w].number) for w in _DIVERGENCE_WARNINGS)
-
-    def _check_stable(self):
-        count = self._divergence_warning_count()
-        if count > self._warning_counts or not np.isfinite(self.data.qpos).all():
-            detail = f" (MuJoCo: {_mujoco_messages[-1]})" if _mujoco_messages else ""
-            raise RagdollError(
-                f"The simulation became unstable at frame {self.frame}{detail}: lower kp or "
-                "kd, lower the pin strength, or raise the physics rate")
+        """Advance the world one frame with controls ``rows`` (substeps, nu); see World."""
+        self.world.step_controls(rows, after_substep)
 
     # --- read-outs -----------------------------------------------------------------------
 

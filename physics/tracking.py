@@ -27,6 +27,9 @@ class TrackingLog:
         count = len(self.frames)
         self._bodies = ragdoll.body_ids
         self._feet = ragdoll.foot_geoms
+        self._root = ragdoll.root_qpos_adr
+        self._own_geom = np.zeros(ragdoll.model.ngeom, dtype=bool)
+        self._own_geom[ragdoll.geoms] = True
         self.qpos = np.empty((count, data.qpos.size))
         self.qvel = np.empty((count, data.qvel.size))
         self.actuator_force = np.empty((count, data.actuator_force.size))
@@ -49,7 +52,9 @@ class TrackingLog:
         self.body_quat[index] = data.xquat[self._bodies]
         self.foot_pos[index] = data.geom_xpos[self._feet]
         self.foot_axis[index] = data.geom_xmat[self._feet][:, 2::3]
-        self.deepest_contact_m[index] = -min(0.0, float(data.contact.dist[:data.ncon].min(
+        contacts = data.contact
+        own = self._own_geom[contacts.geom[:data.ncon]].any(axis=1)
+        self.deepest_contact_m[index] = -min(0.0, float(contacts.dist[:data.ncon][own].min(
             initial=0.0)))
         self.body_com[index] = data.xipos[self._bodies]
         hold = self.simulation.hold
@@ -77,7 +82,8 @@ class TrackingLog:
 
     def root_position_error_m(self, targets):
         """(F,) distance between the simulated and the animated root position, metres."""
-        return np.linalg.norm(self.qpos[:, 0:3] - targets.root_pos, axis=-1)
+        root = self._root
+        return np.linalg.norm(self.qpos[:, root:root + 3] - targets.root_pos, axis=-1)
 
     def trunk_body(self):
         """Body index of the trunk: the chest, else the spine, else the root (0)."""
@@ -144,7 +150,7 @@ class TrackingLog:
     def summary(self, targets):
         """Report fields (plain Python types, ready for JSON), measured against ``targets``."""
         errors = self.joint_error_rad(targets)
-        heights = self.qpos[:, 2]
+        heights = self.qpos[:, self._root + 2]
         fallen = heights < FALL_HEIGHT_FRACTION * targets.root_pos[:, 2]
         fall_frame = int(self.frames[np.argmax(fallen)]) if fallen.any() else None
         root_error = self.root_position_error_m(targets)

@@ -148,8 +148,8 @@ def _step_install(archive, scene_path):
 
     local = os.path.realpath(bpy.utils.user_resource("EXTENSIONS", path=".local"))
     assert os.path.realpath(mujoco.__file__).startswith(local + os.sep), mujoco.__file__
-    simulation = sys.modules[f"{MODULE}.physics.simulation"]
-    assert simulation.mujoco is mujoco, "the installed extension uses the bundled mujoco"
+    world = sys.modules[f"{MODULE}.physics.world"]
+    assert world.mujoco is mujoco, "the installed extension uses the bundled mujoco"
     print("bundled mujoco", mujoco.__version__, "at", mujoco.__file__)
 
     bpy.ops.wm.open_mainfile(filepath=scene_path)

@@ -1,0 +1,134 @@
+"""One MuJoCo world stepping one or more ragdolls together, one animation frame at a time."""
+
+import mujoco
+import numpy as np
+
+from .errors import RagdollError
+
+_mujoco_messages = []
+
+
+def _keep_warning(message):
+    """MuJoCo warning callback: keep the text for our error message (no MUJOCO_LOG.TXT)."""
+    _mujoco_messages.append(message.strip())
+    del _mujoco_messages[:-5]
+
+
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                        mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+class World:
+    """The shared MjData of the characters of one model, and the stepping they share.
+
+    Each character is a physics.simulation.Simulation that registers itself here; its
+    controls fill its own columns of the world's control rows, and one ``mj_step`` advances
+    everyone, so characters collide with each other, the colliders and each other's loads.
+
+    Args:
+        model: the compiled MjModel (physics.model_builder.WorldModel.model).
+        substeps: physics steps per animation frame.
+        frame_dt_s: duration of one animation frame, s.
+    """
+
+    def __init__(self, model, substeps, frame_dt_s):
+        mujoco.set_mju_user_warning(_keep_warning)
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.substeps = substeps
+        self.frame_dt_s = frame_dt_s
+        self.simulations = []
+        self.frame = None
+        self.impulses = []
+        self._frame_rows = np.zeros((substeps, model.nu))
+        self._warning_counts = self._divergence_warning_count()
+
+    def reset(self, frame, targets):
+        """Put every character exactly in its target pose (one TargetPose each), at rest."""
+        mujoco.mj_resetData(self.model, self.data)
+        for simulation, target in zip(self.simulations, targets, strict=True):
+            simulation.place(target)
+        mujoco.mj_forward(self.model, self.data)
+        self.frame = frame
+        self._warning_counts = self._divergence_warning_count()
+
+    def control_rows(self, targets, next_targets):
+        """(..., substeps, nu) controls of every character for the frame(s) between targets.
+
+        Args:
+            targets, next_targets: one TargetPose per character (one-frame or many-frame).
+        """
+        rows = np.zeros(targets[0].root_pos.shape[:-1] + (self.substeps, self.model.nu))
+        for simulation, target, next_target in zip(self.simulations, targets, next_targets,
+                                                   strict=True):
+            simulation.control_rows(target, next_target, out=rows)
+        return rows
+
+    def step_frame(self, targets, next_targets, grabs=None):
+        """Advance one animation frame; each character tracks from its target to the next.
+
+        Args:
+            targets, next_targets: one TargetPose per character.
+            grabs: each character's grab switch this frame (default: all off).
+
+        Raises:
+            RagdollError: when MuJoCo reports an unstable state or the state is not finite.
+        """
+        grabs = [False] * len(self.simulations) if grabs is None else grabs
+        rows = self._frame_rows
+        watchers = []
+        for simulation, target, next_target, grab in zip(self.simulations, targets,
+                                                         next_targets, grabs, strict=True):
+            target, next_target, watcher = simulation.before_frame(target, next_target, grab)
+            simulation.control_rows(target, next_target, out=rows)
+            if watcher is not None:
+                watchers.append(watcher)
+        if len(watchers) > 1:
+            def after_substep():
+                for watcher in watchers:
+                    watcher()
+        else:
+            after_substep = watchers[0] if watchers else None
+        self.step_controls(rows, after_substep)
+        for simulation in self.simulations:
+            simulation.after_frame()
+
+    def step_controls(self, rows, after_substep=None):
+        """Advance one frame with precomputed controls ``rows`` (substeps, nu).
+
+        Pending impulses (Simulation.apply_impulse) act over the first step. ``after_substep``,
+        if given, is called after every physics step (contact watching).
+
+        Raises:
+            RagdollError: when MuJoCo reports an unstable state or the state is not finite.
+        """
+        data, model = self.data, self.model
+        for substep, row in enumerate(rows):
+            data.ctrl[:] = row
+            if substep == 0 and self.impulses:
+                for body, impulse in self.impulses:
+                    data.xfrc_applied[body, :3] += impulse / model.opt.timestep
+                mujoco.mj_step(model, data)
+                for body, _ in self.impulses:
+                    data.xfrc_applied[body, :3] = 0.0
+                self.impulses = []
+            else:
+                mujoco.mj_step(model, data)
+            if after_substep is not None:
+                after_substep()
+        mujoco.mj_kinematics(model, data)
+        self.frame += 1
+        self.check_stable()
+
+    def _divergence_warning_count(self):
+        return sum(int(self.data.warning[w].number) for w in _DIVERGENCE_WARNINGS)
+
+    def check_stable(self):
+        """Raise RagdollError when MuJoCo warned of divergence or the state is not finite."""
+        count = self._divergence_warning_count()
+        if count > self._warning_counts or not np.isfinite(self.data.qpos).all():
+            detail = f" (MuJoCo: {_mujoco_messages[-1]})" if _mujoco_messages else ""
+            raise RagdollError(
+                f"The simulation became unstable at frame {self.frame}{detail}: lower kp or "
+                "kd, lower the pin strength, or raise the physics rate")
+
