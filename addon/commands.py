@@ -9,7 +9,7 @@ import bpy
 
 from ..physics import RagdollError
 from ..physics.config import SETTINGS, parse_setting
-from .bake import bake
+from .bake import REPORT_VERSION, bake_together
 from .physics_rig import SOURCE_KEY, find_physics_rig
 from .properties import config_from_object
 
@@ -37,9 +37,12 @@ def build_parser():
                      description="MuJoCo active ragdoll for Blender armatures.")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    bake_cmd = commands.add_parser("bake", help="simulate an armature and key the result")
+    bake_cmd = commands.add_parser(
+        "bake", help="simulate armatures (in one shared world) and key the result")
     bake_cmd.add_argument("scene", help=".blend file to read (it is not modified)")
-    bake_cmd.add_argument("--armature", help="armature to bake (default: the only one)")
+    bake_cmd.add_argument("--armature", action="append", default=[],
+                          help="armature to bake; repeat it to bake several together in one "
+                               "world (default: every armature of the scene)")
     bake_cmd.add_argument("--start", type=int, help="first frame (default: scene start)")
     bake_cmd.add_argument("--end", type=int, help="last frame (default: scene end)")
     bake_cmd.add_argument("--out", help="baked .blend to write (default: SCENE_baked.blend)")
@@ -50,7 +53,9 @@ def build_parser():
 
     export = commands.add_parser("export-mjcf", help="write the ragdoll as MuJoCo MJCF XML")
     export.add_argument("scene")
-    export.add_argument("--armature")
+    export.add_argument("--armature", action="append", default=[],
+                        help="armature to export; repeat it for one world of several "
+                             "(default: every armature of the scene)")
     export.add_argument("--out", required=True, help="XML file to write")
 
     render = commands.add_parser(
@@ -105,10 +110,28 @@ def open_scene(path):
     return bpy.context.scene
 
 
+def ragdoll_armatures(scene):
+    """The scene's armatures that can become ragdolls (not the physics rigs), by name."""
+    return sorted((obj for obj in scene.objects
+                   if obj.type == "ARMATURE" and not obj.get(SOURCE_KEY)), key=lambda o: o.name)
+
+
+def pick_armatures(scene, names):
+    """The armatures named ``names`` (each once), or every ragdoll armature of the scene."""
+    if not names:
+        armatures = ragdoll_armatures(scene)
+        if not armatures:
+            raise RagdollError("The scene has no armature to ragdoll")
+        return armatures
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise UsageError(f"--armature {', '.join(twice)} is given more than once")
+    return [pick_armature(scene, name) for name in names]
+
+
 def pick_armature(scene, name):
     """The armature named ``name``, or the scene's only animated armature."""
-    armatures = [obj for obj in scene.objects
-                 if obj.type == "ARMATURE" and not obj.get(SOURCE_KEY)]
+    armatures = ragdoll_armatures(scene)
     if name:
         obj = bpy.data.objects.get(name)
         if obj is None or obj.type != "ARMATURE":
@@ -183,23 +206,30 @@ def _bake(args):
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise UsageError(f"--end {args.end} must be after --start {args.start}")
     scene = open_scene(args.scene)
-    source = pick_armature(scene, args.armature)
-    config = config_from_object(source).with_values(**overrides)
-    for (group, name), value in load_overrides.items():
-        setattr(getattr(source.active_ragdoll, group), name, value)
-    report = bake(source, scene, args.start, args.end, config=config,
-                  progress=_progress_printer("bake"))
+    sources = pick_armatures(scene, args.armature)
+    configs = [config_from_object(source).with_values(**overrides) for source in sources]
+    for source in sources:
+        for (group, name), value in load_overrides.items():
+            setattr(getattr(source.active_ragdoll, group), name, value)
+    reports = bake_together(sources, scene, args.start, args.end, configs=configs,
+                            progress=_progress_printer("bake"))
     _write_atomically(out, lambda path: bpy.ops.wm.save_as_mainfile(
         filepath=os.path.abspath(path), copy=True, compress=True))
-    report["output_blend"] = os.path.abspath(out)
+    for report in reports:
+        report["output_blend"] = os.path.abspath(out)
     if args.report:
+        content = reports[0] if len(reports) == 1 else {
+            "version": REPORT_VERSION, "armatures": [r["armature"] for r in reports],
+            "characters": reports}
+
         def write_report(path):
             with open(path, "w", encoding="utf-8") as stream:
-                json.dump(report, stream, indent=1)
+                json.dump(content, stream, indent=1)
         _write_atomically(args.report, write_report)
     from ..operators.bake import summary_line
 
-    print(summary_line(report))
+    for report in reports:
+        print(summary_line(report))
     print(f"wrote {out}" + (f" and {args.report}" if args.report else ""))
     return 0
 
@@ -209,8 +239,7 @@ def _export(args):
 
     _check_writable(args.out)
     scene = open_scene(args.scene)
-    source = pick_armature(scene, args.armature)
-    export_mjcf(source, scene, args.out)
+    export_mjcf(pick_armatures(scene, args.armature), scene, args.out)
     print(f"wrote {args.out}")
     return 0
 
@@ -239,9 +268,12 @@ def _render(args):
     for frame in frames:
         if not first <= frame <= last:
             raise UsageError(f"Frame {frame} is outside the baked range {first}-{last}")
-    _write_atomically(args.out, lambda path: render_contact_sheet(scene, source, rig, frames,
-                                                                  path))
-    print(f"wrote {args.out} (top: animation, bottom: ragdoll; frames "
+    companions = [(other, find_physics_rig(other)) for other in ragdoll_armatures(scene)
+                  if other is not source and find_physics_rig(other) is not None]
+    _write_atomically(args.out, lambda path: render_contact_sheet(
+        scene, source, rig, frames, path, companions=companions))
+    shown = "".join(f", with '{other.name}'" for other, _ in companions)
+    print(f"wrote {args.out} (top: animation, bottom: ragdoll{shown}; frames "
           f"{', '.join(map(str, frames))})")
     return 0
 
@@ -262,13 +294,15 @@ def _plot(args):
     from .plot import default_label, plot_reports, read_report
 
     size = _parse_size(args.size)
-    if args.label and len(args.label) != len(args.reports):
-        raise UsageError(f"--label was given {len(args.label)} times for "
-                         f"{len(args.reports)} reports: give one per report or none")
     _check_writable(args.out)
-    reports = [read_report(path) for path in args.reports]
-    labels = args.label or [default_label(path, report)
-                            for path, report in zip(args.reports, reports)]
+    files = [(path, read_report(path)) for path in args.reports]
+    reports = [report for _, found in files for report in found]
+    if args.label and len(args.label) != len(reports):
+        raise UsageError(f"--label was given {len(args.label)} times for {len(reports)} "
+                         "reports (a shared-world report holds one per armature): give one "
+                         "per report or none")
+    labels = args.label or [default_label(path, report, shared=len(found) > 1)
+                            for path, found in files for report in found]
     _write_atomically(args.out, lambda path: plot_reports(reports, labels, path, size))
     print(f"wrote {args.out} ({size[0]}x{size[1]}: {len(reports)} report"
           f"{'s' if len(reports) > 1 else ''})")

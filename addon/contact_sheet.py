@@ -107,19 +107,29 @@ def _render_frame(scene, frame, path, camera, source, root_bone):
     return result
 
 
-def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240):
-    """Render ``frames`` of ``source`` (top) and its physics ``rig`` (bottom) into one PNG."""
+def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240,
+                         companions=()):
+    """Render ``frames`` of ``source`` (top) and its physics ``rig`` (bottom) into one PNG.
+
+    ``companions``: (armature, physics rig) pairs of other characters to show in the same
+    rows, such as those baked in one world with ``source``; the camera follows ``source``.
+    """
     layout = RagdollSession(source, scene_fps(scene)).layout
     collection = bpy.data.collections.new("contact_sheet")
     scene.collection.children.link(collection)
     target_objects = _add_capsules(source, layout, TARGET_COLOR, collection)
     ragdoll_objects = _add_capsules(rig, layout, RAGDOLL_COLOR, collection)
+    for other, other_rig in companions:
+        other_layout = RagdollSession(other, scene_fps(scene)).layout
+        target_objects += _add_capsules(other, other_layout, TARGET_COLOR, collection)
+        ragdoll_objects += _add_capsules(other_rig, other_layout, RAGDOLL_COLOR, collection)
+    characters = {source, rig, *(obj for pair in companions for obj in pair)}
     saved = (scene.render.engine, scene.render.resolution_x, scene.render.resolution_y,
              scene.render.resolution_percentage, scene.render.filepath, scene.frame_current,
              scene.camera)
     hidden = [obj for obj in scene.objects if obj.type == "MESH"
               and obj.users_collection[0] is not collection and obj.hide_render is False
-              and obj.parent in (source, rig)]
+              and obj.parent in characters]
     target_extra, ragdoll_extra = row_objects(scene, source)
     extras = {obj: (obj.hide_render, tuple(obj.color))
               for obj in (*target_extra, *ragdoll_extra)}

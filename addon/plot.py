@@ -23,7 +23,8 @@ DPI = 100
 
 
 def read_report(path):
-    """The bake report (dict) in the JSON file ``path``, checked for what the plot needs.
+    """The bake reports (list of dicts) in the JSON file ``path``, checked for what the plot
+    needs: one, or one per armature of a shared-world bake (its ``characters``).
 
     Raises:
         RagdollError: a missing or unreadable file, invalid (e.g. truncated) JSON, a report
@@ -43,6 +44,14 @@ def read_report(path):
     if report["version"] != REPORT_VERSION:
         raise RagdollError(f"Report '{path}' is version {report['version']!r}; this version of "
                            f"Active Ragdoll plots version {REPORT_VERSION} reports: bake again")
+    characters = report.get("characters")
+    if isinstance(characters, list) and characters:
+        return [_checked(path, character) for character in characters]
+    return [_checked(path, report)]
+
+
+def _checked(path, report):
+    """``report`` if it has every per-frame series the plot needs, else RagdollError."""
     try:
         frames = int(report["frames"])
         float(report["fps"])
@@ -58,9 +67,12 @@ def read_report(path):
     return report
 
 
-def default_label(path, report):
-    """Legend text of a report: its file name and what it carried."""
+def default_label(path, report, shared=False):
+    """Legend text of a report: its file name (and armature, for a shared bake) and what it
+    carried."""
     name = os.path.splitext(os.path.basename(path))[0]
+    if shared:
+        name = f"{name}: {report.get('armature', '?')}"
     load = report.get("load")
     carried = f"{load['mass_kg']:g} kg load" if load else "no load"
     fell = f", fell at frame {report['fall_frame']}" if report.get("fell") else ""

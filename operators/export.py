@@ -5,14 +5,15 @@ import os
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
-from ..addon.session import RagdollSession, scene_fps
+from ..addon.session import build_sessions, scene_fps
 from ..physics import RagdollError
 from .target import RagdollOperatorMixin
 
 
-def export_mjcf(source, scene, filepath):
-    """Write the MuJoCo model of ``source`` to ``filepath``; returns the path written."""
-    xml = RagdollSession(source, scene_fps(scene)).ragdoll.to_xml()
+def export_mjcf(sources, scene, filepath):
+    """Write the MuJoCo model of the armatures ``sources`` (one world) to ``filepath``;
+    returns the path written."""
+    xml = build_sessions(list(sources), scene_fps(scene))[0].ragdoll.to_xml()
     folder = os.path.dirname(os.path.abspath(filepath))
     if not os.path.isdir(folder):
         raise RagdollError(f"Cannot write '{filepath}': the folder '{folder}' does not exist")
@@ -37,6 +38,6 @@ class RAGDOLL_OT_export_mjcf(RagdollOperatorMixin, bpy.types.Operator, ExportHel
     filter_glob: bpy.props.StringProperty(default="*.xml", options={"HIDDEN"})
 
     def run(self, context, source):
-        path = export_mjcf(source, context.scene, bpy.path.abspath(self.filepath))
+        path = export_mjcf([source], context.scene, bpy.path.abspath(self.filepath))
         self.report({"INFO"}, f"Wrote MuJoCo model of '{source.name}' to {path}")
         return {"FINISHED"}

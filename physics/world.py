@@ -16,6 +16,9 @@ def _keep_warning(message):
 
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                         mujoco.mjtWarning.mjWARN_BADQVEL)
+# Two characters whose capsules overlap deeper than this at the first frame would be pushed
+# apart explosively: that is a scene to fix, not a simulation to run.
+START_OVERLAP_M = 0.01
 
 
 class World:
@@ -44,13 +47,34 @@ class World:
         self._warning_counts = self._divergence_warning_count()
 
     def reset(self, frame, targets):
-        """Put every character exactly in its target pose (one TargetPose each), at rest."""
+        """Put every character exactly in its target pose (one TargetPose each), at rest.
+
+        Raises:
+            RagdollError: when two characters start inside each other.
+        """
         mujoco.mj_resetData(self.model, self.data)
         for simulation, target in zip(self.simulations, targets, strict=True):
             simulation.place(target)
         mujoco.mj_forward(self.model, self.data)
         self.frame = frame
         self._warning_counts = self._divergence_warning_count()
+        if len(self.simulations) > 1:
+            self._check_apart()
+
+    def _check_apart(self):
+        owner = np.full(self.model.ngeom, -1)
+        for index, simulation in enumerate(self.simulations):
+            owner[simulation.ragdoll.geoms] = index
+        data = self.data
+        for contact in data.contact[:data.ncon]:
+            first, second = owner[contact.geom1], owner[contact.geom2]
+            if first >= 0 and second >= 0 and first != second and (
+                    contact.dist < -START_OVERLAP_M):
+                names = [self.simulations[i].ragdoll.prefix.rstrip("/") for i in (first, second)]
+                raise RagdollError(
+                    f"Armatures '{names[0]}' and '{names[1]}' start inside each other at frame "
+                    f"{self.frame} ({-contact.dist * 100:.0f} cm deep): move them apart, or "
+                    "bake them separately")
 
     def control_rows(self, targets, next_targets):
         """(..., substeps, nu) controls of every character for the frame(s) between targets.

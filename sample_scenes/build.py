@@ -791,8 +791,40 @@ def build_walk_scene(duration_s=5.0, fps=24, params=None):
     return obj
 
 
+def add_humanoid_copy(source, name, offset_m, animated=True):
+    """A second character: a copy of ``source`` (bones, settings and, if ``animated``, its
+    NLA walk; otherwise it stands in the rest pose) moved by ``offset_m`` (x, y, z)."""
+    obj = source.copy()
+    obj.data = source.data.copy()
+    obj.name = obj.data.name = name
+    obj.location = [a + b for a, b in zip(source.location, offset_m)]
+    if not animated:
+        obj.animation_data_clear()
+    for collection in source.users_collection:
+        collection.objects.link(obj)
+    return obj
+
+
+# Where the bystander of the two_walkers scene stands: in the walker's path, which reaches
+# it about 1.5 s into the walk.
+BYSTANDER_OFFSET_M = (0.0, -1.6, 0.0)
+
+
+def build_two_walkers_scene(duration_s=4.0, fps=24):
+    """The walk, with ``Bystander`` (a copy standing still) in the walker's path.
+
+    Both are ragdolls of one world: baked together, the walker bumps into the bystander.
+    Returns the walker.
+    """
+    walker = build_walk_scene(duration_s=duration_s, fps=fps)
+    add_humanoid_copy(walker, "Bystander", BYSTANDER_OFFSET_M, animated=False)
+    bpy.context.scene.frame_set(1)
+    return walker
+
+
 SCENES = {
     "walk": build_walk_scene,
+    "two_walkers": build_two_walkers_scene,
 }
 
 

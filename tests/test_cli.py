@@ -77,7 +77,7 @@ def test_unwritable_output_is_refused_before_baking(tmp_path):
     assert "does not exist" in result.stderr
 
 
-def test_scene_with_several_armatures_needs_a_name(tmp_path):
+def test_overlapping_armatures_are_refused_unless_one_is_named(tmp_path):
     scene = tmp_path / "two.blend"
     code = f"""
 import bpy
@@ -89,11 +89,42 @@ bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
 """
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
     result = run_cli("bake", str(scene), "--end", "10", "--out", str(tmp_path / "out.blend"))
-    assert result.returncode == 2
-    assert "several armatures" in result.stderr and "--armature" in result.stderr
+    assert result.returncode == 1
+    assert "'Humanoid' and 'Other' start inside each other" in result.stderr
+    assert not (tmp_path / "out.blend").exists()
     named = run_cli("bake", str(scene), "--armature", "Other", "--end", "10",
                     "--out", str(tmp_path / "out.blend"))
     assert named.returncode == 0, named.stderr
+    twice = run_cli("bake", str(scene), "--armature", "Other", "--armature", "Other")
+    assert twice.returncode == 2 and "more than once" in twice.stderr
+
+
+def test_every_armature_bakes_together_and_plots(tmp_path):
+    two = os.path.join(REPO, "sample_scenes", "two_walkers.blend")
+    report_path, plot_path = tmp_path / "two.json", tmp_path / "two.png"
+    result = run_cli("bake", two, "--end", "60", "--out", str(tmp_path / "two.blend"),
+                     "--report", str(report_path))
+    assert result.returncode == 0, result.stderr
+    assert "'Bystander'" in result.stdout and "'Humanoid'" in result.stdout
+    report = json.loads(report_path.read_text())
+    assert report["armatures"] == ["Bystander", "Humanoid"]
+    assert [r["world"]["shared"] for r in report["characters"]] == [True, True]
+    named = run_cli("bake", two, "--armature", "Humanoid", "--armature", "Bystander",
+                    "--end", "60", "--out", str(tmp_path / "named.blend"))
+    assert named.returncode == 0, named.stderr
+    plotted = run_cli("plot", str(report_path), "--out", str(plot_path))
+    assert plotted.returncode == 0, plotted.stderr
+    assert "2 reports" in plotted.stdout
+    mjcf = tmp_path / "two.xml"
+    exported = run_cli("export-mjcf", two, "--out", str(mjcf))
+    assert exported.returncode == 0, exported.stderr
+    text = mjcf.read_text()
+    assert 'name="Humanoid/hips"' in text and 'name="Bystander/hips"' in text
+    sheet = tmp_path / "sheet.png"
+    rendered = run_cli("render", str(tmp_path / "two.blend"), "--armature", "Humanoid",
+                       "--frames", "1,40", "--out", str(sheet))
+    assert rendered.returncode == 0, rendered.stderr
+    assert "with 'Bystander'" in rendered.stdout
 
 
 def test_render_contact_sheet(tmp_path):

@@ -1,0 +1,92 @@
+"""Several ragdolls in one MuJoCo world: they collide, and a far-away one changes nothing."""
+
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake, bake_together
+from active_ragdoll.physics import RagdollError
+from conftest import REPO, WALK_BLEND
+
+TWO_WALKERS_BLEND = os.path.join(REPO, "sample_scenes", "two_walkers.blend")
+
+
+def _copy(source, name, offset_m, animated=True):
+    """A second character: ``source`` copied (own armature data) and moved by ``offset_m``."""
+    obj = source.copy()
+    obj.data = source.data.copy()
+    obj.name = name
+    obj.location = [a + b for a, b in zip(source.location, offset_m)]
+    if not animated:
+        obj.animation_data_clear()
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _baked_keys(source):
+    """(F-curve path, index) -> key values of the action on ``source``'s physics rig."""
+    action = bpy.data.objects[f"{source.name}_ragdoll"].animation_data.action
+    keys = {}
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                for curve in bag.fcurves:
+                    co = np.empty(len(curve.keyframe_points) * 2)
+                    curve.keyframe_points.foreach_get("co", co)
+                    keys[(curve.data_path, curve.array_index)] = co[1::2]
+    return keys
+
+
+def test_two_characters_bake_together_and_collide():
+    bpy.ops.wm.open_mainfile(filepath=TWO_WALKERS_BLEND)
+    scene = bpy.context.scene
+    walker, bystander = bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]
+    alone = bake(bystander, scene)
+    assert alone["tracking"]["max_root_position_error_m"] < 0.02, "it stands still alone"
+
+    walker_report, bystander_report = bake_together([walker, bystander], scene)
+    # The walker runs into the bystander, which is pushed well off the spot it holds.
+    assert bystander_report["tracking"]["max_root_position_error_m"] > 0.2
+    assert walker_report["tracking"]["max_root_position_error_m"] > 0.2
+    for report in (walker_report, bystander_report):
+        assert report["world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
+        assert not report["fell"]
+    rig = bpy.data.objects["Bystander_ragdoll"]
+    values = np.concatenate([v for v in _baked_keys(bystander).values()])
+    assert np.isfinite(values).all()
+    assert rig.animation_data.action.name == bystander_report["output_action"]
+
+
+def test_a_far_away_second_character_changes_nothing():
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    scene = bpy.context.scene
+    scene.frame_end = 72
+    walker = bpy.data.objects["Humanoid"]
+    bake(walker, scene)
+    alone = _baked_keys(walker)
+    far = _copy(walker, "FarAway", (40.0, 0.0, 0.0))
+    reports = bake_together([walker, far], scene)
+    together = _baked_keys(walker)
+    assert alone.keys() == together.keys()
+    worst = max(float(np.abs(alone[key] - together[key]).max()) for key in alone)
+    assert worst < 1e-9
+    # and the far one walks too, on its own
+    assert not reports[1]["fell"]
+    assert reports[1]["tracking"]["mean_joint_error_rad"] == pytest.approx(
+        reports[0]["tracking"]["mean_joint_error_rad"], rel=1e-6)
+
+
+def test_characters_that_start_inside_each_other_are_refused():
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    scene = bpy.context.scene
+    walker = bpy.data.objects["Humanoid"]
+    twin = _copy(walker, "Twin", (0.05, 0.0, 0.0))
+    with pytest.raises(RagdollError, match="start inside each other"):
+        bake_together([walker, twin], scene)
+    assert bpy.data.objects.get("Twin_ragdoll") is None or not (
+        bpy.data.objects["Twin_ragdoll"].animation_data
+        and bpy.data.objects["Twin_ragdoll"].animation_data.action)
+    with pytest.raises(RagdollError, match="more than once"):
+        bake_together([walker, walker], scene)
