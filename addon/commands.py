@@ -10,7 +10,7 @@ import bpy
 from ..physics import RagdollError
 from ..physics.config import SETTINGS, parse_setting
 from .bake import REPORT_VERSION, bake_together
-from .physics_rig import SOURCE_KEY, find_physics_rig
+from .physics_rig import find_physics_rig, ragdoll_sources
 from .properties import config_from_object
 
 
@@ -110,16 +110,10 @@ def open_scene(path):
     return bpy.context.scene
 
 
-def ragdoll_armatures(scene):
-    """The scene's armatures that can become ragdolls (not the physics rigs), by name."""
-    return sorted((obj for obj in scene.objects
-                   if obj.type == "ARMATURE" and not obj.get(SOURCE_KEY)), key=lambda o: o.name)
-
-
 def pick_armatures(scene, names):
     """The armatures named ``names`` (each once), or every ragdoll armature of the scene."""
     if not names:
-        armatures = ragdoll_armatures(scene)
+        armatures = ragdoll_sources(scene)
         if not armatures:
             raise RagdollError("The scene has no armature to ragdoll")
         return armatures
@@ -131,7 +125,7 @@ def pick_armatures(scene, names):
 
 def pick_armature(scene, name):
     """The armature named ``name``, or the scene's only animated armature."""
-    armatures = ragdoll_armatures(scene)
+    armatures = ragdoll_sources(scene)
     if name:
         obj = bpy.data.objects.get(name)
         if obj is None or obj.type != "ARMATURE":
@@ -268,7 +262,7 @@ def _render(args):
     for frame in frames:
         if not first <= frame <= last:
             raise UsageError(f"Frame {frame} is outside the baked range {first}-{last}")
-    companions = [(other, find_physics_rig(other)) for other in ragdoll_armatures(scene)
+    companions = [(other, find_physics_rig(other)) for other in ragdoll_sources(scene)
                   if other is not source and find_physics_rig(other) is not None]
     _write_atomically(args.out, lambda path: render_contact_sheet(
         scene, source, rig, frames, path, companions=companions))

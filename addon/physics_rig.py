@@ -23,6 +23,12 @@ def find_physics_rig(source):
     return None
 
 
+def ragdoll_sources(scene):
+    """The scene's armatures that can become ragdolls (not the physics rigs), by name."""
+    return sorted((obj for obj in scene.objects
+                   if obj.type == "ARMATURE" and not obj.get(SOURCE_KEY)), key=lambda o: o.name)
+
+
 def source_of(obj):
     """The animated armature a physics rig mirrors, or ``obj`` itself if it is not a rig."""
     if obj is not None and obj.get(SOURCE_KEY):

@@ -2,7 +2,7 @@
 
 import bpy
 
-from .bake import RAGDOLL_OT_bake
+from .bake import RAGDOLL_OT_bake, RAGDOLL_OT_bake_together
 from .build import RAGDOLL_OT_create, RAGDOLL_OT_reset
 from .export import RAGDOLL_OT_export_mjcf
 from .live import RAGDOLL_OT_live
@@ -10,6 +10,7 @@ from .load import RAGDOLL_OT_add_load
 from .throw import RAGDOLL_OT_throw
 
 CLASSES = (RAGDOLL_OT_create, RAGDOLL_OT_live, RAGDOLL_OT_reset, RAGDOLL_OT_bake,
-           RAGDOLL_OT_export_mjcf, RAGDOLL_OT_add_load, RAGDOLL_OT_throw)
+           RAGDOLL_OT_bake_together, RAGDOLL_OT_export_mjcf, RAGDOLL_OT_add_load,
+           RAGDOLL_OT_throw)
 
 register, unregister = bpy.utils.register_classes_factory(CLASSES)

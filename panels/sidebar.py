@@ -3,6 +3,7 @@
 import bpy
 
 from ..addon.bone_roles import role_summary
+from ..addon.physics_rig import ragdoll_sources
 from ..operators.target import active_source
 from ..physics.config import SETTINGS
 
@@ -44,6 +45,11 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
                      depress=settings.live).armature = source.name
         row.operator("ragdoll.reset", text="", icon="LOOP_BACK").armature = source.name
         layout.operator("ragdoll.bake", icon="REC").armature = source.name
+        if len(ragdoll_sources(context.scene)) > 1:
+            row = layout.row(align=True)
+            row.label(text="Together:", icon="COMMUNITY")
+            row.operator("ragdoll.bake_together", text="Selected").scope = "SELECTED"
+            row.operator("ragdoll.bake_together", text="All").scope = "ALL"
         if settings.status:
             box = layout.box()
             for line in _wrap(settings.status, 42):

@@ -90,3 +90,25 @@ def test_characters_that_start_inside_each_other_are_refused():
         and bpy.data.objects["Twin_ragdoll"].animation_data.action)
     with pytest.raises(RagdollError, match="more than once"):
         bake_together([walker, walker], scene)
+
+
+def test_bake_together_operator_bakes_the_selected_or_all_armatures():
+    bpy.ops.wm.open_mainfile(filepath=TWO_WALKERS_BLEND)
+    scene = bpy.context.scene
+    scene.frame_end = 30
+    walker, bystander = bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]
+    for obj in scene.objects:
+        obj.select_set(False)
+    with pytest.raises(RuntimeError, match="No armature to bake together"):
+        bpy.ops.ragdoll.bake_together(scope="SELECTED")
+    walker.select_set(True)
+    bystander.select_set(True)
+    assert bpy.ops.ragdoll.bake_together(scope="SELECTED") == {"FINISHED"}
+    for source in (walker, bystander):
+        assert "Baked 30 frames" in source.active_ragdoll.status
+        assert bpy.data.objects[f"{source.name}_ragdoll"].animation_data.action is not None
+    for obj in scene.objects:
+        obj.select_set(False)
+    bystander.active_ragdoll.status = ""
+    assert bpy.ops.ragdoll.bake_together(scope="ALL") == {"FINISHED"}
+    assert "Baked 30 frames of 'Bystander'" in bystander.active_ragdoll.status
