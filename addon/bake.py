@@ -1,6 +1,7 @@
 """Bake: simulate an armature's animation over a frame range and key the result."""
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import bpy
@@ -113,24 +114,30 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
 
+    interactive = bool(sessions[0].animated_colliders) or any(
+        session.load is not None or session.ball is not None for session in sessions)
+    adapted = any(session.feet is not None for session in sessions)
     with live.suspended():
         try:
-            blender_started = time.perf_counter()
-            characters = _read_targets(sessions, sources, scene, frames, progress)
-            blender_s = time.perf_counter() - blender_started
+            if interactive or adapted:
+                blender_started = time.perf_counter()
+                characters = _read_targets(sessions, sources, scene, frames, progress)
+                blender_s = time.perf_counter() - blender_started
+            else:
+                characters, records, blender_s, physics_s = _read_and_simulate(
+                    sessions, sources, scene, frames, progress)
         finally:
             scene.frame_set(original_frame)
 
-    physics_started = time.perf_counter()
-    for session, character in zip(sessions, characters):
-        if session.feet is not None:
-            character.world, _ = session.feet.place(character.world)
-            character.targets = target_from_world(session.ragdoll, character.world)
-    interactive = bool(sessions[0].collider_poses) or any(
-        session.load is not None or session.ball is not None for session in sessions)
-    simulate = _simulate_interactive if interactive else _simulate
-    records = simulate(sessions, frames, characters, progress)
-    physics_s = time.perf_counter() - physics_started
+    if interactive or adapted:
+        physics_started = time.perf_counter()
+        for session, character in zip(sessions, characters):
+            if session.feet is not None:
+                character.world, _ = session.feet.place(character.world)
+                character.targets = target_from_world(session.ragdoll, character.world)
+        simulate = _simulate_interactive if interactive else _simulate
+        records = simulate(sessions, frames, characters, progress)
+        physics_s = time.perf_counter() - physics_started
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
@@ -220,42 +227,131 @@ def _key_diagnostics(source, rig, action, frames, measures, errors, joint_names)
             "highlighted_bones": worst}
 
 
+class _FrameReader:
+    """Evaluates every armature, frame by frame, into arrays for the whole range.
+
+    One ``frame_set`` per frame serves every armature and the animated colliders.
+    """
+
+    def __init__(self, sessions, sources, scene, frames):
+        count = len(frames)
+        self.sessions, self.sources, self.scene, self.frames = sessions, sources, scene, frames
+        self.poses = [np.empty((count, len(session.bridge.names), 4, 4)) for session in sessions]
+        self.object_matrices = np.empty((len(sessions), count, 4, 4))
+        self.grabs = np.zeros((len(sessions), count), dtype=bool)
+        self._load_settings = [source.active_ragdoll.load for source in sources]
+        self._animated = sessions[0].animated_colliders
+        self._collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in self._animated}
+        self._depsgraph = bpy.context.evaluated_depsgraph_get()
+
+    def read(self, start, stop):
+        """Evaluate the frames of indices ``start`` to ``stop`` (exclusive)."""
+        for index in range(start, stop):
+            self.scene.frame_set(int(self.frames[index]))
+            for character, (session, source) in enumerate(zip(self.sessions, self.sources)):
+                evaluated = source.evaluated_get(self._depsgraph)
+                self.poses[character][index] = session.bridge.pose_matrices(evaluated)
+                self.object_matrices[character, index] = evaluated.matrix_world
+                self.grabs[character, index] = self._load_settings[character].grab
+            for obj in self._animated:
+                self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
+
+    def targets(self, character, start, stop):
+        """(bone world frames (k, n, 4, 4), TargetPose) of one armature for indices start..stop-1."""
+        session = self.sessions[character]
+        world = session.bridge.world_frames(self.object_matrices[character, start:stop, None],
+                                            self.poses[character][start:stop])
+        return world, target_from_world(session.ragdoll, world)
+
+    def characters(self):
+        """One CharacterFrames per session (all frames read); stores the colliders' poses."""
+        self.sessions[0].collider_poses.update(
+            {name: orthonormal_frames(m) for name, m in self._collider_matrices.items()})
+        result = []
+        for character in range(len(self.sessions)):
+            world, targets = self.targets(character, 0, len(self.frames))
+            result.append(CharacterFrames(self.poses[character], targets, world,
+                                          self.grabs[character]))
+        return result
+
+
 def _read_targets(sessions, sources, scene, frames, progress):
-    """Evaluate every armature at every frame (one ``frame_set`` per frame for all).
+    """Evaluate every armature at every frame; returns one CharacterFrames per session.
 
     The animated colliders' poses go to the sessions' shared ``collider_poses``.
+    """
+    reader = _FrameReader(sessions, sources, scene, frames)
+    for start in range(0, len(frames), 100):
+        progress(0.3 * start / len(frames), f"reading frame {frames[start]}")
+        reader.read(start, min(start + 100, len(frames)))
+    return reader.characters()
+
+
+def _read_and_simulate(sessions, sources, scene, frames, progress):
+    """Read the animation and simulate it at once, for a bake without per-frame interaction.
+
+    While MuJoCo steps one chunk of frames in a worker thread (``World.step_many`` releases
+    the GIL), the main thread has Blender evaluate the next chunk, so reading the animation
+    costs almost no wall time. Blender is only ever called from the main thread.
 
     Returns:
-        One CharacterFrames per session.
+        (CharacterFrames per session, _Record per session, seconds reading, seconds stepping).
     """
-    count = len(frames)
-    poses = [np.empty((count, len(session.bridge.names), 4, 4)) for session in sessions]
-    object_matrices = np.empty((len(sessions), count, 4, 4))
-    grabs = np.zeros((len(sessions), count), dtype=bool)
-    load_settings = [source.active_ragdoll.load for source in sources]
-    animated = sessions[0].animated_colliders
-    collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in animated}
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    for index, frame in enumerate(frames):
-        scene.frame_set(int(frame))
-        for character, (session, source) in enumerate(zip(sessions, sources)):
-            evaluated = source.evaluated_get(depsgraph)
-            poses[character][index] = session.bridge.pose_matrices(evaluated)
-            object_matrices[character, index] = evaluated.matrix_world
-            grabs[character, index] = load_settings[character].grab
-        for obj in animated:
-            collider_matrices[obj.name][index] = np.array(obj.matrix_world)
-        if index % 100 == 0:
-            progress(0.3 * index / count, f"reading frame {frame}")
-    sessions[0].collider_poses.update(
-        {name: orthonormal_frames(matrices) for name, matrices in collider_matrices.items()})
-    characters = []
-    for character, session in enumerate(sessions):
-        world = session.bridge.world_frames(object_matrices[character][:, None], poses[character])
-        characters.append(CharacterFrames(poses[character],
-                                          target_from_world(session.ragdoll, world), world,
-                                          grabs[character]))
-    return characters
+    world = sessions[0].simulation.world
+    reader = _FrameReader(sessions, sources, scene, frames)
+    records = [_Record(session, frames, None) for session in sessions]
+    bounds = _chunk_bounds(len(frames), len(sessions))
+    started = time.perf_counter()
+    reader.read(0, bounds[0][1] + 1)
+    reading_s = time.perf_counter() - started
+    world.reset(int(frames[0]), [reader.targets(c, 0, 1)[1][0] for c in range(len(sessions))])
+    for record in records:
+        record.log.record()
+    stepping_s = [0.0]
+
+    def step(start, stop):
+        begun = time.perf_counter()
+        targets = [reader.targets(c, start, stop + 1)[1] for c in range(len(sessions))]
+        rows = world.control_rows([t[:-1] for t in targets], [t[1:] for t in targets])
+
+        def record_all(_index):
+            for record in records:
+                record.log.record()
+        world.step_many(rows, record_all)
+        stepping_s[0] += time.perf_counter() - begun
+
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        pending = None
+        for number, (start, stop) in enumerate(bounds):
+            if pending is not None:
+                pending.result()
+            pending = executor.submit(step, start, stop)
+            if number + 1 < len(bounds):
+                begun = time.perf_counter()
+                next_stop = bounds[number + 1][1]
+                reader.read(stop + 1, next_stop + 1)
+                reading_s += time.perf_counter() - begun
+                progress(0.95 * next_stop / len(frames), f"simulating frame {frames[next_stop]}")
+        pending.result()
+    characters = reader.characters()
+    for record, character in zip(records, characters):
+        record.character = character
+    return characters, records, reading_s, stepping_s[0]
+
+
+def _chunk_bounds(count, characters, first=24, chunk_rows=128):
+    """(start, stop) frame indices of each stepping chunk over ``count`` frames.
+
+    The first chunk is short, so stepping starts early; later ones hold about ``chunk_rows``
+    frames for one character and fewer for several (the control rows grow with them).
+    """
+    size = max(16, chunk_rows // characters)
+    bounds, start = [], 0
+    stop = min(first, count - 1)
+    while start < count - 1:
+        bounds.append((start, stop))
+        start, stop = stop, min(stop + size, count - 1)
+    return bounds
 
 
 class _Record:
@@ -368,27 +464,25 @@ def _simulate_interactive(sessions, frames, characters, progress):
 
 
 def _simulate(sessions, frames, characters, progress, chunk_rows=256):
-    """Step the ragdolls through their targets; returns one _Record per session.
+    """Step the ragdolls through their (read, foot-adapted) targets; one _Record per session.
 
     Controls are planned for a chunk of frames at a time in one vectorised pass (about
-    ``chunk_rows`` frames for one character, fewer for several), so the per-frame Python
-    work is a copy of the state and nothing else.
+    ``chunk_rows`` frames for one character, fewer for several) and stepped in one
+    World.step_many, so the per-frame Python work is a copy of the state and nothing else.
     """
     world = sessions[0].simulation.world
     records = [_Record(session, frames, character)
                for session, character in zip(sessions, characters)]
-    chunk = max(16, chunk_rows // len(sessions))
     world.reset(int(frames[0]), [character.targets[0] for character in characters])
-    for record in records:
-        record.log.record()
-    for start in range(0, len(frames) - 1, chunk):
-        stop = min(start + chunk, len(frames) - 1)
+
+    def record_all(_index=None):
+        for record in records:
+            record.log.record()
+    record_all()
+    for start, stop in _chunk_bounds(len(frames), len(sessions), chunk_rows, chunk_rows):
         rows = world.control_rows([character.targets[start:stop] for character in characters],
                                   [character.targets[start + 1:stop + 1]
                                    for character in characters])
-        for frame_rows in rows:
-            world.step_controls(frame_rows)
-            for record in records:
-                record.log.record()
+        world.step_many(rows, record_all)
         progress(0.3 + 0.65 * stop / len(frames), f"simulating frame {frames[stop]}")
     return records

@@ -97,7 +97,7 @@ def pure_stepping_s(source, scene, frames):
     """
     session = RagdollSession(source, scene_fps(scene))
     frame_numbers = np.arange(scene.frame_start, scene.frame_start + frames)
-    _, targets, _, _ = _read_targets(session, source, scene, frame_numbers, lambda *_: None)
+    targets = _read_targets([session], [source], scene, frame_numbers, lambda *_: None)[0].targets
     simulation = session.simulation
     simulation.reset(scene.frame_start, targets[0])
     controls = simulation.control_rows(targets[:-1], targets[1:]).reshape(-1, simulation.model.nu)
@@ -164,9 +164,11 @@ def main():
         ("physics steps", f"{steps}", f"{reports[0]['substeps']} per frame, "
                                       f"dt {reports[0]['physics_dt_s'] * 1e3:.3f} ms"),
         ("bake total", f"{timing['total']:.3f} s", f"{timing['total'] / frames * 1e3:.3f} ms/frame"),
-        ("  physics", f"{timing['physics']:.3f} s", f"{timing['physics'] / frames * 1e3:.3f} ms/frame"),
-        ("  blender reads", f"{timing['blender']:.3f} s",
-         f"{timing['blender'] / frames * 1e3:.3f} ms/frame"),
+        ("  physics (worker thread)", f"{timing['physics']:.3f} s",
+         f"{timing['physics'] / frames * 1e3:.3f} ms/frame"),
+        ("  blender reads (overlapped)", f"{timing['blender']:.3f} s",
+         f"{timing['blender'] / frames * 1e3:.3f} ms/frame, in the main thread while the "
+         "physics steps"),
         ("  key writing", f"{timing['keys']:.3f} s", f"{timing['keys'] / frames * 1e3:.3f} ms/frame"),
         ("pure mj_step", f"{pure:.3f} s", f"{pure / steps * 1e6:.1f} us/step"),
         ("bake / pure mj_step", f"{ratio:.2f}x", f"target <= {TARGET_RATIO}x"),

@@ -2,6 +2,7 @@
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from .errors import RagdollError
 
@@ -19,6 +20,8 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWA
 # Two characters whose capsules overlap deeper than this at the first frame would be pushed
 # apart explosively: that is a scene to fix, not a simulation to run.
 START_OVERLAP_M = 0.01
+# What a rollout carries from one frame to the next (time, qpos, qvel, act, plugin state).
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 class World:
@@ -142,6 +145,45 @@ class World:
                 after_substep()
         mujoco.mj_kinematics(model, data)
         self.frame += 1
+        self.check_stable()
+
+    def step_many(self, rows, after_frame=None):
+        """Advance ``len(rows)`` frames with controls ``rows`` (frames, substeps, nu) in one call.
+
+        The steps run in C in one ``mujoco.rollout`` (no Python per step, and the GIL is
+        released, so another thread, such as Blender reading the next frames, runs meanwhile);
+        the trajectory is the one step_controls would give. Then each frame's end state is put
+        back into ``data`` (positions, velocities, actuator forces, contacts) for
+        ``after_frame(index)`` to record. Pending impulses fall back to step_controls.
+
+        Raises:
+            RagdollError: when MuJoCo reports an unstable state or the state is not finite.
+        """
+        if self.impulses:
+            for index, frame_rows in enumerate(rows):
+                self.step_controls(frame_rows)
+                if after_frame is not None:
+                    after_frame(index)
+            return
+        model, data = self.model, self.data
+        count, substeps, nu = rows.shape
+        initial = np.empty(mujoco.mj_stateSize(model, _STATE))
+        mujoco.mj_getState(model, data, initial, _STATE)
+        states, _ = rollout.rollout(model, data, initial, rows.reshape(1, count * substeps, nu),
+                                    initial_warmstart=data.qacc_warmstart[None].copy())
+        warmstart = data.qacc_warmstart.copy()
+        for index, state in enumerate(states[0, substeps - 1::substeps]):
+            mujoco.mj_setState(model, data, state, _STATE)
+            data.ctrl[:] = rows[index, -1]
+            mujoco.mj_fwdPosition(model, data)
+            mujoco.mj_fwdVelocity(model, data)
+            mujoco.mj_fwdActuation(model, data)
+            self.frame += 1
+            if not np.isfinite(state).all():
+                self.check_stable()
+            if after_frame is not None:
+                after_frame(index)
+        data.qacc_warmstart[:] = warmstart
         self.check_stable()
 
     def _divergence_warning_count(self):
