@@ -1,12 +1,16 @@
-"""Benchmark: a 1000-frame bake of the sample walk against pure MuJoCo stepping.
+"""Benchmark: a 1000-frame bake of the sample walk against pure MuJoCo stepping, the peer,
+frame-count scaling and several characters in one world.
 
-Prints one table and exits non-zero when the bake costs more than TARGET_RATIO times the
-pure physics (the floor: ``mj_step`` on the same model for the same number of steps).
-Numbers are medians of several runs in this process; machines are noisy, so the ratio of
-two figures measured side by side is what to compare, not absolute times.
+Prints one table and exits non-zero when any target is missed ("target missed" is printed
+next to it): bake / pure physics (the floor: ``mj_step`` on the same model for the same
+number of steps) <= TARGET_RATIO, live handler median <= LIVE_TARGET_MS, peer / bake >=
+PEER_TARGET_RATIO, 4000-frame cost per frame within SCALING_TOLERANCE of 1000-frame, and
+time per character-frame of CHARACTER_COUNTS walkers in one world growing by at most
+CHARACTER_GROWTH from the first count to the last. Numbers are medians of several runs in
+this process; machines are noisy, so the ratio of two figures measured side by side is
+what to compare, not absolute times.
 
-The table also has, each measured in its own process (reported only, never the exit status;
-"target missed" is printed next to a missed one):
+Measured in their own processes:
   * the peer: Blender's own rigid-body ragdoll of the same bodies (bench/peer_rigidbody.py):
     point-cache bake (c1), ``bake_to_keyframes`` (c2), total (c), and c / a, where a is this
     process's median bake total; target c/a >= PEER_TARGET_RATIO.
@@ -35,9 +39,9 @@ from mujoco import rollout  # noqa: E402
 
 import active_ragdoll  # noqa: E402
 from active_ragdoll.addon import live  # noqa: E402
-from active_ragdoll.addon.bake import _read_targets, bake  # noqa: E402
+from active_ragdoll.addon.bake import _read_targets, bake, bake_together  # noqa: E402
 from active_ragdoll.addon.session import RagdollSession, scene_fps  # noqa: E402
-from sample_scenes.build import build_walk_scene  # noqa: E402
+from sample_scenes.build import add_humanoid_copy, build_walk_scene  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_scaling import run_json, run_scaling  # noqa: E402
@@ -47,10 +51,14 @@ LIVE_TARGET_MS = 2.0
 PEER_TARGET_RATIO = 10.0  # Blender's rigid-body bake + bake_to_keyframes / our bake, at least
 SCALING_FRAMES = (250, 1000, 4000)
 SCALING_TOLERANCE = 0.10  # 4000-frame ms/frame within 10% of the 1000-frame one
+CHARACTER_COUNTS = (1, 4, 8)
+CHARACTER_FRAMES = 240
+CHARACTER_SPACING_M = 2.0  # walkers side by side, far enough apart not to touch
+CHARACTER_GROWTH = 0.25  # time per character-frame, 8 characters vs 1, at most +25%
 
 
 def side_rows(peer, scaling, ours_s):
-    """Table rows of the peer and scaling figures (reported, never the exit status)."""
+    """Table rows of the peer and scaling figures."""
     rows = []
     if peer is not None:
         c1, c2, c = peer["cache_s"], peer["bake_to_keyframes_s"], peer["total_s"]
@@ -89,6 +97,44 @@ def side_rows(peer, scaling, ours_s):
                      + (f"; Python allocations peak {traced:.0f} MiB (tracemalloc)"
                         if traced is not None else "")))
     return rows
+
+
+def many_characters(counts, frames, runs):
+    """{count: {"total_s", "physics_s", "us_per_character_frame"}}: ``count`` sample walkers
+    side by side, baked together in one world (medians of ``runs`` bakes)."""
+    results = {}
+    for count in counts:
+        bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+        walker = build_walk_scene(duration_s=frames / 24, fps=24)
+        sources = [walker] + [add_humanoid_copy(walker, f"Walker{index}",
+                                                (CHARACTER_SPACING_M * index, 0.0, 0.0))
+                              for index in range(1, count)]
+        scene = bpy.context.scene
+        scene.frame_end = scene.frame_start + frames - 1
+        timings = [bake_together(sources, scene)[0]["timing_s"] for _ in range(runs)]
+        total = statistics.median(t["total"] for t in timings)
+        results[count] = {"total_s": total,
+                          "physics_s": statistics.median(t["physics"] for t in timings),
+                          "us_per_character_frame": total / (count * frames) * 1e6}
+    return results
+
+
+def character_rows(characters):
+    """Table rows of the many-characters figures, and the growth from fewest to most."""
+    fewest, most = min(characters), max(characters)
+    reference = characters[fewest]["us_per_character_frame"]
+    rows = []
+    for count, result in characters.items():
+        rows.append((f"{count} character{'s' if count > 1 else ''}, one world",
+                     f"{result['total_s']:.3f} s",
+                     f"{result['us_per_character_frame'] / 1e3:.3f} ms per character-frame, "
+                     f"{result['us_per_character_frame'] / reference:.2f}x of {fewest}'s "
+                     f"(physics {result['physics_s']:.3f} s)"))
+    growth = characters[most]["us_per_character_frame"] / reference - 1.0
+    rows.append((f"{most} vs {fewest} per character-frame", f"{growth * 100:+.1f}%",
+                 f"target at most +{CHARACTER_GROWTH * 100:g}%"
+                 + ("" if growth <= CHARACTER_GROWTH else "  target missed")))
+    return rows, growth
 
 
 def pure_stepping_s(source, scene, frames):
@@ -134,6 +180,8 @@ def main():
                         help="skip Blender's rigid-body peer (bench/peer_rigidbody.py)")
     parser.add_argument("--no-scaling", action="store_true",
                         help="skip the 250/1000/4000-frame bakes (bench/bench_scaling.py)")
+    parser.add_argument("--no-characters", action="store_true",
+                        help="skip the 1/4/8-character bakes")
     args = parser.parse_args()
 
     # Separate processes first, one at a time, so nothing else runs while they are timed.
@@ -156,6 +204,8 @@ def main():
     timing = {key: statistics.median(r["timing_s"][key] for r in reports)
               for key in ("total", "physics", "blender", "keys")}
     live_ms = live_handler_ms(source, scene, min(240, args.frames))
+    characters = None if args.no_characters else many_characters(
+        CHARACTER_COUNTS, CHARACTER_FRAMES, args.runs)
     ratio = timing["total"] / pure
     frames = reports[0]["frames"]
 
@@ -178,6 +228,9 @@ def main():
          "fell" if reports[0]["fell"] else "did not fall"),
     ]
     rows += side_rows(peer, scaling, timing["total"])
+    if characters:
+        extra, growth = character_rows(characters)
+        rows += extra
     width = max(len(row[0]) for row in rows)
     print(f"Active Ragdoll bake benchmark (median of {args.runs} runs)")
     for name, value, note in rows:
@@ -187,6 +240,17 @@ def main():
         missed.append(f"bake/pure {ratio:.2f}x > {TARGET_RATIO}x")
     if np.median(live_ms) > LIVE_TARGET_MS:
         missed.append(f"live handler {np.median(live_ms):.2f} ms > {LIVE_TARGET_MS} ms")
+    if peer is not None and peer["total_s"] / timing["total"] < PEER_TARGET_RATIO:
+        missed.append(f"peer/bake {peer['total_s'] / timing['total']:.2f}x < "
+                      f"{PEER_TARGET_RATIO:g}x")
+    if scaling:
+        drift = scaling[max(scaling)]["ms_per_frame"] / scaling[1000]["ms_per_frame"] - 1.0
+        if abs(drift) > SCALING_TOLERANCE:
+            missed.append(f"{max(scaling)}-frame cost per frame {drift * 100:+.1f}% of "
+                          "1000-frame")
+    if characters and growth > CHARACTER_GROWTH:
+        missed.append(f"per character-frame +{growth * 100:.1f}% from "
+                      f"{min(characters)} to {max(characters)} characters")
     if missed:
         print("MISSED: " + "; ".join(missed))
         return 1
