@@ -33,12 +33,17 @@ demo: setup
 	  --out $(DEMO)/lift_$${kg}kg.blend --report $(DEMO)/lift_$${kg}kg.json \
 	  --set load_mass_kg=$$kg || exit 1; done
 	$(PY) -m active_ragdoll render $(DEMO)/lift_5kg.blend --out $(DEMO)/lift_sheet.png
+	@# Two characters in one world: the walker bumps into a bystander.
+	$(PY) -m active_ragdoll bake sample_scenes/two_walkers.blend --out $(DEMO)/two_walkers.blend \
+	  --report $(DEMO)/two_walkers.json
+	$(PY) -m active_ragdoll render $(DEMO)/two_walkers.blend --armature Humanoid \
+	  --out $(DEMO)/two_walkers_sheet.png
 	$(PY) -m active_ragdoll plot $(DEMO)/lift_0kg.json $(DEMO)/lift_5kg.json \
 	  $(DEMO)/lift_30kg.json --label "no load" --label "5 kg" --label "30 kg" \
 	  --out $(DEMO)/lift_loads_plot.png
 	@echo "demo files:"; ls -1 $(DEMO)/walk_baked.blend $(DEMO)/report.json \
 	  $(DEMO)/walk_sheet.png $(DEMO)/walk_plot.png $(DEMO)/lift_*kg.json \
-	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png
+	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png $(DEMO)/two_walkers_sheet.png
 
 test: setup
 	$(PY) -m pytest
