@@ -12,8 +12,8 @@ is Blender's world, taken as metres. Pose matrices are ``pose_bone.matrix`` (arm
 
 import numpy as np
 
-from ..physics import RagdollError, Skeleton
-from ..physics.transforms import make_sign_continuous, quat_from_matrix
+from ..physics import RagdollError, Skeleton, TargetPose
+from ..physics.transforms import cross, make_sign_continuous, quat_from_matrix
 
 SCALE_TOLERANCE = 1e-4
 
@@ -103,7 +103,12 @@ class ArmatureBridge:
         self.rest_relative[child] = (np.linalg.inv(self.rest_armature[self.parents[child]])
                                      @ self.rest_armature[child])
         self.rest_relative_inv = np.linalg.inv(self.rest_relative)
-        self._pose_buffer = np.empty(count * 16)
+        # Position in bone order of each bone in Blender's order (undoes ``order``).
+        self.blender_order = np.argsort(self.order)
+        self._levels = {}
+        # foreach_get copies straight into a buffer of Blender's own float32 (any other type
+        # goes through Python floats, several times slower).
+        self._pose_buffer = np.empty(count * 16, dtype=np.float32)
 
     def skeleton(self, obj):
         """physics.Skeleton of the armature in its rest pose, world space, metres."""
@@ -116,7 +121,7 @@ class ArmatureBridge:
     def pose_matrices(self, evaluated_obj):
         """(n, 4, 4) evaluated pose matrices ``P`` (armature space) in bone order."""
         evaluated_obj.pose.bones.foreach_get("matrix", self._pose_buffer)
-        return self._pose_buffer.reshape(-1, 4, 4).transpose(0, 2, 1)[self.order]
+        return self._pose_buffer.reshape(-1, 4, 4).transpose(0, 2, 1)[self.order].astype(float)
 
     @staticmethod
     def world_frames(object_matrix, pose_matrices):
@@ -144,14 +149,9 @@ class ArmatureBridge:
         simulated = np.linalg.inv(rig_matrix) @ body_world
         simulated[..., :3, :3] *= scale
         pose[:, body_bones] = simulated
-        is_simulated = np.zeros(len(self.names), dtype=bool)
-        is_simulated[body_bones] = True
-        for bone in range(len(self.names)):
-            parent = self.parents[bone]
-            if is_simulated[bone] or parent < 0:
-                continue
-            relative = np.linalg.solve(target_pose[:, parent], target_pose[:, bone])
-            pose[:, bone] = pose[:, parent] @ relative
+        for bones, parents in self.copying_levels(body_bones):
+            relative = np.linalg.solve(target_pose[:, parents], target_pose[:, bones])
+            pose[:, bones] = pose[:, parents] @ relative
         basis = np.empty_like(pose)
         roots = self.parents < 0
         basis[:, roots] = self.rest_relative_inv[roots] @ pose[:, roots]
@@ -159,6 +159,137 @@ class ArmatureBridge:
         basis[:, child] = (self.rest_relative_inv[child]
                            @ np.linalg.solve(pose[:, self.parents[child]], pose[:, child]))
         return basis
+
+    def copying_levels(self, body_bones):
+        """The bones that copy the target's pose relative to their parent (not simulated, not
+        roots) as [(bones (k,), their parents (k,))], groups to compose in turn: a group's
+        parents are simulated, roots or in an earlier group. Cached per ``body_bones``."""
+        key = np.asarray(body_bones).tobytes()
+        if key not in self._levels:
+            depth = np.full(len(self.names), -1)
+            simulated = np.zeros(len(self.names), dtype=bool)
+            simulated[body_bones] = True
+            for bone, parent in enumerate(self.parents):
+                if parent >= 0 and not simulated[bone]:
+                    depth[bone] = depth[parent] + 1
+            self._levels[key] = [(np.flatnonzero(depth == level), self.parents[depth == level])
+                                 for level in range(depth.max() + 1)]
+        return self._levels[key]
+
+
+class LiveFrames:
+    """The live preview's per-frame conversions between an armature and its ragdoll.
+
+    For a single frame they give what ArmatureBridge.world_frames with
+    physics.target_from_world (reading the target) and ArmatureBridge.compose_basis with
+    basis_channels (writing the physics rig) give, with everything that does not change
+    between frames worked out once: a frame's arrays are tiny, so the number of numpy calls
+    is what costs.
+
+    Args:
+        bridge: the armature's ArmatureBridge.
+        ragdoll: its physics.model_builder.RagdollModel.
+    """
+
+    def __init__(self, bridge, ragdoll):
+        layout = ragdoll.layout
+        count = len(bridge.names)
+        bones = np.asarray(layout.bones)
+        self.ragdoll = ragdoll
+        # The simulated bones (bone order) as an index: a slice when every bone is simulated.
+        self._simulated = slice(0, count) if np.array_equal(bones, np.arange(count)) else bones
+        self._joint_parents = np.asarray(layout.parents[1:])
+        self._rest_rotation_t = np.swapaxes(layout.rest_local()[1:, :3, :3], -1, -2)
+        self._com_local = np.asarray(ragdoll.com_local, dtype=float)[:, :, None]
+        self._levels = bridge.copying_levels(bones)
+        # The composed pose (bone order) has one more entry, the identity, as every root's
+        # parent. Per bone in Blender's order: its index and its parent's into the composed
+        # pose, and its rest frame relative to its parent's, inverted.
+        self._own = bridge.blender_order
+        parents = bridge.parents[self._own]
+        self._parents = np.where(parents < 0, count, parents)
+        rest_inv = bridge.rest_relative_inv[self._own]
+        self._rest_linear, self._rest_offset = rest_inv[:, :3, :3], rest_inv[:, :3, 3]
+        # Inverse linear parts of the composed pose: a simulated bone's comes from its body,
+        # the identity's is the identity; the unsimulated parents' need an inverse.
+        known = np.zeros(count + 1, dtype=bool)
+        known[bones] = known[count] = True
+        self._general = np.unique(self._parents[~known[self._parents]])
+        self._pose = np.tile(np.eye(4), (count + 1, 1, 1))
+        self._inverse = np.tile(np.eye(3), (count + 1, 1, 1))
+        self._rig_key = None
+        self._rig = None
+
+    def body_frames(self, object_matrix, pose):
+        """Rigid world frames of the simulated bones: rotations (nb, 3, 3), positions (nb, 3).
+
+        The frames of orthonormal_frames: +Y kept, X and Z re-orthogonalised.
+
+        Args:
+            object_matrix: (4, 4) world matrix of the armature object.
+            pose: (n, 4, 4) pose matrices (armature space) in bone order.
+        """
+        world = np.asarray(object_matrix, dtype=float) @ pose[self._simulated]
+        y = world[:, :3, 1]
+        y = y / np.sqrt((y * y).sum(axis=-1, keepdims=True))
+        x = world[:, :3, 0]
+        x = x - (x * y).sum(axis=-1, keepdims=True) * y
+        x = x / np.sqrt((x * x).sum(axis=-1, keepdims=True))
+        axes = np.concatenate([x, y, cross(x, y)], axis=-1).reshape(-1, 3, 3)
+        return axes.swapaxes(-1, -2), world[:, :3, 3]
+
+    def target(self, rotation, position):
+        """physics.TargetPose of one frame from the simulated bones' rigid world frames
+        (rotations (nb, 3, 3), positions (nb, 3), metres)."""
+        relative = rotation[self._joint_parents].swapaxes(-1, -2) @ rotation[1:]
+        com = (rotation @ self._com_local)[..., 0] + position
+        quaternion = quat_from_matrix(
+            np.concatenate([self._rest_rotation_t @ relative, rotation[:1]]))
+        return TargetPose(quaternion[:-1], position[0].copy(), quaternion[-1], com)
+
+    def channels(self, pose, body_rotation, body_position, rig_matrix):
+        """location (n, 3), quaternion (n, 4), scale (n, 3) of the physics rig's bones in
+        Blender's bone order (``pose.bones``): simulated bones take their body's transform,
+        the others keep their target pose relative to their parent (see compose_basis).
+
+        Args:
+            pose: (n, 4, 4) target pose matrices (armature space) in bone order.
+            body_rotation, body_position: (nb, 3, 3), (nb, 3) rigid world frames of the bodies.
+            rig_matrix: (4, 4) world matrix of the physics rig (uniform scale).
+        """
+        to_rig, from_rig, linear, offset = self._rig_inverse(rig_matrix)
+        full, inverse = self._pose, self._inverse
+        full[:-1] = pose
+        full[self._simulated, :3, :3] = to_rig @ body_rotation
+        full[self._simulated, :3, 3] = body_position @ linear.T + offset
+        inverse[self._simulated] = body_rotation.swapaxes(-1, -2) @ from_rig
+        for bones, parents in self._levels:
+            full[bones] = full[parents] @ np.linalg.solve(pose[parents], pose[bones])
+        if len(self._general):
+            inverse[self._general] = np.linalg.inv(full[self._general, :3, :3])
+        # matrix_basis = rest_relative^-1 @ parent^-1 @ own, without its last row.
+        parent, own = full[self._parents, :3], full[self._own, :3]
+        own[:, :, 3] -= parent[:, :, 3]
+        basis = (self._rest_linear @ inverse[self._parents]) @ own
+        rotation = basis[:, :, :3]
+        scale = np.sqrt((rotation * rotation).sum(axis=-2))
+        return (basis[:, :, 3] + self._rest_offset,
+                quat_from_matrix(rotation / scale[:, None, :]), scale)
+
+    def _rig_inverse(self, rig_matrix):
+        """The rig matrix's inverse as compose_basis applies it to a body: its linear part
+        times the rig's scale (3, 3), which turns a body's rotation into its bone's, and that
+        one's inverse; its linear part (3, 3) and offset (3,), which place the body's origin.
+        Worked out again only when the rig moves."""
+        rig_matrix = np.asarray(rig_matrix, dtype=float)
+        key = rig_matrix.tobytes()
+        if key != self._rig_key:
+            inverse = np.linalg.inv(rig_matrix)
+            scale = np.linalg.norm(rig_matrix[:3, 0])
+            self._rig_key = key
+            self._rig = (inverse[:3, :3] * scale, rig_matrix[:3, :3] / scale,
+                         inverse[:3, :3].copy(), inverse[:3, 3].copy())
+        return self._rig
 
 
 def basis_channels(basis):

@@ -14,7 +14,6 @@ from mathutils import Matrix
 
 from ..physics import RagdollError
 
-from .armature_io import basis_channels
 from .load_io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
 from .properties import config_from_object
@@ -65,13 +64,15 @@ def session_for(source, scene):
     elif session.config != config:
         session.simulation.apply_gains(config)
         session.config = config
-    session.update_load_settings(source)
+    if session.simulation.hold is not None:
+        session.update_load_settings(source)
     return session
 
 
 def step_live(source, scene, depsgraph, reset=False):
     """Advance (or reset) the live ragdoll of ``source`` to the scene's current frame."""
     session = session_for(source, scene)
+    rig = ensure_physics_rig(source)
     simulation = session.simulation
     frame = scene.frame_current
     pose, target, grab = session.read_target(source, depsgraph)
@@ -80,11 +81,10 @@ def step_live(source, scene, depsgraph, reset=False):
     else:
         simulation.reset(frame, target)
     session.last_target, session.last_grab = target, grab
-    rig = ensure_physics_rig(source)
-    basis = session.bridge.compose_basis(pose[None], session.layout.bones,
-                                         simulation.body_world()[None], rig.matrix_world)
-    location, quaternion, scale = basis_channels(basis)
-    write_pose(rig, session.bridge, location[0], quaternion[0], scale[0])
+    data, bodies = simulation.data, simulation.ragdoll.body_ids
+    location, quaternion, scale = session.live_frames().channels(
+        pose, data.xmat[bodies].reshape(-1, 3, 3), data.xpos[bodies], rig.matrix_world)
+    write_pose(rig, location, quaternion, scale)
     if simulation.hold is not None:
         copy = load_copy(source, session.load)
         if copy.animation_data and copy.animation_data.action:

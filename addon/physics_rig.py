@@ -5,6 +5,7 @@ animation of its own until a bake assigns one (the "dual rig" of the thesis).
 """
 
 import bpy
+import numpy as np
 
 RIG_SUFFIX = "_ragdoll"
 SOURCE_KEY = "active_ragdoll_source"
@@ -81,17 +82,14 @@ def ensure_physics_rig(source):
     return rig
 
 
-def write_pose(rig, bridge, location, quaternion, scale):
-    """Set the rig's bone channels from arrays (n, 3), (n, 4), (n, 3) in bridge order."""
+def write_pose(rig, location, quaternion, scale):
+    """Set the rig's bone channels from arrays (n, 3), (n, 4), (n, 3) in ``rig.pose.bones``
+    order.
+
+    The values go in as Blender's float32 (foreach_set's fast path; the same rounding as
+    Blender's own conversion of Python floats)."""
     pose_bones = rig.pose.bones
-    count = len(bridge.names)
-    order = bridge.order
-    for attribute, values, width in (("location", location, 3),
-                                     ("rotation_quaternion", quaternion, 4),
-                                     ("scale", scale, 3)):
-        buffer = values.reshape(count, width)
-        unordered = buffer.copy()
-        unordered[order] = buffer
-        flat = unordered.astype(float).ravel()
-        pose_bones.foreach_set(attribute, flat)
+    for attribute, values in (("location", location), ("rotation_quaternion", quaternion),
+                              ("scale", scale)):
+        pose_bones.foreach_set(attribute, np.ascontiguousarray(values, dtype=np.float32).ravel())
     rig.update_tag(refresh={"DATA"})

@@ -6,10 +6,9 @@ from dataclasses import replace
 import bpy
 import numpy as np
 
-from ..physics import (CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world,
-                       target_from_world)
+from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
 from ..physics.foot_placement import FootPlacer
-from .armature_io import ArmatureBridge
+from .armature_io import ArmatureBridge, LiveFrames
 from .load_io import read_load
 from .world_io import balance_settings, foot_settings, read_ball, read_colliders
 from .properties import config_from_object, role_overrides
@@ -30,9 +29,11 @@ def load_signature(source):
 
 
 def rest_signature(source):
-    """Array that changes when the armature's bones, rest pose or object scale change."""
+    """Array that changes when the armature's bones, rest pose or object scale change.
+
+    It holds Blender's float32 values as they are (foreach_get's fast path)."""
     bones = source.data.bones
-    rest = np.empty(len(bones) * 16 + 3)
+    rest = np.empty(len(bones) * 16 + 3, dtype=np.float32)
     bones.foreach_get("matrix_local", rest[:-3])
     rest[-3:] = source.matrix_world.to_scale()
     return rest
@@ -83,6 +84,7 @@ class RagdollSession:
         self.feet_surfaces = None
         self.last_target = None
         self.last_grab = False
+        self._live_frames = None
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
 
@@ -108,8 +110,10 @@ class RagdollSession:
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
         scale, mass, physics rate and pinned bones may not. Cheap enough for every frame.
         """
-        return (self.fps == fps and self.config.structure_key() == config.structure_key()
-                and np.array_equal(rest_signature(source), self._rest_signature)
+        return (self.fps == fps
+                and (config == self.config
+                     or self.config.structure_key() == config.structure_key())
+                and rest_signature(source).tobytes() == self._rest_signature.tobytes()
                 and load_signature(source) == self._load_signature)
 
     def update_load_settings(self, source):
@@ -124,16 +128,29 @@ class RagdollSession:
                                        grab_distance_m=float(settings.grab_distance_m))
         simulation.posture.method = settings.posture
 
+    def live_frames(self):
+        """The LiveFrames (one-frame conversions) of this armature and its current ragdoll."""
+        frames = self._live_frames
+        if frames is None or frames.ragdoll is not self.ragdoll:
+            frames = self._live_frames = LiveFrames(self.bridge, self.ragdoll)
+        return frames
+
     def read_target(self, source, depsgraph):
         """(pose matrices (n, 4, 4), TargetPose, grab switch) of the source at the current frame."""
         evaluated = source.evaluated_get(depsgraph)
         pose = self.bridge.pose_matrices(evaluated)
-        world = self.bridge.world_frames(np.array(evaluated.matrix_world), pose)
-        if self.feet is not None:
+        matrix = np.array(evaluated.matrix_world)
+        frames = self.live_frames()
+        if self.feet is None:
+            rotation, position = frames.body_frames(matrix, pose)
+        else:
+            world = self.bridge.world_frames(matrix, pose)
             continuing = self.simulation.frame == bpy.context.scene.frame_current - 1
             self.feet_surfaces = self.feet.place_one(
                 world, self.feet_surfaces if continuing else None)
-        return pose, target_from_world(self.ragdoll, world), bool(source.active_ragdoll.load.grab)
+            bodies = world[self.layout.bones]
+            rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
+        return pose, frames.target(rotation, position), bool(source.active_ragdoll.load.grab)
 
 
 def character_prefix(source):

@@ -303,23 +303,25 @@ class Simulation:
         TargetPoses, so a bake can plan every frame's controls in one vectorised pass.
         With ``out`` (the world's rows) only this ragdoll's columns are written.
         """
-        fractions = self._substep_fractions
+        fractions = self._substep_fractions[:, None, None]
         frame_dt = self.ragdoll.frame_dt_s
         rows = np.zeros(target.root_pos.shape[:-1] + self._ctrl_shape) if out is None else out
 
-        q0, q1 = target.joint_quat[..., None, :, :], next_target.joint_quat[..., None, :, :]
-        rows[..., self._joint_ctrl] = _nlerp(q0, q1, fractions[:, None, None])
-        omega = quat_log(quat_multiply(quat_conjugate(target.joint_quat), next_target.joint_quat))
-        rows[..., self._motor_ctrl] = (self.joint_kd[:, None] * omega / frame_dt)[..., None, :, :]
-
-        r0, r1 = target.root_quat[..., None, :], next_target.root_quat[..., None, :]
-        root_q = _nlerp(r0, r1, fractions[:, None])
-        root_omega = quat_log(quat_multiply(quat_conjugate(target.root_quat), next_target.root_quat))
-        lead = quat_exp(root_omega * self._root_rot_feedforward / frame_dt)[..., None, :]
-        rows[..., self._root_quat_ctrl] = quat_multiply(root_q, lead)
+        # The joints and the root (last) blend and feed their velocity forward alike.
+        count = target.joint_quat.shape[-2] + 1
+        quats = np.concatenate([target.joint_quat, target.root_quat[..., None, :],
+                                next_target.joint_quat, next_target.root_quat[..., None, :]], -2)
+        q0, q1 = quats[..., :count, :], quats[..., count:, :]
+        blend = _nlerp(q0[..., None, :, :], q1[..., None, :, :], fractions)
+        omega = quat_log(quat_multiply(quat_conjugate(q0), q1))
+        rows[..., self._joint_ctrl] = blend[..., :-1, :]
+        rows[..., self._motor_ctrl] = (self.joint_kd[:, None] * omega[..., :-1, :]
+                                       / frame_dt)[..., None, :, :]
+        lead = quat_exp(omega[..., -1:, :] * self._root_rot_feedforward / frame_dt)
+        rows[..., self._root_quat_ctrl] = quat_multiply(blend[..., -1, :], lead)
 
         step = next_target.com_pos - target.com_pos
-        com = target.com_pos[..., None, :, :] + fractions[:, None, None] * step[..., None, :, :]
+        com = target.com_pos[..., None, :, :] + fractions * step[..., None, :, :]
         lead = (self._pin_feedforward / frame_dt) * step[..., None, :, :]
         rows[..., self._root_pos_ctrl] = com[..., 0, :] + lead[..., 0, :]
         if len(self.ragdoll.pin_bodies):

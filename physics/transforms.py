@@ -7,6 +7,37 @@ dimensions ``(..., 4)`` / ``(..., 4, 4)``.
 
 import numpy as np
 
+_CROSS_PLUS, _CROSS_MINUS = np.array([5, 6, 1]), np.array([7, 2, 3])
+
+
+def cross(a, b):
+    """Cross products (..., 3) of 3-vectors (..., 3): np.cross's values, in fewer calls.
+
+    Component i is a_j b_k - a_k b_j ((i, j, k) cyclic), read off the outer product a b^T
+    (flattened row-major: entry 3 j + k).
+    """
+    outer = a[..., :, None] * b[..., None, :]
+    outer = outer.reshape(outer.shape[:-2] + (9,))
+    return outer[..., _CROSS_PLUS] - outer[..., _CROSS_MINUS]
+
+
+def _shepperd_tables():
+    """K = 4 q q^T (Shepperd's method) is linear in a rotation's entries: its ten distinct
+    entries (the diagonal, then k01, k02, k03, k12, k13, k23) are ``m9 @ linear + one`` for the
+    row-major flattened rotation m9, and ``rows`` picks each of K's rows out of those ten."""
+    terms = ({0: 1, 4: 1, 8: 1}, {0: 1, 4: -1, 8: -1}, {0: -1, 4: 1, 8: -1}, {0: -1, 4: -1, 8: 1},
+             {7: 1, 5: -1}, {2: 1, 6: -1}, {3: 1, 1: -1}, {1: 1, 3: 1}, {2: 1, 6: 1}, {5: 1, 7: 1})
+    linear = np.zeros((9, 10))
+    for column, entries in enumerate(terms):
+        for entry, sign in entries.items():
+            linear[entry, column] = sign
+    one = np.array([1.0] * 4 + [0.0] * 6)
+    rows = np.array([[0, 4, 5, 6], [4, 1, 7, 8], [5, 7, 2, 9], [6, 8, 9, 3]])
+    return linear, one, rows
+
+
+_K_LINEAR, _K_ONE, _K_ROWS = _shepperd_tables()
+
 
 def quat_from_matrix(rot):
     """Unit quaternions (..., 4), w >= 0, from rotation matrices (..., 3, 3).
@@ -15,20 +46,10 @@ def quat_from_matrix(rot):
     and q is read off K's row of largest diagonal, which keeps full precision everywhere.
     """
     rot = np.asarray(rot, dtype=float)
-    m = [[rot[..., r, c] for c in range(3)] for r in range(3)]
-    k = np.empty(rot.shape[:-2] + (4, 4))
-    k[..., 0, 0] = 1.0 + m[0][0] + m[1][1] + m[2][2]
-    k[..., 1, 1] = 1.0 + m[0][0] - m[1][1] - m[2][2]
-    k[..., 2, 2] = 1.0 - m[0][0] + m[1][1] - m[2][2]
-    k[..., 3, 3] = 1.0 - m[0][0] - m[1][1] + m[2][2]
-    for (a, b), value in {(0, 1): m[2][1] - m[1][2], (0, 2): m[0][2] - m[2][0],
-                          (0, 3): m[1][0] - m[0][1], (1, 2): m[0][1] + m[1][0],
-                          (1, 3): m[0][2] + m[2][0], (2, 3): m[1][2] + m[2][1]}.items():
-        k[..., a, b] = k[..., b, a] = value
-    diagonal = np.diagonal(k, axis1=-2, axis2=-1)
-    row = np.take_along_axis(k, np.argmax(diagonal, axis=-1)[..., None, None], axis=-2)[..., 0, :]
-    quat = row / np.linalg.norm(row, axis=-1, keepdims=True)
-    return quat * np.where(quat[..., :1] < 0.0, -1.0, 1.0)
+    k = rot.reshape(-1, 9) @ _K_LINEAR + _K_ONE
+    row = k[np.arange(len(k))[:, None], _K_ROWS[k[:, :4].argmax(axis=-1)]]
+    norm = np.sqrt((row * row).sum(axis=-1, keepdims=True))
+    return (row / np.where(row[:, :1] < 0.0, -norm, norm)).reshape(rot.shape[:-2] + (4,))
 
 
 def matrix_from_quat(quat):
@@ -46,40 +67,38 @@ def matrix_from_quat(quat):
     )
 
 
+# Hamilton product: component i of a*b is the sum over j of sign[i, j] * a[j] * b[index[i, j]].
+_PRODUCT_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_PRODUCT_SIGN = np.array([[1, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]], float)
+_CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
+
+
 def quat_multiply(a, b):
     """Hamilton product a*b of quaternions (..., 4)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        -1,
-    )
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return (a[..., None, :] * b[..., _PRODUCT_INDEX] * _PRODUCT_SIGN).sum(axis=-1)
 
 
 def quat_conjugate(quat):
     """Inverse of unit quaternions (..., 4)."""
-    return np.asarray(quat, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
+    return np.asarray(quat, dtype=float) * _CONJUGATE
 
 
 def quat_log(quat):
     """Rotation vectors (..., 3), radians, of unit quaternions (..., 4) (shortest arc)."""
     quat = np.asarray(quat, dtype=float)
     quat = quat * np.where(quat[..., :1] < 0.0, -1.0, 1.0)
-    sin_half = np.linalg.norm(quat[..., 1:], axis=-1)
+    vector = quat[..., 1:]
+    sin_half = np.sqrt((vector * vector).sum(axis=-1))
     angle = 2.0 * np.arctan2(sin_half, quat[..., 0])
     scale = np.where(sin_half > 1e-12, angle / np.maximum(sin_half, 1e-12), 2.0)
-    return quat[..., 1:] * scale[..., None]
+    return vector * scale[..., None]
 
 
 def quat_exp(rotvec):
     """Unit quaternions (..., 4) of rotation vectors (..., 3), radians."""
     rotvec = np.asarray(rotvec, dtype=float)
-    angle = np.linalg.norm(rotvec, axis=-1)
+    angle = np.sqrt((rotvec * rotvec).sum(axis=-1))
     half = 0.5 * angle
     scale = np.where(angle > 1e-12, np.sin(half) / np.maximum(angle, 1e-12), 0.5)
     return np.concatenate([np.cos(half)[..., None], rotvec * scale[..., None]], -1)
