@@ -1,8 +1,9 @@
 """Live preview: step the ragdoll in a frame-change handler while the timeline plays.
 
-Module state holds one RagdollSession per live armature. Playing forward by one frame steps
-the physics; any other frame change (a jump, a scrub, playing backwards) resets the ragdoll
-to the animation at that frame, because physics can only run forward in time.
+Module state holds one RagdollSession per live armature; the live armatures of a scene share
+one MuJoCo world, so they collide as in a bake of them together. Playing forward by one frame
+steps the physics; any other frame change (a jump, a scrub, playing backwards) resets the
+ragdolls to the animation at that frame, because physics can only run forward in time.
 """
 
 import contextlib
@@ -17,7 +18,7 @@ from ..physics import RagdollError
 from .load_io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
 from .properties import config_from_object
-from .session import RagdollSession, scene_fps
+from .session import build_sessions, scene_fps
 
 _sessions = {}
 _live_names = set()
@@ -53,34 +54,73 @@ def forget(name=None):
         _sessions.pop(name, None)
 
 
-def session_for(source, scene):
-    """The live session of ``source``: reused, updated with new gains, or rebuilt."""
+def sessions_for(sources, scene):
+    """The live sessions of ``sources``, one world: reused (with new gains applied) while each
+    still fits its armature and they are the world's characters, else rebuilt together."""
     fps = scene_fps(scene)
-    config = config_from_object(source)
-    session = _sessions.get(source.name)
-    if session is None or not session.matches(source, fps, config):
-        session = RagdollSession(source, fps, config)
-        _sessions[source.name] = session
-    elif session.config != config:
-        session.simulation.apply_gains(config)
-        session.config = config
-    if session.simulation.hold is not None:
-        session.update_load_settings(source)
-    return session
+    configs = [config_from_object(source) for source in sources]
+    sessions = [_sessions.get(source.name) for source in sources]
+    together = all(sessions) and all(
+        session.simulation.world is sessions[0].simulation.world for session in sessions) and (
+        len(sessions[0].simulation.world.simulations) == len(sessions))
+    if not together or not all(session.matches(source, fps, config)
+                               for session, source, config in zip(sessions, sources, configs)):
+        sessions = build_sessions(sources, fps, configs)
+        _sessions.update((source.name, session) for source, session in zip(sources, sessions))
+        return sessions
+    for session, source, config in zip(sessions, sources, configs):
+        if session.config != config:
+            session.simulation.apply_gains(config)
+            session.config = config
+        if session.simulation.hold is not None:
+            session.update_load_settings(source)
+    return sessions
+
+
+def session_for(source, scene):
+    """The live session of ``source`` alone (see sessions_for)."""
+    return sessions_for([source], scene)[0]
+
+
+def live_sources(scene):
+    """The scene's armatures with live preview on, in name order."""
+    return [scene.objects[name] for name in sorted(_live_names) if name in scene.objects]
 
 
 def step_live(source, scene, depsgraph, reset=False):
-    """Advance (or reset) the live ragdoll of ``source`` to the scene's current frame."""
-    session = session_for(source, scene)
-    rig = ensure_physics_rig(source)
-    simulation = session.simulation
+    """Advance (or reset) the live ragdoll of ``source`` to the scene's current frame.
+
+    A live ``source`` steps with every other live armature of the scene (one world); one
+    without live preview steps alone.
+    """
+    sources = live_sources(scene)
+    step_together(sources if source in sources else [source], scene, depsgraph, reset)
+
+
+def step_together(sources, scene, depsgraph, reset=False):
+    """Advance (or reset) the ragdolls of ``sources``, one world, to the current frame."""
+    sessions = sessions_for(sources, scene)
+    rigs = [ensure_physics_rig(source) for source in sources]
+    world = sessions[0].simulation.world
     frame = scene.frame_current
-    pose, target, grab = session.read_target(source, depsgraph)
-    if not reset and session.last_target is not None and simulation.frame == frame - 1:
-        simulation.step_frame(session.last_target, target, grab=session.last_grab)
+    reads = [session.read_target(source, depsgraph)
+             for session, source in zip(sessions, sources)]
+    targets = [target for _, target, _ in reads]
+    continuing = not reset and world.frame == frame - 1 and all(
+        session.last_target is not None for session in sessions)
+    if continuing:
+        world.step_frame([session.last_target for session in sessions], targets,
+                         [session.last_grab for session in sessions])
     else:
-        simulation.reset(frame, target)
-    session.last_target, session.last_grab = target, grab
+        world.reset(frame, targets)
+    for session, source, rig, (pose, target, grab) in zip(sessions, sources, rigs, reads):
+        session.last_target, session.last_grab = target, grab
+        _show(session, source, rig, pose)
+
+
+def _show(session, source, rig, pose):
+    """Write the simulated pose onto the physics rig and the load's copy."""
+    simulation = session.simulation
     data, bodies = simulation.data, simulation.ragdoll.body_ids
     location, quaternion, scale = session.live_frames().channels(
         pose, data.xmat[bodies].reshape(-1, 3, 3), data.xpos[bodies], rig.matrix_world)
@@ -103,20 +143,19 @@ def on_frame_change(scene, depsgraph):
     """frame_change_post handler: step every live armature of the scene."""
     if _state["suspended"] or _state["running"] or not _live_names:
         return
+    sources = live_sources(scene)
+    if not sources:
+        return
     _state["running"] = True
     try:
-        for name in tuple(_live_names):
-            source = scene.objects.get(name)
-            if source is None:
-                continue
-            try:
-                step_live(source, scene, depsgraph)
-            except RagdollError as error:
-                source.active_ragdoll.status = str(error)
-                print(f"Active Ragdoll: live preview of '{name}' stopped: {error}",
-                      file=sys.stderr)
-                _live_names.discard(name)
-                _sessions.pop(name, None)
+        step_together(sources, scene, depsgraph)
+    except RagdollError as error:
+        names = ", ".join(f"'{source.name}'" for source in sources)
+        for source in sources:
+            source.active_ragdoll.status = str(error)
+            _live_names.discard(source.name)
+            _sessions.pop(source.name, None)
+        print(f"Active Ragdoll: live preview of {names} stopped: {error}", file=sys.stderr)
     finally:
         _state["running"] = False
 
