@@ -291,48 +291,57 @@ def _read_and_simulate(sessions, sources, scene, frames, progress):
     """Read the animation and simulate it at once, for a bake without per-frame interaction.
 
     While MuJoCo steps one chunk of frames in a worker thread (``World.step_many`` releases
-    the GIL), the main thread has Blender evaluate the next chunk, so reading the animation
-    costs almost no wall time. Blender is only ever called from the main thread.
+    the GIL), the main thread has Blender evaluate the next chunk and plans its controls, so
+    the worker does nothing but step and record. Blender is only ever called from the main
+    thread.
 
     Returns:
-        (CharacterFrames per session, _Record per session, seconds reading, seconds stepping).
+        (CharacterFrames per session, _Record per session, seconds in the main thread
+        reading and planning, seconds the worker stepped).
     """
     world = sessions[0].simulation.world
     reader = _FrameReader(sessions, sources, scene, frames)
     records = [_Record(session, frames, None) for session in sessions]
     bounds = _chunk_bounds(len(frames), len(sessions))
-    started = time.perf_counter()
-    reader.read(0, bounds[0][1] + 1)
-    reading_s = time.perf_counter() - started
-    world.reset(int(frames[0]), [reader.targets(c, 0, 1)[1][0] for c in range(len(sessions))])
-    for record in records:
-        record.log.record()
     stepping_s = [0.0]
 
-    def step(start, stop):
-        begun = time.perf_counter()
+    def plan(start, stop):
+        """Read frames up to index ``stop`` and return the controls from ``start`` to it."""
+        reader.read(start + 1 if start else 0, stop + 1)
         targets = [reader.targets(c, start, stop + 1)[1] for c in range(len(sessions))]
-        rows = world.control_rows([t[:-1] for t in targets], [t[1:] for t in targets])
+        if not start:
+            world.reset(int(frames[0]), [target[0] for target in targets])
+            record_all()
+        return world.control_rows([t[:-1] for t in targets], [t[1:] for t in targets])
 
-        def record_all(_index):
-            for record in records:
-                record.log.record()
+    def record_all(_index=None):
+        for record in records:
+            record.log.record()
+
+    def step(rows):
+        begun = time.perf_counter()
         world.step_many(rows, record_all)
         stepping_s[0] += time.perf_counter() - begun
 
+    started = time.perf_counter()
+    rows = plan(*bounds[0])
+    waited = 0.0
     with ThreadPoolExecutor(max_workers=1) as executor:
         pending = None
-        for number, (start, stop) in enumerate(bounds):
+        for number in range(len(bounds)):
             if pending is not None:
-                pending.result()
-            pending = executor.submit(step, start, stop)
-            if number + 1 < len(bounds):
                 begun = time.perf_counter()
-                next_stop = bounds[number + 1][1]
-                reader.read(stop + 1, next_stop + 1)
-                reading_s += time.perf_counter() - begun
-                progress(0.95 * next_stop / len(frames), f"simulating frame {frames[next_stop]}")
+                pending.result()
+                waited += time.perf_counter() - begun
+            pending = executor.submit(step, rows)
+            if number + 1 < len(bounds):
+                rows = plan(*bounds[number + 1])
+                stop = bounds[number + 1][1]
+                progress(0.95 * stop / len(frames), f"simulating frame {frames[stop]}")
+        begun = time.perf_counter()
         pending.result()
+        waited += time.perf_counter() - begun
+    reading_s = time.perf_counter() - started - waited
     characters = reader.characters()
     for record, character in zip(records, characters):
         record.character = character

@@ -100,7 +100,7 @@ def step_live(source, scene, depsgraph, reset=False):
 def step_together(sources, scene, depsgraph, reset=False):
     """Advance (or reset) the ragdolls of ``sources``, one world, to the current frame."""
     sessions = sessions_for(sources, scene)
-    rigs = [ensure_physics_rig(source) for source in sources]
+    rigs = [_rig_of(session, source) for session, source in zip(sessions, sources)]
     world = sessions[0].simulation.world
     frame = scene.frame_current
     reads = [session.read_target(source, depsgraph)
@@ -116,6 +116,21 @@ def step_together(sources, scene, depsgraph, reset=False):
     for session, source, rig, (pose, target, grab) in zip(sessions, sources, rigs, reads):
         session.last_target, session.last_grab = target, grab
         _show(session, source, rig, pose)
+
+
+def _rig_of(session, source):
+    """The physics rig of ``source``, checked in full once per session (its bones cannot
+    change while the session fits the source) and kept where the source is."""
+    rig = session.live_rig
+    try:
+        valid = rig is not None and bpy.data.objects.get(rig.name) is rig
+    except ReferenceError:
+        valid = False
+    if not valid:
+        rig = session.live_rig = ensure_physics_rig(source)
+    elif rig.matrix_world != source.matrix_world:
+        rig.matrix_world = source.matrix_world
+    return rig
 
 
 def _show(session, source, rig, pose):

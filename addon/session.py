@@ -85,6 +85,7 @@ class RagdollSession:
         self.last_target = None
         self.last_grab = False
         self._live_frames = None
+        self.live_rig = None
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
 

@@ -68,9 +68,9 @@ def target_from_world(ragdoll, bone_world):
 
 def _nlerp(q0, q1, fraction):
     """Normalised linear blend of unit quaternions q0 -> q1 (..., 4); ``fraction`` broadcasts."""
-    q1 = q1 * np.where(np.sum(q0 * q1, -1, keepdims=True) < 0.0, -1.0, 1.0)
+    q1 = np.where((q0 * q1).sum(-1, keepdims=True) < 0.0, -q1, q1)
     blend = q0 + fraction * (q1 - q0)
-    return blend / np.linalg.norm(blend, axis=-1, keepdims=True)
+    return blend / np.sqrt((blend * blend).sum(-1, keepdims=True))
 
 
 def simulate_world(world_model, configs):

@@ -47,6 +47,10 @@ class World:
         self.frame = None
         self.impulses = []
         self._frame_rows = np.zeros((substeps, model.nu))
+        state_size = mujoco.mj_stateSize(model, _STATE)
+        self._rollout_buffers = (np.empty((1, state_size)), np.empty((1, model.nv)),
+                                 np.empty((1, substeps, state_size)),
+                                 np.empty((1, substeps, 0)))
         self._warning_counts = self._divergence_warning_count()
 
     def reset(self, frame, targets):
@@ -124,12 +128,21 @@ class World:
         """Advance one frame with precomputed controls ``rows`` (substeps, nu).
 
         Pending impulses (Simulation.apply_impulse) act over the first step. ``after_substep``,
-        if given, is called after every physics step (contact watching).
+        if given, is called after every physics step (contact watching). Without either, the
+        steps run in one ``mujoco.rollout`` call (no Python per step; the same state).
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
         """
         data, model = self.data, self.model
+        if after_substep is None and not self.impulses:
+            initial, warmstart, states, sensors = self._rollout_buffers
+            mujoco.mj_getState(model, data, initial[0], _STATE)
+            warmstart[0] = data.qacc_warmstart
+            rollout.rollout([model], [data], initial, np.ascontiguousarray(rows)[None],
+                            nstep=len(rows), skip_checks=True, initial_warmstart=warmstart,
+                            state=states, sensordata=sensors)
+            rows = ()
         for substep, row in enumerate(rows):
             data.ctrl[:] = row
             if substep == 0 and self.impulses:
@@ -152,9 +165,10 @@ class World:
 
         The steps run in C in one ``mujoco.rollout`` (no Python per step, and the GIL is
         released, so another thread, such as Blender reading the next frames, runs meanwhile);
-        the trajectory is the one step_controls would give. Then each frame's end state is put
-        back into ``data`` (positions, velocities, actuator forces, contacts) for
-        ``after_frame(index)`` to record. Pending impulses fall back to step_controls.
+        the trajectory is the one step_controls would give. Then each frame is put back into
+        ``data`` as step_controls leaves it (the end state and its body poses; actuator forces
+        and contacts of the frame's last step) for ``after_frame(index)`` to record. Pending
+        impulses fall back to step_controls.
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
@@ -172,12 +186,17 @@ class World:
         states, _ = rollout.rollout(model, data, initial, rows.reshape(1, count * substeps, nu),
                                     initial_warmstart=data.qacc_warmstart[None].copy())
         warmstart = data.qacc_warmstart.copy()
-        for index, state in enumerate(states[0, substeps - 1::substeps]):
-            mujoco.mj_setState(model, data, state, _STATE)
+        states = np.concatenate([initial[None], states[0]])
+        for index in range(count):
+            end = (index + 1) * substeps
+            state = states[end]
+            mujoco.mj_setState(model, data, states[end - 1], _STATE)
             data.ctrl[:] = rows[index, -1]
             mujoco.mj_fwdPosition(model, data)
             mujoco.mj_fwdVelocity(model, data)
             mujoco.mj_fwdActuation(model, data)
+            mujoco.mj_setState(model, data, state, _STATE)
+            mujoco.mj_kinematics(model, data)
             self.frame += 1
             if not np.isfinite(state).all():
                 self.check_stable()

@@ -29,25 +29,29 @@ def _world(offsets_m, config=None):
     return simulations, targets
 
 
-def test_step_many_gives_the_trajectory_of_single_steps_bitwise():
+def test_every_stepping_path_gives_the_same_trajectory_bitwise():
     targets = arm_swing_targets(30)
     runs = []
-    for many in (False, True):
+    for path in ("python loop", "one frame per rollout", "many frames per rollout"):
         simulation, _ = standing_simulation()
         simulation.reset(1, targets[0])
         rows = simulation.control_rows(targets[0].stack(targets[:-1]),
                                        targets[0].stack(targets[1:]))
-        states = []
-        if many:
-            simulation.world.step_many(rows[:7], lambda _: states.append(simulation.data.qpos.copy()))
-            simulation.world.step_many(rows[7:], lambda _: states.append(simulation.data.qpos.copy()))
+        world, states = simulation.world, []
+
+        def record(_index=None):
+            states.append(np.concatenate([simulation.data.qpos, simulation.data.qvel,
+                                          simulation.data.actuator_force]))
+        if path == "many frames per rollout":
+            world.step_many(rows[:7], record)
+            world.step_many(rows[7:], record)
         else:
             for frame_rows in rows:
-                simulation.step_controls(frame_rows)
-                states.append(simulation.data.qpos.copy())
+                world.step_controls(frame_rows, (lambda: None) if path == "python loop" else None)
+                record()
         runs.append(np.array(states))
-    assert np.array_equal(runs[0], runs[1])
-    assert simulation.frame == 1 + len(targets) - 1
+        assert simulation.frame == 1 + len(targets) - 1
+    assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
 
 
 def test_a_far_character_leaves_the_first_exactly_as_alone():
