@@ -20,8 +20,12 @@ _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWA
 # Two characters whose capsules overlap deeper than this at the first frame would be pushed
 # apart explosively: that is a scene to fix, not a simulation to run.
 START_OVERLAP_M = 0.01
-# What a rollout carries from one frame to the next (time, qpos, qvel, act, plugin state).
+# What a rollout carries from one frame to the next (time, qpos, qvel, act, plugin state),
+# and what it is given at every step: the controls, and the inputs set from Python that it
+# would otherwise reset (active welds of a held load, animated colliders' poses).
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_INPUTS = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE
+           | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 
 
 class World:
@@ -47,10 +51,8 @@ class World:
         self.frame = None
         self.impulses = []
         self._frame_rows = np.zeros((substeps, model.nu))
-        state_size = mujoco.mj_stateSize(model, _STATE)
-        self._rollout_buffers = (np.empty((1, state_size)), np.empty((1, model.nv)),
-                                 np.empty((1, substeps, state_size)),
-                                 np.empty((1, substeps, 0)))
+        self._state_size = mujoco.mj_stateSize(model, _STATE)
+        self._input_size = mujoco.mj_stateSize(model, _INPUTS)
         self._warning_counts = self._divergence_warning_count()
 
     def reset(self, frame, targets):
@@ -136,12 +138,7 @@ class World:
         """
         data, model = self.data, self.model
         if after_substep is None and not self.impulses:
-            initial, warmstart, states, sensors = self._rollout_buffers
-            mujoco.mj_getState(model, data, initial[0], _STATE)
-            warmstart[0] = data.qacc_warmstart
-            rollout.rollout([model], [data], initial, np.ascontiguousarray(rows)[None],
-                            nstep=len(rows), skip_checks=True, initial_warmstart=warmstart,
-                            state=states, sensordata=sensors)
+            self._rollout(rows)
             rows = ()
         for substep, row in enumerate(rows):
             data.ctrl[:] = row
@@ -181,12 +178,8 @@ class World:
             return
         model, data = self.model, self.data
         count, substeps, nu = rows.shape
-        initial = np.empty(mujoco.mj_stateSize(model, _STATE))
-        mujoco.mj_getState(model, data, initial, _STATE)
-        states, _ = rollout.rollout(model, data, initial, rows.reshape(1, count * substeps, nu),
-                                    initial_warmstart=data.qacc_warmstart[None].copy())
+        states = self._rollout(rows.reshape(count * substeps, nu))
         warmstart = data.qacc_warmstart.copy()
-        states = np.concatenate([initial[None], states[0]])
         for index in range(count):
             end = (index + 1) * substeps
             state = states[end]
@@ -204,6 +197,26 @@ class World:
                 after_frame(index)
         data.qacc_warmstart[:] = warmstart
         self.check_stable()
+
+    def _rollout(self, rows):
+        """Step once per control row (steps, nu) in one ``mujoco.rollout`` from the current
+        state, the other inputs held as they are; ``data`` is left in the last state.
+
+        Returns:
+            (steps + 1, nstate) the state before the first step and after each one.
+        """
+        model, data = self.model, self.data
+        states = np.empty((len(rows) + 1, self._state_size))
+        mujoco.mj_getState(model, data, states[0], _STATE)
+        inputs = np.empty((1, len(rows), self._input_size))
+        mujoco.mj_getState(model, data, inputs[0, 0], _INPUTS)
+        inputs[0, 1:] = inputs[0, 0]
+        inputs[0, :, :model.nu] = rows  # the controls come first in an inputs vector
+        rollout.rollout([model], [data], states[None, 0], inputs, control_spec=_INPUTS,
+                        nstep=len(rows), skip_checks=True,
+                        initial_warmstart=data.qacc_warmstart[None].copy(),
+                        state=states[None, 1:], sensordata=np.empty((1, len(rows), 0)))
+        return states
 
     def _divergence_warning_count(self):
         return sum(int(self.data.warning[w].number) for w in _DIVERGENCE_WARNINGS)
