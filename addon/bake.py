@@ -257,7 +257,8 @@ class _FrameReader:
                 self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
 
     def targets(self, character, start, stop):
-        """(bone world frames (k, n, 4, 4), TargetPose) of one armature for indices start..stop-1."""
+        """(bone world frames (k, n, 4, 4), TargetPose) of one armature, frame indices
+        ``start`` to ``stop`` - 1."""
         session = self.sessions[character]
         world = session.bridge.world_frames(self.object_matrices[character, start:stop, None],
                                             self.poses[character][start:stop])

@@ -198,7 +198,7 @@ class Simulation:
     # --- state ---------------------------------------------------------------------------
 
     def reset(self, frame, target):
-        """Put the ragdoll, alone in its world, exactly in the target pose, at rest, at ``frame``."""
+        """Put the ragdoll (alone in its world) in the target pose, at rest, at ``frame``."""
         self.world.reset(frame, [target])
 
     def place(self, target):

@@ -15,8 +15,9 @@ def _keep_warning(message):
     del _mujoco_messages[:-5]
 
 
-_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                        mujoco.mjtWarning.mjWARN_BADQVEL)
+_DIVERGENCE_WARNINGS = [int(warning) for warning in (
+    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL)]
 # Two characters whose capsules overlap deeper than this at the first frame would be pushed
 # apart explosively: that is a scene to fix, not a simulation to run.
 START_OVERLAP_M = 0.01
@@ -219,7 +220,7 @@ class World:
         return states
 
     def _divergence_warning_count(self):
-        return sum(int(self.data.warning[w].number) for w in _DIVERGENCE_WARNINGS)
+        return int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum())
 
     def check_stable(self):
         """Raise RagdollError when MuJoCo warned of divergence or the state is not finite."""
