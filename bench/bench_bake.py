@@ -57,8 +57,8 @@ CHARACTER_SPACING_M = 2.0  # walkers side by side, far enough apart not to touch
 CHARACTER_GROWTH = 0.25  # time per character-frame, 8 characters vs 1, at most +25%
 
 
-def side_rows(peer, scaling, ours_s):
-    """Table rows of the peer and scaling figures."""
+def side_rows(peer, scaling, ours_s, pure_s):
+    """Table rows of the peer and scaling figures (``pure_s``: the floor, b)."""
     rows = []
     if peer is not None:
         c1, c2, c = peer["cache_s"], peer["bake_to_keyframes_s"], peer["total_s"]
@@ -74,6 +74,8 @@ def side_rows(peer, scaling, ours_s):
             ("peer / our bake (c/a)", f"{ratio:.2f}x",
              f"target >= {PEER_TARGET_RATIO:g}x" + ("" if ratio >= PEER_TARGET_RATIO
                                                      else "  target missed")),
+            ("peer / pure mj_step (c/b)", f"{c / pure_s:.2f}x",
+             "the most c/a any bake stepping this model can reach"),
         ]
     if scaling:
         reference = scaling[1000]["ms_per_frame"]
@@ -227,7 +229,7 @@ def main():
         ("mean joint error", f"{reports[0]['tracking']['mean_joint_error_rad']:.4f} rad",
          "fell" if reports[0]["fell"] else "did not fall"),
     ]
-    rows += side_rows(peer, scaling, timing["total"])
+    rows += side_rows(peer, scaling, timing["total"], pure)
     if characters:
         extra, growth = character_rows(characters)
         rows += extra
