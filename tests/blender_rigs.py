@@ -59,3 +59,26 @@ def axis_angle(axis, degrees):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     half = math.radians(degrees) / 2
     return (math.cos(half), *(axis * math.sin(half)))
+
+
+def live_humanoid(scene):
+    """The test humanoid raising its left arm over frames 1-24, in live preview at frame 1."""
+    obj = make_armature()
+    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), 80))]})
+    scene.frame_start, scene.frame_end = 1, 48
+    scene.frame_set(1)
+    assert bpy.ops.ragdoll.live(armature=obj.name) == {"FINISHED"}
+    return obj
+
+
+def action_keys(action):
+    """{(data path, index): key coordinates (2k,) as frame, value pairs} of a layered action."""
+    keys = {}
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                for curve in bag.fcurves:
+                    co = np.empty(len(curve.keyframe_points) * 2)
+                    curve.keyframe_points.foreach_get("co", co)
+                    keys[(curve.data_path, curve.array_index)] = co
+    return keys

@@ -8,7 +8,7 @@ from active_ragdoll.addon.armature_io import ArmatureBridge, basis_channels
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
 from active_ragdoll.physics import RagdollError
-from blender_rigs import axis_angle, key_action, make_armature
+from blender_rigs import action_keys, axis_angle, key_action, make_armature
 from humanoid_data import HUMANOID_BONES
 
 ARM_KEYS = {
@@ -26,15 +26,7 @@ def _animated_humanoid(scene, **kwargs):
 
 def _curve_data(action):
     """Every key of every F-curve of a layered action, as a comparable structure."""
-    data = []
-    for layer in action.layers:
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                for curve in bag.fcurves:
-                    co = np.empty(len(curve.keyframe_points) * 2)
-                    curve.keyframe_points.foreach_get("co", co)
-                    data.append((curve.data_path, curve.array_index, co.tobytes()))
-    return sorted(data)
+    return sorted((path, index, co.tobytes()) for (path, index), co in action_keys(action).items())
 
 
 @pytest.mark.parametrize("transform", [

@@ -10,7 +10,7 @@ from active_ragdoll.addon.physics_rig import ensure_physics_rig
 from active_ragdoll.addon.session import RagdollSession
 from active_ragdoll.physics import target_from_world
 from active_ragdoll.physics import transforms
-from blender_rigs import axis_angle, key_action, make_armature
+from blender_rigs import axis_angle, live_humanoid, make_armature
 from humanoid_data import HUMANOID_BONES
 
 TOLERANCE = 1e-12
@@ -77,17 +77,8 @@ def test_one_frame_target_and_channels_match_the_general_paths(empty_scene, shor
         assert np.abs(mine - theirs).max() < TOLERANCE
 
 
-def _live_humanoid(scene):
-    obj = make_armature()
-    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), 80))]})
-    scene.frame_start, scene.frame_end = 1, 48
-    scene.frame_set(1)
-    assert bpy.ops.ragdoll.live(armature=obj.name) == {"FINISHED"}
-    return obj
-
-
 def test_live_rebuilds_when_the_rest_pose_or_scale_changes(empty_scene):
-    obj = _live_humanoid(empty_scene)
+    obj = live_humanoid(empty_scene)
     session = live._sessions[obj.name]
     empty_scene.frame_set(2)
     assert live._sessions[obj.name] is session, "nothing changed: the session is kept"

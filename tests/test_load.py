@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics import RagdollConfig, RagdollError, build_model, Simulation
+from active_ragdoll.physics import RagdollError, Simulation, build_model
 from active_ragdoll.physics.load import LoadSpec
 from active_ragdoll.physics.transforms import quat_exp, quat_multiply
 from blender_rigs import key_action, make_armature

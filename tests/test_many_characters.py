@@ -8,6 +8,7 @@ import pytest
 
 from active_ragdoll.addon.bake import bake, bake_together
 from active_ragdoll.physics import RagdollError
+from blender_rigs import action_keys
 from conftest import REPO, WALK_BLEND
 
 TWO_WALKERS_BLEND = os.path.join(REPO, "sample_scenes", "two_walkers.blend")
@@ -28,15 +29,7 @@ def _copy(source, name, offset_m, animated=True):
 def _baked_keys(source):
     """(F-curve path, index) -> key values of the action on ``source``'s physics rig."""
     action = bpy.data.objects[f"{source.name}_ragdoll"].animation_data.action
-    keys = {}
-    for layer in action.layers:
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                for curve in bag.fcurves:
-                    co = np.empty(len(curve.keyframe_points) * 2)
-                    curve.keyframe_points.foreach_get("co", co)
-                    keys[(curve.data_path, curve.array_index)] = co[1::2]
-    return keys
+    return {key: co[1::2] for key, co in action_keys(action).items()}
 
 
 def test_two_characters_bake_together_and_collide():

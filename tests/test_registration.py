@@ -8,7 +8,7 @@ import numpy as np
 
 import active_ragdoll
 from active_ragdoll.addon import live
-from blender_rigs import axis_angle, key_action, make_armature
+from blender_rigs import live_humanoid
 
 
 def _handler_names():
@@ -48,12 +48,7 @@ print("ok")
 
 
 def _live_humanoid(scene):
-    obj = make_armature()
-    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), 80))]})
-    scene.frame_start, scene.frame_end = 1, 48
-    scene.frame_set(1)
-    assert bpy.ops.ragdoll.live(armature=obj.name) == {"FINISHED"}
-    return obj, bpy.data.objects["Humanoid_ragdoll"]
+    return live_humanoid(scene), bpy.data.objects["Humanoid_ragdoll"]
 
 
 def test_live_preview_steps_forward_and_resets_on_jump(empty_scene):

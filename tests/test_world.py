@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics import RagdollConfig, RagdollError, Simulation, build_model
+from active_ragdoll.physics import RagdollError, Simulation, build_model
 from active_ragdoll.physics.balance import BalanceSettings
 from active_ragdoll.physics.projectile import ProjectileSpec
 from conftest import REPO
