@@ -117,9 +117,10 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     interactive = bool(sessions[0].animated_colliders) or any(
         session.load is not None or session.ball is not None for session in sessions)
     adapted = any(session.feet is not None for session in sessions)
+    read_first = interactive or adapted or len(sessions) > 1
     with live.suspended():
         try:
-            if interactive or adapted:
+            if read_first:
                 blender_started = time.perf_counter()
                 characters = _read_targets(sessions, sources, scene, frames, progress)
                 blender_s = time.perf_counter() - blender_started
@@ -129,12 +130,13 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         finally:
             scene.frame_set(original_frame)
 
-    if interactive or adapted:
+    if read_first:
         physics_started = time.perf_counter()
         for session, character in zip(sessions, characters):
             if session.feet is not None:
                 character.world, _ = session.feet.place(character.world)
                 character.targets = target_from_world(session.ragdoll, character.world)
+        interactive = interactive or _may_touch(sessions, characters)
         simulate = _simulate_interactive if interactive else _simulate
         records = simulate(sessions, frames, characters, progress)
         physics_s = time.perf_counter() - physics_started
@@ -153,6 +155,24 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         report["world"] = {"armatures": [source.name for source in sources],
                            "shared": len(sources) > 1}
     return reports
+
+
+# How much nearer than their animations two characters may drift before they touch, m.
+TOUCH_MARGIN_M = 0.5
+
+
+def _may_touch(sessions, characters):
+    """Whether any two characters' animations bring them within reach of each other, so their
+    hits on each other must be watched frame by frame (see Simulation.near_another)."""
+    for first in range(len(sessions)):
+        for second in range(first + 1, len(sessions)):
+            reach = (sessions[first].simulation.reach_m + sessions[second].simulation.reach_m
+                     + TOUCH_MARGIN_M)
+            gap = np.linalg.norm(characters[first].targets.root_pos
+                                 - characters[second].targets.root_pos, axis=-1)
+            if gap.min() < reach:
+                return True
+    return False
 
 
 def _key_character(session, source, frames, character, record):

@@ -1,8 +1,8 @@
 """Weak root balance (thesis section 5.5): hits make the character stagger or fall.
 
-Every frame the impulse that projectiles (and anything else that is not the floor, the
-static scene or the held load) deliver to the ragdoll is summed from MuJoCo's contact
-forces. A hit releases the root pin for a moment, so the body really gives way and then
+Every frame the impulse that projectiles, animated colliders and other characters (anything
+but the floor, the static scene and the held load) deliver to the ragdoll is summed from
+MuJoCo's contact forces. A hit releases the root pin for a moment, so the body really gives way and then
 returns to the animation; a hit above the balance threshold also drops the joint strengths
 to a limp fraction, so the character falls. Strengths come back over the recovery time,
 unless "stay down" is set.
@@ -23,6 +23,10 @@ STAGGER_IMPULSE_NS = 0.5
 STAGGER_PIN_FRACTION = 0.1
 STAGGER_TIME_S = 0.3
 STAGGER_RECOVERY_S = 0.7
+# A contact is a hit only if the hitter comes at the body at least this fast (m/s, at the
+# first step of the frame it touches): slower contact is pressure, such as a character
+# leaning on another or resting against an animated collider, not a blow.
+HIT_SPEED_MS = 0.5
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,12 @@ class WeakBalance:
         self.simulation, self.settings = simulation, settings
         self.hitters = set(int(g) for g in hitter_geoms)
         self.ragdoll_geoms = set(simulation.ragdoll.geoms.tolist())
+        ngeom = simulation.model.ngeom
+        self._is_hitter = np.zeros(ngeom, dtype=bool)
+        self._is_hitter[list(self.hitters)] = True
+        self._is_own = np.zeros(ngeom, dtype=bool)
+        self._is_own[simulation.ragdoll.geoms] = True
+        self._hit_by = {}
         self.impacts = []
         self._frame_impulse = {}
         self._speed = {}
@@ -74,20 +84,20 @@ class WeakBalance:
     def after_substep(self):
         """Add up this substep's contact impulses of hitters on ragdoll geoms."""
         model, data = self.simulation.model, self.simulation.data
+        if not data.ncon:
+            return
+        pairs = data.contact.geom[:data.ncon]
+        hit_second = self._is_hitter[pairs[:, 0]] & self._is_own[pairs[:, 1]]
+        hit_first = self._is_hitter[pairs[:, 1]] & self._is_own[pairs[:, 0]]
         dt = model.opt.timestep
         force = np.zeros(6)
-        for index in range(data.ncon):
-            contact = data.contact[index]
-            pair = (int(contact.geom1), int(contact.geom2))
-            if pair[0] in self.hitters and pair[1] in self.ragdoll_geoms:
-                hitter, body_geom = pair
-            elif pair[1] in self.hitters and pair[0] in self.ragdoll_geoms:
-                body_geom, hitter = pair
-            else:
-                continue
-            mujoco.mj_contactForce(model, data, index, force)
+        for index in np.flatnonzero(hit_first | hit_second):
+            hitter, body_geom = (int(g) for g in (pairs[index] if hit_second[index]
+                                                  else pairs[index, ::-1]))
+            mujoco.mj_contactForce(model, data, int(index), force)
             body = int(model.geom_bodyid[body_geom])
             self._frame_impulse[body] = self._frame_impulse.get(body, 0.0) + force[0] * dt
+            self._hit_by.setdefault(body, int(model.geom_bodyid[hitter]))
             if body not in self._speed:
                 velocity = np.zeros(6)
                 mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_GEOM, hitter,
@@ -102,9 +112,12 @@ class WeakBalance:
         self.time_s += frame_dt
         model, prefix = self.simulation.model, self.simulation.ragdoll.prefix
         for body, impulse in self._frame_impulse.items():
+            if self._speed.get(body, 0.0) < HIT_SPEED_MS:
+                continue
             broke = impulse > self.settings.threshold_ns
             self.impacts.append({"frame": int(frame), "body": model.body(body).name[len(prefix):],
                                  "impulse_ns": round(float(impulse), 3),
+                                 "by": model.body(self._hit_by[body]).name,
                                  "speed_ms": round(self._speed.get(body, 0.0), 3),
                                  "broke_balance": bool(broke)})
             if broke:
@@ -113,7 +126,7 @@ class WeakBalance:
             if impulse >= STAGGER_IMPULSE_NS:
                 self._stagger_until = max(self._stagger_until or 0.0,
                                           self.time_s + STAGGER_TIME_S)
-        self._frame_impulse, self._speed = {}, {}
+        self._frame_impulse, self._speed, self._hit_by = {}, {}, {}
         self._schedule()
 
     def _schedule(self):

@@ -115,6 +115,7 @@ class Simulation:
         self.posture = None
         self.balance = None
         self.throwers = []
+        self._reach_m = None
         self.apply_gains(config)
 
     @property
@@ -255,8 +256,31 @@ class Simulation:
         for thrower in self.throwers:
             thrower.before_frame(self.frame + 1, self._facing_xy())
         watch = self.balance is not None and self.balance.watching and (
-            any(thrower.launched for thrower in self.throwers) or bool(self.ragdoll.mocap_bodies))
+            any(thrower.launched for thrower in self.throwers) or bool(self.ragdoll.mocap_bodies)
+            or self.near_another())
         return target, next_target, self.balance.after_substep if watch else None
+
+    def others(self):
+        """The other characters' Simulations in this world."""
+        return [other for other in self.world.simulations if other is not self]
+
+    @property
+    def reach_m(self):
+        """Farthest any of this ragdoll's capsules reaches from its root in the rest pose, m."""
+        if self._reach_m is None:
+            layout = self.ragdoll.layout
+            rest = layout.skeleton.rest_world[layout.bones]
+            tails = rest[:, :3, 3] + rest[:, :3, 1] * layout.lengths_m[:, None]
+            ends = np.concatenate([rest[:, :3, 3], tails]) - rest[0, :3, 3]
+            self._reach_m = float(np.linalg.norm(ends, axis=1).max() + layout.radii_m.max())
+        return self._reach_m
+
+    def near_another(self):
+        """Whether another character is close enough to touch this one now (roots within the
+        sum of their reaches)."""
+        xpos, own = self.data.xpos, self.ragdoll.body_ids[0]
+        return any(np.linalg.norm(xpos[other.ragdoll.body_ids[0]] - xpos[own])
+                   < self.reach_m + other.reach_m for other in self.others())
 
     def after_frame(self):
         """Let the weak balance see the frame's hits; World.step_frame's part."""
@@ -267,12 +291,15 @@ class Simulation:
         """Weak root balance (physics.balance.BalanceSettings) and thrown balls (ProjectileSpec).
 
         The balls must already be in the model (build_model(projectiles=...)), in order.
+        What can hit: the balls, animated colliders and the other characters of the world
+        (attach after every character's Simulation exists).
         """
         self.throwers = [Thrower(self, projectile, index)
                          for index, projectile in enumerate(projectiles)]
         hitters = [thrower.geom for thrower in self.throwers]
         hitters += [g for g in range(self.model.ngeom)
                     if self.model.body_mocapid[self.model.geom_bodyid[g]] >= 0]
+        hitters += [int(g) for other in self.others() for g in other.ragdoll.geoms]
         if balance is not None:
             self.balance = WeakBalance(self, balance, hitters)
 

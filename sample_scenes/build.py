@@ -805,26 +805,8 @@ def add_humanoid_copy(source, name, offset_m, animated=True):
     return obj
 
 
-# Where the bystander of the two_walkers scene stands: in the walker's path, which reaches
-# it about 1.5 s into the walk.
-BYSTANDER_OFFSET_M = (0.0, -1.6, 0.0)
-
-
-def build_two_walkers_scene(duration_s=4.0, fps=24):
-    """The walk, with ``Bystander`` (a copy standing still) in the walker's path.
-
-    Both are ragdolls of one world: baked together, the walker bumps into the bystander.
-    Returns the walker.
-    """
-    walker = build_walk_scene(duration_s=duration_s, fps=fps)
-    add_humanoid_copy(walker, "Bystander", BYSTANDER_OFFSET_M, animated=False)
-    bpy.context.scene.frame_set(1)
-    return walker
-
-
 SCENES = {
     "walk": build_walk_scene,
-    "two_walkers": build_two_walkers_scene,
 }
 
 

@@ -1,8 +1,8 @@
-"""Sample scenes for the ragdoll's world: stairs, uneven terrain and a thrown ball.
+"""Sample scenes for the ragdoll's world: stairs, uneven terrain, a thrown ball, two walkers.
 
 Run headless with the ``bpy`` module::
 
-    python sample_scenes/world_scenes.py    # writes stairs.blend, terrain.blend, ball_hit.blend
+    python sample_scenes/world_scenes.py    # stairs, terrain, ball_hit and two_walkers .blend
 
 Each builder fills the *current* (emptied) file, like the builders of ``build.py``, whose
 walk (``build_walk_scene``) it reuses unchanged: the animation is always the flat walk
@@ -19,6 +19,8 @@ along -Y, and the ragdoll's foot placement lifts the feet onto the steps and bum
   ``Ground`` is lowered below the bumps' lowest point so it never pokes through.
 * ``build_ball_hit_scene()``: the plain 5 s walk with ``object.active_ragdoll.ball`` set
   up (0.5 kg, r = 0.1 m, 8 m/s at frame 48, aimed at the chest from 2 m).
+* ``build_two_walkers_scene()``: a 4 s walk with ``Bystander``, a copy of the walker that
+  stands still 1.6 m ahead in its path; baked together, the walker bumps into it.
 
 Every mesh the ragdoll stands on gets the registered ``object.ragdoll_collider``.
 Everything is deterministic.
@@ -378,7 +380,31 @@ def build_ball_hit_scene(duration_s=5.0, fps=24):
     return arm
 
 
+# Where the bystander of the two_walkers scene stands: in the walker's path, which reaches
+# it about 1.5 s into the walk.
+BYSTANDER_OFFSET_M = (0.0, -1.6, 0.0)
+# Their balance threshold (N*s): the walker's swinging thigh hits the bystander's with about
+# 40 N*s, which at the default 20 N*s knocks both down; at 60 they stagger and push.
+TWO_WALKERS_BALANCE_NS = 60.0
+
+
+def build_two_walkers_scene(duration_s=4.0, fps=24):
+    """The walk, with ``Bystander`` (a copy standing still) in the walker's path.
+
+    Both are ragdolls of one world: baked together, the walker bumps into the bystander and
+    pushes it along; both stagger. Returns the walker.
+    """
+    _ensure_registered()
+    walker = build_walk_scene(duration_s=duration_s, fps=fps)
+    bystander = _build.add_humanoid_copy(walker, "Bystander", BYSTANDER_OFFSET_M, animated=False)
+    for character in (walker, bystander):
+        character.active_ragdoll.world.balance_threshold_ns = TWO_WALKERS_BALANCE_NS
+    bpy.context.scene.frame_set(1)
+    return walker
+
+
 SCENES = {
+    "two_walkers": build_two_walkers_scene,
     "stairs": build_stairs_scene,
     "terrain": build_terrain_scene,
     "ball_hit": build_ball_hit_scene,

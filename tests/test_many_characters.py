@@ -52,6 +52,19 @@ def test_two_characters_bake_together_and_collide():
     assert rig.animation_data.action.name == bystander_report["output_action"]
 
 
+def test_a_hard_bump_knocks_the_bystander_down_at_a_low_balance_threshold():
+    bpy.ops.wm.open_mainfile(filepath=TWO_WALKERS_BLEND)
+    scene = bpy.context.scene
+    sources = [bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]]
+    for source in sources:
+        source.active_ragdoll.world.balance_threshold_ns = 20.0
+    _, bystander = bake_together(sources, scene)
+    blows = [impact for impact in bystander["impacts"] if impact["broke_balance"]]
+    assert blows and blows[0]["by"].startswith("Humanoid/")
+    assert blows[0]["speed_ms"] >= 0.5, "pressure is not a blow: only fast contact counts"
+    assert bystander["fell"]
+
+
 def test_a_far_away_second_character_changes_nothing():
     bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
     scene = bpy.context.scene
