@@ -53,7 +53,7 @@ SCALING_FRAMES = (250, 1000, 4000)
 SCALING_TOLERANCE = 0.10  # 4000-frame ms/frame within 10% of the 1000-frame one
 CHARACTER_COUNTS = (1, 4, 8)
 CHARACTER_FRAMES = 240
-CHARACTER_SPACING_M = 2.0  # walkers side by side, far enough apart not to touch
+CHARACTER_SPACING_M = 3.0  # walkers side by side, out of reach of each other (no touching)
 CHARACTER_GROWTH = 0.25  # time per character-frame, 8 characters vs 1, at most +25%
 
 

@@ -54,6 +54,7 @@ class World:
         self._frame_rows = np.zeros((substeps, model.nu))
         self._state_size = mujoco.mj_stateSize(model, _STATE)
         self._input_size = mujoco.mj_stateSize(model, _INPUTS)
+        self._roller = rollout.Rollout(nthread=0)  # steps in the calling thread
         self._warning_counts = self._divergence_warning_count()
 
     def reset(self, frame, targets):
@@ -213,7 +214,7 @@ class World:
         mujoco.mj_getState(model, data, inputs[0, 0], _INPUTS)
         inputs[0, 1:] = inputs[0, 0]
         inputs[0, :, :model.nu] = rows  # the controls come first in an inputs vector
-        rollout.rollout([model], [data], states[None, 0], inputs, control_spec=_INPUTS,
+        self._roller.rollout([model], [data], states[None, 0], inputs, control_spec=_INPUTS,
                         nstep=len(rows), skip_checks=True,
                         initial_warmstart=data.qacc_warmstart[None].copy(),
                         state=states[None, 1:], sensordata=np.empty((1, len(rows), 0)))
