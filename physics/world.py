@@ -73,6 +73,7 @@ class World:
             self._check_apart()
 
     def _check_apart(self):
+        """Raise RagdollError naming two characters whose capsules overlap deeply now."""
         owner = np.full(self.model.ngeom, -1)
         for index, simulation in enumerate(self.simulations):
             owner[simulation.ragdoll.geoms] = index
