@@ -35,7 +35,6 @@ sys.path.insert(0, REPO)
 
 import bpy  # noqa: E402  (before bmesh and mathutils: bpy provides them)
 import bmesh  # noqa: E402
-import numpy as np  # noqa: E402
 from mathutils import Matrix  # noqa: E402
 
 import active_ragdoll  # noqa: E402
