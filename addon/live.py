@@ -77,11 +77,6 @@ def sessions_for(sources, scene):
     return sessions
 
 
-def session_for(source, scene):
-    """The live session of ``source`` alone (see sessions_for)."""
-    return sessions_for([source], scene)[0]
-
-
 def live_sources(scene):
     """The scene's armatures with live preview on, in name order."""
     return [scene.objects[name] for name in sorted(_live_names) if name in scene.objects]

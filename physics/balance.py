@@ -59,7 +59,6 @@ class WeakBalance:
     def __init__(self, simulation, settings, hitter_geoms):
         self.simulation, self.settings = simulation, settings
         self.hitters = set(int(g) for g in hitter_geoms)
-        self.ragdoll_geoms = set(simulation.ragdoll.geoms.tolist())
         ngeom = simulation.model.ngeom
         self._is_hitter = np.zeros(ngeom, dtype=bool)
         self._is_hitter[list(self.hitters)] = True

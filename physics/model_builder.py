@@ -45,8 +45,8 @@ class RagdollModel:
 
     Attributes:
         layout: the BodyLayout it was built from.
-        spec: the MjSpec (kept for MJCF export).
-        model: the compiled MjModel.
+        spec: the MjSpec of its whole world (kept for MJCF export).
+        model: the compiled MjModel of its whole world.
         substeps: physics steps per animation frame.
         frame_dt_s: duration of one animation frame in seconds.
         body_ids: (nb,) MuJoCo body id of each layout body.
@@ -136,7 +136,7 @@ class WorldModel:
     """One compiled model holding one or more characters.
 
     Attributes:
-        spec: the MjSpec (kept for MJCF export).
+        spec: the MjSpec.
         model: the compiled MjModel, shared by every character.
         characters: RagdollModel of each character, in CharacterSpec order.
         substeps: physics steps per animation frame.
@@ -148,10 +148,6 @@ class WorldModel:
     characters: tuple
     substeps: int
     frame_dt_s: float
-
-    def to_xml(self):
-        """The model as MJCF text."""
-        return self.spec.to_xml()
 
 
 def substeps_per_frame(physics_hz, fps):
@@ -220,14 +216,14 @@ def build_world(characters, fps, colliders=(), drag=0.0):
     inertia = _rest_inertia(model)
     mocap_ids = {name: model.body(body).mocapid[0] for name, body in mocap.items()}
     ragdolls = tuple(
-        _locate_character(model, inertia, character, pins, substeps, frame_dt, mocap_ids, balls)
+        _locate_character(spec, model, inertia, character, pins, substeps, frame_dt, mocap_ids,
+                          balls)
         for character, pins, balls in zip(characters, pinned, projectile_bodies))
-    for ragdoll in ragdolls:
-        ragdoll.spec = spec
     return WorldModel(spec, model, ragdolls, substeps, frame_dt)
 
 
-def _locate_character(model, inertia, character, pinned, substeps, frame_dt, mocap, balls):
+def _locate_character(spec, model, inertia, character, pinned, substeps, frame_dt, mocap,
+                      balls):
     """RagdollModel of one character: where its parts are in the compiled ``model``."""
     layout, prefix = character.layout, character.prefix
     names = [prefix + name for name in layout.names]
@@ -239,7 +235,7 @@ def _locate_character(model, inertia, character, pinned, substeps, frame_dt, moc
     root_dofs = root.dofadr[0] + np.arange(3, 6)
     return RagdollModel(
         layout=layout,
-        spec=None,
+        spec=spec,
         model=model,
         substeps=substeps,
         frame_dt_s=frame_dt,

@@ -80,7 +80,7 @@ def simulate_world(world_model, configs):
         world_model: physics.model_builder.WorldModel.
         configs: one physics.config.RagdollConfig per character.
     """
-    world = World(world_model.model, world_model.substeps, world_model.frame_dt_s)
+    world = World(world_model.model, world_model.substeps)
     return [Simulation(ragdoll, config, world)
             for ragdoll, config in zip(world_model.characters, configs, strict=True)]
 
@@ -98,7 +98,7 @@ class Simulation:
     def __init__(self, ragdoll, config, world=None):
         self.ragdoll = ragdoll
         self.model = ragdoll.model
-        self.world = World(self.model, ragdoll.substeps, ragdoll.frame_dt_s) if world is None \
+        self.world = World(self.model, ragdoll.substeps) if world is None \
             else world
         self.world.simulations.append(self)
         self.config = config

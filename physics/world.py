@@ -39,15 +39,13 @@ class World:
     Args:
         model: the compiled MjModel (physics.model_builder.WorldModel.model).
         substeps: physics steps per animation frame.
-        frame_dt_s: duration of one animation frame, s.
     """
 
-    def __init__(self, model, substeps, frame_dt_s):
+    def __init__(self, model, substeps):
         mujoco.set_mju_user_warning(_keep_warning)
         self.model = model
         self.data = mujoco.MjData(model)
         self.substeps = substeps
-        self.frame_dt_s = frame_dt_s
         self.simulations = []
         self.frame = None
         self.impulses = []
