@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from ..physics import RagdollError, target_from_world
+from ..physics import RagdollError, TargetPose, target_from_world
 from ..physics.config import SETTINGS
 from ..physics.recognition import role_report
 from ..physics.tracking import TrackingLog
@@ -250,7 +250,9 @@ def _key_diagnostics(source, rig, action, frames, measures, errors, joint_names)
 class _FrameReader:
     """Evaluates every armature, frame by frame, into arrays for the whole range.
 
-    One ``frame_set`` per frame serves every armature and the animated colliders.
+    One ``frame_set`` per frame serves every armature and the animated colliders. The bone
+    world frames and targets worked out for a part of the range are kept, so they are never
+    worked out twice.
     """
 
     def __init__(self, sessions, sources, scene, frames):
@@ -263,6 +265,14 @@ class _FrameReader:
         self._animated = sessions[0].animated_colliders
         self._collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in self._animated}
         self._depsgraph = bpy.context.evaluated_depsgraph_get()
+        self._world = [np.empty_like(poses) for poses in self.poses]
+        self._targets = []
+        for session in sessions:
+            bodies = len(session.layout.bones)
+            self._targets.append(TargetPose(np.empty((count, bodies - 1, 4)),
+                                            np.empty((count, 3)), np.empty((count, 4)),
+                                            np.empty((count, bodies, 3))))
+        self._done = np.zeros((len(sessions), count), dtype=bool)
 
     def read(self, start, stop):
         """Evaluate the frames of indices ``start`` to ``stop`` (exclusive)."""
@@ -277,12 +287,17 @@ class _FrameReader:
                 self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
 
     def targets(self, character, start, stop):
-        """(bone world frames (k, n, 4, 4), TargetPose) of one armature, frame indices
-        ``start`` to ``stop`` - 1."""
+        """Many-frame TargetPose of one armature, frame indices ``start`` to ``stop`` - 1 (read)."""
         session = self.sessions[character]
         world = session.bridge.world_frames(self.object_matrices[character, start:stop, None],
                                             self.poses[character][start:stop])
-        return world, target_from_world(session.ragdoll, world)
+        target = target_from_world(session.ragdoll, world)
+        self._world[character][start:stop] = world
+        kept = self._targets[character]
+        for name in ("joint_quat", "root_pos", "root_quat", "com_pos"):
+            getattr(kept, name)[start:stop] = getattr(target, name)
+        self._done[character, start:stop] = True
+        return target
 
     def characters(self):
         """One CharacterFrames per session (all frames read); stores the colliders' poses."""
@@ -290,9 +305,10 @@ class _FrameReader:
             {name: orthonormal_frames(m) for name, m in self._collider_matrices.items()})
         result = []
         for character in range(len(self.sessions)):
-            world, targets = self.targets(character, 0, len(self.frames))
-            result.append(CharacterFrames(self.poses[character], targets, world,
-                                          self.grabs[character]))
+            if not self._done[character].all():
+                self.targets(character, 0, len(self.frames))
+            result.append(CharacterFrames(self.poses[character], self._targets[character],
+                                          self._world[character], self.grabs[character]))
         return result
 
 
@@ -329,7 +345,7 @@ def _read_and_simulate(sessions, sources, scene, frames, progress):
     def plan(start, stop):
         """Read frames up to index ``stop`` and return the controls from ``start`` to it."""
         reader.read(start + 1 if start else 0, stop + 1)
-        targets = [reader.targets(c, start, stop + 1)[1] for c in range(len(sessions))]
+        targets = [reader.targets(c, start, stop + 1) for c in range(len(sessions))]
         if not start:
             world.reset(int(frames[0]), [target[0] for target in targets])
             record_all()
