@@ -288,6 +288,17 @@ def _hermite(u, p0, p1, m0, m1):
             + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * m1)
 
 
+def _swing_pitch(u, start_pitch, start_rate, dorsi):
+    """Foot pitch (rad) at swing phase ``u`` (0..1): from the toe-off pitch, changing at
+    ``start_rate`` per unit of ``u``, to ``dorsi`` (slightly toes-up) at 0.55, flat from 0.85."""
+    u1, u2 = 0.55, 0.85
+    if u < u1:
+        return _hermite(u / u1, start_pitch, dorsi, start_rate * u1, 0.0)
+    if u < u2:
+        return _hermite((u - u1) / (u2 - u1), dorsi, 0.0, 0.0, 0.0)
+    return 0.0
+
+
 # --------------------------------------------------------------------------------------
 # Walk planner
 # --------------------------------------------------------------------------------------
@@ -412,13 +423,7 @@ class _Foot:
         pos[2] += lift * (u ** a * (1.0 - u) ** c) / (peak ** a * (1.0 - peak) ** c)
         # foot pitch: plantarflexed at toe-off -> slightly toes-up -> flat before landing
         dorsi = -math.radians(self.p["swing_dorsi_deg"]) * min(amount * 3.0, 1.0)
-        u1, u2 = 0.55, 0.85
-        if u < u1:
-            pitch = _hermite(u / u1, f0, dorsi, fv0 * u1, 0.0)
-        elif u < u2:
-            pitch = _hermite((u - u1) / (u2 - u1), dorsi, 0.0, 0.0, 0.0)
-        else:
-            pitch = 0.0
+        pitch = _swing_pitch(u, f0, fv0, dorsi)
         toe = _hermite(min(u / 0.5, 1.0), g0, 0.0, 0.0, 0.0)
         return pos, pitch, toe
 

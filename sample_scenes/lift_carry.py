@@ -63,6 +63,7 @@ create_humanoid = _build.create_humanoid
 _frame = _build._frame
 _hermite = _build._hermite
 _mat_to_quat = _build._mat_to_quat
+_swing_pitch = _build._swing_pitch
 _rest_data = _build._rest_data
 _rigid_inv = _build._rigid_inv
 _rot = _build._rot
@@ -230,14 +231,7 @@ class _FootPlan:
         pos = p0 + sh * (b["ball"] - p0)
         pos[2] = _hermite(u, p0[2], b["ball"][2], 0.0, 0.0)
         pos[2] += p["swing_lift"] * 16.0 * u * u * (1.0 - u) * (1.0 - u)
-        dorsi = -math.radians(5.0)
-        u1, u2 = 0.55, 0.85
-        if u < u1:
-            pitch = _hermite(u / u1, f0, dorsi, fv0 * u1, 0.0)
-        elif u < u2:
-            pitch = _hermite((u - u1) / (u2 - u1), dorsi, 0.0, 0.0, 0.0)
-        else:
-            pitch = 0.0
+        pitch = _swing_pitch(u, f0, fv0, -math.radians(5.0))
         return pos, pitch, min(pitch, 0.0)
 
     def pose(self, t):
