@@ -28,37 +28,17 @@ with the feet side by side 0.25 m apart, squat (hips back and down, trunk ~45 de
 forward), hands close on the box, hold, stand up with it, carry it 2 m, stop.
 """
 
-import importlib.util
 import math
 import os
 import sys
-import tempfile
 
-if "bpy" not in sys.modules:  # standalone run: keep Blender out of ~/.config
-    os.environ.setdefault(
-        "BLENDER_USER_RESOURCES",
-        os.path.join(tempfile.gettempdir(), "active_ragdoll_blender_user"),
-    )
+# build.py first: on a standalone run it keeps Blender out of ~/.config before bpy loads.
+sys.path.append(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from sample_scenes import build as _build  # noqa: E402
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
-def _load_build():
-    """``sample_scenes/build.py`` as a module (shared with the tests under one name)."""
-    name = "active_ragdoll_sample_scenes_build"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, os.path.join(HERE, "build.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-_build = _load_build()
 create_humanoid = _build.create_humanoid
 _frame = _build._frame
 _hermite = _build._hermite

@@ -26,37 +26,17 @@ Every mesh the ragdoll stands on gets the registered ``object.ragdoll_collider``
 Everything is deterministic.
 """
 
-import importlib.util
 import math
 import os
 import sys
-import tempfile
 
-if "bpy" not in sys.modules:  # standalone run: keep Blender out of ~/.config
-    os.environ.setdefault(
-        "BLENDER_USER_RESOURCES",
-        os.path.join(tempfile.gettempdir(), "active_ragdoll_blender_user"),
-    )
+# build.py first: on a standalone run it keeps Blender out of ~/.config before bpy loads.
+sys.path.append(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from sample_scenes import build as _build  # noqa: E402
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
-def _load_build():
-    """``sample_scenes/build.py`` as a module (one shared name, as ``lift_carry.py`` does)."""
-    name = "active_ragdoll_sample_scenes_build"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, os.path.join(HERE, "build.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-_build = _load_build()
 build_walk_scene = _build.build_walk_scene
 
 # --------------------------------------------------------------------------------------
