@@ -30,6 +30,28 @@ def lowest_point(p0, p1, r):
     return np.array([p[0], p[1], p[2] - r])
 
 
+def follow_lowest_foot_points(matrices, lowest, feet, previous, slip):
+    """Per side: append the lowest point of the foot or toe capsule to ``feet[side]`` and,
+    after the first frame, how far (m, horizontally) the material point that was lowest at
+    the previous frame has moved since, to ``slip[side]``.
+
+    Args:
+        matrices: {bone name: (4, 4) world matrix} at this frame.
+        lowest: {bone name: lowest point (3,) of its capsule} at this frame.
+        feet, slip: {"L" | "R": list}, appended to.
+        previous: {"L" | "R": (bone name, that point in the bone's frame (4,))}, updated.
+    """
+    for side in "LR":
+        name = min((f"foot.{side}", f"toe.{side}"), key=lambda n: lowest[n][2])
+        point = lowest[name]
+        feet[side].append(point)
+        if side in previous:
+            bone, local = previous[side]
+            moved = (matrices[bone] @ local)[:3] - feet[side][-2]
+            slip[side].append(float(np.hypot(moved[0], moved[1])))
+        previous[side] = (name, np.linalg.inv(matrices[name]) @ np.append(point, 1.0))
+
+
 def stance_runs(stance):
     """[(first, end)] runs of frames with the same stance foot (stance: (n,) per frame)."""
     n = len(stance)

@@ -14,7 +14,8 @@ import bpy
 import numpy as np
 import pytest
 
-from capsules import capsule_radius, capsule_segment, lowest_point, stance_runs
+from capsules import (capsule_radius, capsule_segment, follow_lowest_foot_points, lowest_point,
+                      stance_runs)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BLEND = os.path.join(ROOT, "sample_scenes", "lift_carry.blend")
@@ -100,15 +101,7 @@ def scene_facts():
         shp = {n: _shape(m, bones[n], radius[n]) for n, m in mats.items()}
         shapes.append(shp)
         low = {n: lowest_point(*s) for n, s in shp.items()}
-        for s in "LR":
-            name = min((f"foot.{s}", f"toe.{s}"), key=lambda n: low[n][2])
-            p = low[name]
-            feet[s].append(p)
-            if s in prev:
-                pname, q = prev[s]
-                moved = (mats[pname] @ q)[:3] - feet[s][-2]
-                slip[s].append(math.hypot(moved[0], moved[1]))
-            prev[s] = (name, np.linalg.inv(mats[name]) @ np.append(p, 1.0))
+        follow_lowest_foot_points(mats, low, feet, prev, slip)
         hands.append({s: 0.5 * (shp[f"hand.{s}"][0] + shp[f"hand.{s}"][1]) for s in "LR"})
         hand_rot.append(mats["hand.L"][:3, :3].T @ mats["hand.R"][:3, :3])
         hips.append(mats["hips"][:3, 3])

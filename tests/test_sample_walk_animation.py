@@ -21,7 +21,8 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from capsules import capsule_radius, capsule_segment, lowest_point, stance_runs  # noqa: E402
+from capsules import (capsule_radius, capsule_segment, follow_lowest_foot_points,  # noqa: E402
+                      lowest_point, stance_runs)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BUILD_PY = os.path.join(ROOT, "sample_scenes", "build.py")
@@ -92,16 +93,7 @@ def _measure(scene, obj):
             mats[pb.name] = m
             if pb.name.startswith("foot."):
                 heel[pb.name[-1]].append(_heel_z(h, t, radius[pb.name]))
-        for s in "LR":
-            name = min((f"foot.{s}", f"toe.{s}"), key=lambda n: low[n][2])
-            p = low[name]
-            feet[s].append(p)
-            # where the material point that was lowest at the previous frame is now
-            if s in prev:
-                pname, q = prev[s]
-                moved = (mats[pname] @ q)[:3] - feet[s][-2]
-                contact_slip[s].append(np.hypot(moved[0], moved[1]))
-            prev[s] = (name, np.linalg.inv(mats[name]) @ np.append(p, 1.0))
+        follow_lowest_foot_points(mats, low, feet, prev, contact_slip)
         body_min.append(min(p[2] for n, p in low.items() if not n.startswith(("foot.", "toe."))))
         hips.append(np.array(obj.pose.bones["hips"].head))
     fps = scene.render.fps / scene.render.fps_base
