@@ -37,6 +37,11 @@ FOOT_ROLES = ("foot", "toe")
 # raises the time constant to twice the timestep at low physics rates.
 CONTACT_SOLREF = [0.004, 1.0]
 AIR_DENSITY_KG_M3 = 1.2
+# Joint-limit time constant (s) and damping ratio. MuJoCo's default 0.02 s lets a limb run far
+# past its cone (an elbow driven by 60 N*m: 26 degrees); with 4 ms a servo driving a joint
+# 30 degrees past its cone at full strength is stopped within 4 degrees of it
+# (tests/test_joint_limits.py).
+LIMIT_SOLREF = [0.004, 1.0]
 
 
 @dataclass(eq=False)
@@ -268,6 +273,8 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
 
 def _make_spec(name, timestep_s, ground=True):
     spec = mujoco.MjSpec()
+    # Every angle we give the spec (joint ranges) is in radians; MjSpec reads degrees by default.
+    spec.compiler.degree = False
     spec.modelname = f"{name}_ragdoll"
     spec.option.timestep = timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -295,7 +302,8 @@ def _add_bodies(spec, layout, prefix):
         else:
             spec_body.add_joint(name=f"{name}_joint", type=mujoco.mjtJoint.mjJNT_BALL,
                                 limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                                range=[0.0, float(layout.cone_rad[body])])
+                                range=[0.0, float(layout.cone_rad[body])],
+                                solref_limit=LIMIT_SOLREF)
         length = float(layout.lengths_m[body])
         spec_body.add_geom(name=f"{name}_geom", mass=float(layout.masses_kg[body]),
                            solref=CONTACT_SOLREF, group=RAGDOLL_GROUP,
