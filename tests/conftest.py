@@ -12,6 +12,7 @@ REPO = os.path.dirname(TESTS)
 sys.path.insert(0, TESTS)
 
 import bpy  # noqa: E402
+import addon_utils  # noqa: E402
 
 import active_ragdoll  # noqa: E402
 
@@ -41,3 +42,21 @@ def walk_scene():
     """The bundled sample walk, freshly opened."""
     bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
     return bpy.context.scene
+
+
+HANDLER_LISTS = ("load_post", "load_pre", "save_pre", "save_post", "depsgraph_update_post",
+                 "frame_change_post")
+
+
+@pytest.fixture
+def rigify(empty_scene):
+    """Rigify enabled for one test (``default_set`` creates the preferences its register
+    needs headless). Disabling it leaves its load_post handler behind: remove what it added."""
+    before = {name: list(getattr(bpy.app.handlers, name)) for name in HANDLER_LISTS}
+    addon_utils.enable("rigify", default_set=True)
+    yield empty_scene
+    addon_utils.disable("rigify", default_set=True)
+    for name, functions in before.items():
+        handlers = getattr(bpy.app.handlers, name)
+        for function in [f for f in handlers if f not in functions]:
+            handlers.remove(function)

@@ -5,7 +5,6 @@ a 0.5-3 degree cone because radians were handed to it as degrees. These tests re
 MuJoCo got and what the joints then do, not the arrays we hand over.
 """
 
-import addon_utils
 import bpy
 import mujoco
 import numpy as np
@@ -47,14 +46,10 @@ def test_sample_humanoid_joints_get_their_anatomical_cones_in_radians(walk_scene
     assert np.isclose(np.rad2deg(knee), 140.0), "a knee bends 140 degrees, not 2.4"
 
 
-def test_rigify_rig_joints_get_their_anatomical_cones_in_radians(empty_scene):
-    addon_utils.enable("rigify", default_set=True)
-    try:
-        bpy.ops.object.armature_human_metarig_add()
-        metarig = bpy.context.active_object
-        ragdoll = build_sessions([metarig], scene_fps(empty_scene))[0].ragdoll
-    finally:
-        addon_utils.disable("rigify", default_set=True)
+def test_rigify_rig_joints_get_their_anatomical_cones_in_radians(rigify):
+    bpy.ops.object.armature_human_metarig_add()
+    metarig = bpy.context.active_object
+    ragdoll = build_sessions([metarig], scene_fps(rigify))[0].ragdoll
     assert ragdoll.layout.humanoid
     compiled = _compiled_cones(ragdoll)
     np.testing.assert_allclose(compiled, _anatomical_cones(ragdoll.layout), rtol=1e-9)

@@ -93,24 +93,6 @@ def _march_keys(obj, bone_of_key, fps, step=2):
     return key_action(obj, keys, name=f"{obj.name}_march")
 
 
-HANDLER_LISTS = ("load_post", "load_pre", "save_pre", "save_post", "depsgraph_update_post",
-                 "frame_change_post")
-
-
-@pytest.fixture
-def rigify(empty_scene):
-    """Rigify enabled for one test (``default_set`` creates the preferences its register
-    needs headless). Disabling it leaves its load_post handler behind: remove what it added."""
-    before = {name: list(getattr(bpy.app.handlers, name)) for name in HANDLER_LISTS}
-    addon_utils.enable("rigify", default_set=True)
-    yield empty_scene
-    addon_utils.disable("rigify", default_set=True)
-    for name, functions in before.items():
-        handlers = getattr(bpy.app.handlers, name)
-        for function in [f for f in handlers if f not in functions]:
-            handlers.remove(function)
-
-
 @pytest.fixture
 def bvh_importer(empty_scene):
     """Blender's BVH importer enabled for one test."""
