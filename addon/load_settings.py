@@ -23,7 +23,8 @@ class RagdollLoadSettings(bpy.types.PropertyGroup):
         description="Animatable: while on, both hands that touch the load hold it")
     break_force_n: bpy.props.FloatProperty(
         name="Break Force", default=DEFAULT_BREAK_FORCE_N, soft_min=0.0, soft_max=5000.0,
-        description="Force on a hand (N) above which the hold breaks and the load drops")
+        description="Force (N) the hands hold the load with (its mass times its acceleration "
+                    "against gravity) above which the hold breaks and the load drops")
     grab_distance_m: bpy.props.FloatProperty(
         name="Reach", default=GRAB_DISTANCE_M, soft_min=0.0, soft_max=0.2, unit="LENGTH",
         description="How close both hands must come to the load to grab it")

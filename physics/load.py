@@ -1,8 +1,18 @@
 """A load the ragdoll can carry: a free body, grabbed by welds to the hands, that can drop.
 
 The hold follows the thesis: when the grab switch is on and both hands touch (or nearly
-touch) the load, a weld fixes it to each hand at their current relative pose; the weld
-breaks, and the load drops, when its constraint force exceeds the break force.
+touch) the load, a weld fixes it to each hand at their current relative pose; the hold
+breaks, and the load drops, when the force the hands hold it with exceeds the break force.
+
+That force is the load's own: its mass times its acceleration against gravity over the last
+frame, ``m * |a - g|`` (what the welds together apply to it when nothing else touches it).
+The force of one weld at one physics step, used before, also counts the two hands squeezing
+the load between them and one step's chatter, which never pull a load out of a grip.
+
+The load's weight comes onto the hands gradually (``carried_share``) as it leaves what it
+rests on; the posture correction counts only that share. Counting the whole load from the
+grab on moved the hips back ~12 cm while the box was still on the floor, which yanked it
+up through the hands at 2.5 g (measured on the lift sample).
 """
 
 from dataclasses import dataclass
@@ -19,10 +29,21 @@ LOAD_GEOM = "load_geom"
 # A grip of a 2 kg box at 2 g (a quick lift) is ~40 N; people hold ~300-400 N with both hands
 # before their grip slips (Mathiowetz et al., "Grip and pinch strength: normative data for
 # adults", Arch. Phys. Med. Rehabil. 66, 1985: grip 400-500 N per hand, used here at a
-# fraction because a box is held flat-handed, not gripped).
-DEFAULT_BREAK_FORCE_N = 600.0
+# fraction because a box is held flat-handed, not gripped): 600 N a hand, 1200 N for the
+# pair, which is what the holding force counts.
+DEFAULT_BREAK_FORCE_N = 1200.0
 GRAB_DISTANCE_M = 0.04
 WELD_SOLREF = [0.01, 1.0]
+# How fast (share of the load's weight per second) the weight comes onto the hands once the
+# load leaves what it rests on, and goes off them when it is set down: 0.25 s from floor to
+# fully carried, about the time people take to take up a load's weight.
+CARRY_RATE_PER_S = 4.0
+# Multiplier of the holding hands' wrist gains (kp, kd, max torque) while they hold a load.
+# A wrist servo stiff enough for a free hand (kp per kg of hand) chatters against the weld of
+# a heavy load, whose weight the arms carry anyway: on the lift sample with correct joint
+# limits, full wrist gains shook a 15 kg box at 6-12 Hz with a mean holding force of 700 N
+# (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N).
+HELD_HAND_GAIN = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,7 +56,7 @@ class LoadSpec:
         pose_world: (4, 4) rigid world transform of its origin at the first frame.
         half_extents_m: (3,) half size of its box in its own frame, or None for a hull.
         hull_vertices_m: (k, 3) vertices of its convex hull in its own frame (metres), or None.
-        break_force_n: weld force at which the hold breaks.
+        break_force_n: holding force (N) at which the hold breaks (see the module docstring).
         grab_distance_m: how close both hands must come to the load for a grab.
     """
 
@@ -101,9 +122,11 @@ class Hold:
         self.simulation = simulation
         self.load = load
         self.body = model.body(named(LOAD_BODY)).id
+        self._dof = int(model.jnt_dofadr[model.body_jntadr[self.body]])
         self.geom = model.geom(named(LOAD_GEOM)).id
         layout = simulation.ragdoll.layout
         self.hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
+        self.hand_indices = [body for body, role in enumerate(layout.roles) if role == "hand"]
         self.hand_bodies = [model.body(named(name)).id for name in self.hands]
         self.hand_geoms = [model.geom(named(f"{name}_geom")).id for name in self.hands]
         self.welds = [model.equality(named(f"grab_{name}")).id for name in self.hands]
@@ -111,6 +134,13 @@ class Hold:
         self.dropped = False
         self.events = []
         self.weld_force_n = 0.0
+        self._velocity = None
+        self.carried_share = 0.0
+
+    @property
+    def carried_mass_kg(self):
+        """The part of the load's mass whose weight the hands carry now (kg)."""
+        return self.load.mass_kg * self.carried_share if self.held else 0.0
 
     def hand_distance_m(self):
         """Largest surface distance of any hand to the load (inf beyond the grab reach)."""
@@ -133,7 +163,8 @@ class Hold:
             self.dropped = False
             return False
         if self.held:
-            self.weld_force_n = self._weld_force_n()
+            self.weld_force_n = self.holding_force_n()
+            self._update_carried_share()
             if self.weld_force_n > self.load.break_force_n:
                 self._release()
                 self.dropped = True
@@ -155,19 +186,40 @@ class Hold:
             model.eq_data[weld, 10] = 1.0
             data.eq_active[weld] = 1
         self.held = True
+        self._velocity = None
 
     def _release(self):
+        self.carried_share = 0.0
         for weld in self.welds:
             self.simulation.data.eq_active[weld] = 0
         self.held = False
 
-    def _weld_force_n(self):
-        """Largest weld (constraint) force of any hand on the load at the last step, N."""
-        data = self.simulation.data
-        rows = np.flatnonzero(data.efc_type[: data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-        forces = [np.linalg.norm(data.efc_force[rows[data.efc_id[rows] == weld][:3]])
-                  for weld in self.welds]
-        return float(max(forces, default=0.0))
+    def holding_force_n(self):
+        """Force (N) needed to hold the load over the last frame: ``m * |a - g|``.
+
+        ``a`` is the change of its linear velocity since the previous call over the frame's
+        duration (the first call after a grab counts it as at rest). While the load still
+        rests on something this counts its whole weight, so a load too heavy to hold drops
+        as soon as it is grabbed.
+        """
+        simulation = self.simulation
+        velocity = simulation.data.qvel[self._dof:self._dof + 3].copy()
+        previous = velocity if self._velocity is None else self._velocity
+        self._velocity = velocity
+        acceleration = (velocity - previous) / simulation.ragdoll.frame_dt_s
+        return float(self.load.mass_kg * np.linalg.norm(acceleration
+                                                        - simulation.model.opt.gravity))
+
+    def _update_carried_share(self):
+        """Move carried_share toward 1 while nothing but the character touches the load, and
+        toward 0 while it rests on something, by at most CARRY_RATE_PER_S."""
+        simulation = self.simulation
+        data, own = simulation.data, set(simulation.ragdoll.geoms.tolist())
+        supported = any(self.geom in (c.geom1, c.geom2) and not {c.geom1, c.geom2} & own
+                        for c in data.contact[:data.ncon])
+        step = CARRY_RATE_PER_S * simulation.ragdoll.frame_dt_s
+        self.carried_share = float(np.clip(
+            self.carried_share + (-step if supported else step), 0.0, 1.0))
 
 
 def _body_pose(data, body):

@@ -117,8 +117,8 @@ class Posture:
         data, ids = self.simulation.data, self.simulation.ragdoll.body_ids
         mass, moment = self.masses.sum(), self.masses @ data.xipos[ids]
         if with_load and self.hold is not None and self.hold.held:
-            mass += self.hold.load.mass_kg
-            moment = moment + self.hold.load.mass_kg * data.xipos[self.hold.body]
+            mass += self.hold.carried_mass_kg
+            moment = moment + self.hold.carried_mass_kg * data.xipos[self.hold.body]
         return moment / mass
 
     def support_distance_m(self):
@@ -155,7 +155,9 @@ class Posture:
         if not held or self.method == "none":
             return
         data, ids = self.simulation.data, self.simulation.ragdoll.body_ids
-        load_mass, load_pos = self.hold.load.mass_kg, data.xipos[self.hold.body]
+        load_mass, load_pos = self.hold.carried_mass_kg, data.xipos[self.hold.body]
+        if load_mass <= 0.0:
+            return
         offset = (load_pos - self.centre_of_mass(with_load=False))[:2]
         distance = np.linalg.norm(offset)
         if distance < 1e-6:
@@ -191,7 +193,8 @@ class Posture:
         ahead = (centre is not None and np.isfinite(outside) and outside > 0.0 and np.dot(
             self.centre_of_mass()[:2] - centre, self.direction[:2]) > 0.0)
         if ahead:
-            self._extra_shift = min(self._extra_shift + FEEDBACK_GAIN * outside, MAX_FEEDBACK_M)
+            self._extra_shift = min(self._extra_shift + FEEDBACK_GAIN * outside
+                                    * self.hold.carried_share, MAX_FEEDBACK_M)
         else:
             self._extra_shift *= FEEDBACK_DECAY
         return self._extra_shift

@@ -7,7 +7,7 @@ import numpy as np
 from . import config as cfg
 from . import segments
 from .balance import WeakBalance
-from .load import Hold
+from .load import HELD_HAND_GAIN, Hold
 from .posture import Posture
 from .projectile import Thrower
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
@@ -153,6 +153,8 @@ class Simulation:
         control_mass = layout.control_mass_kg[1:]
         strength = layout.strength_nm[1:]
         multiplier = np.array([config.bone_gain.get(name, 1.0) for name in names[1:]])
+        if self.hold is not None and self.hold.held:
+            multiplier[np.asarray(self.hold.hand_indices, dtype=int) - 1] *= HELD_HAND_GAIN
         kp = config.kp * control_mass * multiplier
         kd = config.kd * control_mass * multiplier
         torque = config.max_torque_nm * strength / strength.max() * multiplier
@@ -250,7 +252,10 @@ class Simulation:
             watcher to call after every physics step (None when nothing can hit).
         """
         if self.hold is not None:
+            was_held = self.hold.held
             self.hold.update(self.frame, grab)
+            if self.hold.held != was_held:
+                self.apply_gains(self.config, keep_base=True)
             self.posture.update()
             target, next_target = self.posture.apply(target), self.posture.apply(next_target)
         for thrower in self.throwers:

@@ -40,6 +40,7 @@ class TrackingLog:
         self.deepest_contact_m = np.zeros(count)
         self.body_com = np.empty((count, len(self._bodies), 3))
         self.load_com = np.full((count, 3), np.nan)
+        self.load_carried_kg = np.zeros(count)
         self.recorded = 0
 
     def record(self):
@@ -60,6 +61,7 @@ class TrackingLog:
         hold = self.simulation.hold
         if hold is not None and hold.held:
             self.load_com[index] = data.xipos[hold.body]
+            self.load_carried_kg[index] = hold.carried_mass_kg
         self.recorded += 1
 
     def body_world(self):
@@ -104,15 +106,15 @@ class TrackingLog:
         return np.arccos(np.clip(up[:, 2], -1.0, 1.0))
 
     def centre_of_mass(self):
-        """(F, 3) world centre of mass of the ragdoll, plus the load at frames it was held."""
+        """(F, 3) world centre of mass of the ragdoll, plus the part of the load the hands
+        carried (physics.load.Hold.carried_mass_kg) at frames it was held."""
         masses = self.simulation.model.body_mass[self._bodies]
         moment, mass = np.einsum("b,fbi->fi", masses, self.body_com), np.full(
             len(self.frames), masses.sum())
         held = ~np.isnan(self.load_com[:, 0])
-        hold = self.simulation.hold
         if held.any():
-            load_mass = hold.load.mass_kg
-            moment[held] += load_mass * self.load_com[held]
+            load_mass = self.load_carried_kg[held]
+            moment[held] += load_mass[:, None] * self.load_com[held]
             mass[held] += load_mass
         return moment / mass[:, None]
 

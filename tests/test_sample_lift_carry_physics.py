@@ -25,8 +25,9 @@ def _bake(scene, mass_kg, posture="whole_body"):
     return bake(source, scene)
 
 
-def test_ten_kilos_are_lifted_and_carried_to_the_end(lift_scene):
-    report = _bake(lift_scene, 10.0)
+@pytest.mark.parametrize("mass_kg", [10.0, 30.0])
+def test_the_box_is_lifted_and_carried_to_the_end(lift_scene, mass_kg):
+    report = _bake(lift_scene, mass_kg)
     load = report["load"]
     assert not report["fell"] and not load["dropped"]
     first_grab = load["grab_frames"][0]
