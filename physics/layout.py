@@ -111,6 +111,17 @@ def plan_bodies(skeleton, total_mass_kg, min_bone_length_m=MIN_BONE_LENGTH_M,
         trees, sizes = np.unique(tree_of[candidate], return_counts=True)
         root = trees[np.argmax(sizes)]
     bones = np.array(_parents_first(nearest, np.flatnonzero(candidate & (tree_of == root))))
+    short = simulable & (skeleton.lengths_m < min_bone_length_m)
+    if len(bones) == 1 and np.count_nonzero(short) > 1:
+        rest = skeleton.rest_world
+        ends = np.concatenate([rest[:, :3, 3], rest[:, :3, 3] + rest[:, :3, 1]
+                               * skeleton.lengths_m[:, None]])
+        size_cm = float(np.ptp(ends, axis=0).max()) * 100
+        raise RagdollError(
+            f"Armature '{skeleton.name}' is {size_cm:.3g} cm across: {np.count_nonzero(short)} "
+            f"of its bones are shorter than the {min_bone_length_m * 100:g} cm a rigid body "
+            f"needs, which leaves only '{names[bones[0]]}' to simulate; build or scale it at "
+            "real size (1 Blender unit = 1 m) and apply the scale")
     body_of_bone = {bone: body for body, bone in enumerate(bones)}
     parents = np.array([body_of_bone.get(nearest[bone], -1) for bone in bones])
 

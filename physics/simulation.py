@@ -155,7 +155,8 @@ class Simulation:
         multiplier = np.array([config.bone_gain.get(name, 1.0) for name in names[1:]])
         kp = config.kp * control_mass * multiplier
         kd = config.kd * control_mass * multiplier
-        torque = config.max_torque_nm * strength / strength.max() * multiplier
+        strongest = strength.max() if strength.size else 1.0
+        torque = config.max_torque_nm * strength / strongest * multiplier
         self._set_servo(ragdoll.joint_actuators, kp, 0.0, np.zeros_like(kp), torque)
         model.dof_damping[ragdoll.joint_dof_adr[:, None] + np.arange(3)] = kd[:, None]
         self.joint_kd = kd

@@ -20,7 +20,9 @@ def world_summary(simulation, log, targets, feet=None):
     """
     balance = simulation.balance
     impacts = list(balance.impacts) if balance is not None else []
-    errors = log.joint_error_rad(targets).mean(axis=1) if log.qpos.size else np.zeros(0)
+    joint_errors = log.joint_error_rad(targets)
+    errors = (joint_errors.mean(axis=1) if joint_errors.shape[-1]
+              else np.zeros(len(log.frames)))
     recovered = None
     breaks = [impact["frame"] for impact in impacts if impact["broke_balance"]]
     if breaks and not balance.settings.stay_down:
