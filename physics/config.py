@@ -56,6 +56,10 @@ PIN_MAX_TORQUE_ERROR_RAD = 0.5
 # root balance holds the body up the same way). Without it the pin sags ~2 cm under the
 # weight, the legs no longer fit between pelvis and floor, and the feet land short.
 PIN_WEIGHT_SUPPORT = 0.5
+# Joint damping is capped at this many times the joint's smallest effective inertia per
+# physics step (see Simulation.damping_limit). The default kd asks up to ~990 of it (the sample
+# humanoid's shins at 60 Hz), 80 at the default 600 Hz.
+MAX_DAMPING_STEP_RATIO = 1000.0
 # Bones shorter than this are not simulated (they copy the target).
 MIN_BONE_LENGTH_M = 0.02
 GRAVITY_MS2 = 9.81

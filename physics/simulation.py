@@ -155,6 +155,11 @@ class Simulation:
         multiplier = np.array([config.bone_gain.get(name, 1.0) for name in names[1:]])
         kp = config.kp * control_mass * multiplier
         kd = config.kd * control_mass * multiplier
+        limit = self.damping_limit()
+        if not keep_base:
+            self.damping_capped = tuple(name for name, wanted, most
+                                        in zip(names[1:], kd, limit) if wanted > most)
+        kd = np.minimum(kd, limit)
         strongest = strength.max() if strength.size else 1.0
         torque = config.max_torque_nm * strength / strongest * multiplier
         self._set_servo(ragdoll.joint_actuators, kp, 0.0, np.zeros_like(kp), torque)
@@ -188,6 +193,20 @@ class Simulation:
             limit = weight * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * body_mass * cfg.GRAVITY_MS2
             self._set_servo(actuators, k, c, -limit, limit)
         self._pin_feedforward = 2.0 * cfg.PIN_DAMPING_RATIO / omega
+
+    def damping_limit(self):
+        """(nb-1,) most joint damping the timestep keeps stable, N*m*s/rad.
+
+        The damping is implicit, but the contacts are solved against the explicit
+        acceleration of the damped velocity error, so a damping far above the joint's
+        inertia per step (``dt * kd`` over its smallest effective inertia, kg*m^2) makes the
+        ground kick the body away: kd 10000 launched the sample walk 20 m up. The limit,
+        cfg.MAX_DAMPING_STEP_RATIO inertias per step, is above what the default kd asks of any
+        joint of the sample humanoid at any allowed physics rate.
+        """
+        dofs = self.ragdoll.joint_dof_adr[:, None] + np.arange(3)
+        inertia = 1.0 / self.model.dof_invweight0[dofs].max(axis=1)
+        return cfg.MAX_DAMPING_STEP_RATIO * inertia / self.model.opt.timestep
 
     def _set_servo(self, actuators, kp, kd, force_min, force_max):
         model = self.model

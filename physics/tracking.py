@@ -8,6 +8,10 @@ from .transforms import matrix_from_quat, quat_angle, rigid
 # The ragdoll counts as fallen when its root is lower than this fraction of the root height
 # the animation asks for at that frame (so crouching in the animation is not a fall).
 FALL_HEIGHT_FRACTION = 0.5
+# The simulation counts as diverged when its root leaves the animation's by more than this
+# many times the character's reach (Simulation.reach_m, ~1 m for an adult) without having
+# fallen, or rises that far above it at any time: no fall and no push does that.
+DIVERGED_REACH_MULTIPLE = 1.5
 
 
 class TrackingLog:
@@ -154,6 +158,11 @@ class TrackingLog:
         fallen = heights < FALL_HEIGHT_FRACTION * targets.root_pos[:, 2]
         fall_frame = int(self.frames[np.argmax(fallen)]) if fallen.any() else None
         root_error = self.root_position_error_m(targets)
+        limit = DIVERGED_REACH_MULTIPLE * self.simulation.reach_m
+        standing = self.frames < fall_frame if fall_frame is not None else True
+        diverged = ((root_error > limit) & standing) | (
+            heights - targets.root_pos[:, 2] > limit)
+        diverged_frame = int(self.frames[np.argmax(diverged)]) if diverged.any() else None
         feet = self.lowest_foot_point_m()
         has_joints = errors.shape[1] > 0
         per_frame = errors.mean(axis=1) if has_joints else np.zeros(len(self.frames))
@@ -172,6 +181,9 @@ class TrackingLog:
             "mean_joint_torque_nm": float(torque.mean()) if has_joints else 0.0,
             "fell": fall_frame is not None,
             "fall_frame": fall_frame,
+            "diverged": diverged_frame is not None,
+            "diverged_frame": diverged_frame,
+            "divergence_limit_m": limit,
             "per_frame": {
                 "root_height_m": _rounded(heights),
                 "animated_root_height_m": _rounded(targets.root_pos[:, 2]),
