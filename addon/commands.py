@@ -1,7 +1,6 @@
 """The command-line commands: bake, export-mjcf, render, plot."""
 
 import argparse
-import json
 import os
 import sys
 
@@ -12,6 +11,7 @@ from ..physics.config import SETTINGS, parse_setting
 from .bake import REPORT_VERSION, bake_together
 from .physics_rig import find_physics_rig, ragdoll_sources
 from .properties import config_from_object
+from .report_json import strict_json
 
 
 # --set keys stored on the armature's load, ball and world settings: key -> (group, field).
@@ -218,7 +218,7 @@ def _bake(args):
 
         def write_report(path):
             with open(path, "w", encoding="utf-8") as stream:
-                json.dump(content, stream, indent=1)
+                stream.write(strict_json(content, indent=1))
         _write_atomically(args.report, write_report)
     from ..operators.bake import summary_line
 
