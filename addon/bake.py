@@ -20,6 +20,7 @@ from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .load_io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions, scene_fps
+from .source_checks import animation_warnings, evaluable, require_finite, require_memory
 from .world_io import ball_object
 
 REPORT_VERSION = 2
@@ -110,15 +111,16 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         require_armature(source)
     start, end = shared_frame_range(sources, scene, frame_start, frame_end)
     progress = progress or (lambda fraction, text: None)
-    sessions = build_sessions(sources, scene_fps(scene), configs)
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
-
-    interactive = bool(sessions[0].animated_colliders) or any(
-        session.load is not None or session.ball is not None for session in sessions)
-    adapted = any(session.feet is not None for session in sessions)
-    read_first = interactive or adapted or len(sessions) > 1
-    with live.suspended():
+    found = {source.name: [] for source in sources}
+    with evaluable(sources, scene, found), live.suspended():
+        sessions = build_sessions(sources, scene_fps(scene), configs)
+        require_memory(sessions, start, end)
+        interactive = bool(sessions[0].animated_colliders) or any(
+            session.load is not None or session.ball is not None for session in sessions)
+        adapted = any(session.feet is not None for session in sessions)
+        read_first = interactive or adapted or len(sessions) > 1
         try:
             if read_first:
                 blender_started = time.perf_counter()
@@ -129,6 +131,9 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
                     sessions, sources, scene, frames, progress)
         finally:
             scene.frame_set(original_frame)
+    for session, source, character in zip(sessions, sources, characters):
+        session.warnings += found[source.name] + _setting_warnings(session) + (
+            animation_warnings(source, start, end, character.poses))
 
     if read_first:
         physics_started = time.perf_counter()
@@ -155,6 +160,28 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         report["world"] = {"armatures": [source.name for source in sources],
                            "shared": len(sources) > 1}
     return reports
+
+
+def _setting_warnings(session):
+    """Warnings about settings the physics cannot follow as given: capped damping, and a
+    ball fast enough to pass through the body between two physics steps."""
+    warnings = []
+    simulation, dt = session.simulation, session.ragdoll.physics_dt_s
+    capped = simulation.damping_capped
+    if capped:
+        warnings.append(
+            f"Damping kd {session.config.kd:g} is more than a {1 / dt:.0f} Hz physics step keeps "
+            f"stable for {len(capped)} joint{'s' if len(capped) > 1 else ''} ("
+            f"{', '.join(capped[:4])}{', ...' if len(capped) > 4 else ''}): they get the "
+            "most that is stable; raise physics_hz for more")
+    ball = session.ball
+    if ball is not None and ball.speed_ms * dt > ball.radius_m:
+        warnings.append(
+            f"The ball '{ball.name}' moves {ball.speed_ms * dt * 100:.3g} cm per physics step "
+            f"({ball.speed_ms:g} m/s at {1 / dt:.0f} Hz), more than its radius "
+            f"({ball.radius_m * 100:g} cm): it can pass through the body without hitting it; "
+            f"lower its speed below {ball.radius_m / dt:.3g} m/s, or raise physics_hz")
+    return warnings
 
 
 # How much nearer than their animations two characters may drift before they touch, m.
@@ -191,6 +218,11 @@ def _key_character(session, source, frames, character, record):
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])
     warnings = list(session.warnings)
+    if measures["diverged"]:
+        warnings.append(
+            f"The simulation diverged at frame {measures['diverged_frame']}: its root left the "
+            f"animation by more than {measures['divergence_limit_m']:.2f} m without falling; "
+            "lower kp, kd or the pin strength, or raise physics_hz")
     if carry is not None:
         load_action = key_load_copy(source, session.load, carry.pop("load_pose"), frames)
         carry["output_action"] = load_action.name
@@ -291,6 +323,8 @@ class _FrameReader:
         session = self.sessions[character]
         world = session.bridge.world_frames(self.object_matrices[character, start:stop, None],
                                             self.poses[character][start:stop])
+        require_finite(session.source_name, session.bridge.names, self.frames[start:stop],
+                       world)
         target = target_from_world(session.ragdoll, world)
         self._world[character][start:stop] = world
         kept = self._targets[character]

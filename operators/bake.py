@@ -1,19 +1,20 @@
 """ragdoll.bake: simulate the frame range and key the physics rig."""
 
-import json
-
 import bpy
 
 from ..addon.bake import bake, bake_together
 from ..addon.physics_rig import ragdoll_sources, source_of
+from ..addon.report_json import strict_json
 from ..physics import RagdollError
 from .target import RagdollOperatorMixin
 
 
 def summary_line(report):
-    """One line a person can read: frames, time, error, fall."""
+    """One line a person can read: frames, time, error, fall or divergence, warnings."""
     tracking = report["tracking"]
     fell = f"fell at frame {report['fall_frame']}" if report["fell"] else "did not fall"
+    if report.get("diverged"):
+        fell = f"diverged at frame {report['diverged_frame']}"
     load = report.get("load")
     if load:
         held = "dropped it at frame {}".format(load["drop_frame"]) if load["dropped"] else (
@@ -23,7 +24,8 @@ def summary_line(report):
             f"{report['timing_s']['total']:.2f} s: mean joint error "
             f"{tracking['mean_joint_error_rad']:.3f} rad, root error "
             f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {fell} "
-            f"-> action '{report['output_action']}'")
+            f"-> action '{report['output_action']}'"
+            + "".join(f"; warning: {warning}" for warning in report["warnings"]))
 
 
 class RAGDOLL_OT_bake(RagdollOperatorMixin, bpy.types.Operator):
@@ -60,12 +62,11 @@ def show_report(operator, source, report):
                if key not in ("tracking", "per_frame")}
     compact["tracking"] = {k: v for k, v in report["tracking"].items()
                            if not isinstance(v, list)}
-    source.active_ragdoll.last_report = json.dumps(compact)
+    source.active_ragdoll.last_report = strict_json(compact)
     line = summary_line(report)
-    source.active_ragdoll.status = " ".join([line] + report["warnings"])
-    operator.report({"WARNING"} if report["fell"] else {"INFO"}, line)
-    for warning in report["warnings"]:
-        operator.report({"WARNING"}, warning)
+    source.active_ragdoll.status = line
+    troubled = report["fell"] or report.get("diverged") or report["warnings"]
+    operator.report({"WARNING"} if troubled else {"INFO"}, line)
 
 
 def selected_sources(context):

@@ -1,0 +1,227 @@
+"""Checks of what a bake reads before it simulates: is the armature evaluated, is it animated
+over the range, are its sampled bones finite, and do the frame arrays fit in memory."""
+
+import contextlib
+import os
+
+import bpy
+import numpy as np
+
+from ..physics import RagdollError
+
+# A bake refuses when its per-frame arrays would need more than this share of the machine's
+# memory, and never more than MEMORY_CAP_BYTES.
+MEMORY_FRACTION = 0.5
+MEMORY_CAP_BYTES = 8 * 2**30
+# Pose change (matrix entries, Blender units) below which an armature counts as not moving.
+STILL_TOLERANCE = 1e-6
+
+
+def _is_evaluated(obj):
+    return obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).is_evaluated
+
+
+class _Channels:
+    """The transform channels of an object and its pose bones, to put back exactly."""
+
+    OBJECT = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle",
+              "scale")
+    BONE = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle",
+            "scale")
+
+    def __init__(self, obj):
+        self.obj = obj
+        self.object = {name: tuple(getattr(obj, name)) for name in self.OBJECT}
+        bones = obj.pose.bones
+        self.bones = {}
+        for name in self.BONE:
+            values = np.empty(len(bones) * len(getattr(bones[0], name)), dtype=np.float32)
+            bones.foreach_get(name, values)
+            self.bones[name] = values
+
+    def restore(self):
+        for name, value in self.object.items():
+            setattr(self.obj, name, value)
+        for name, values in self.bones.items():
+            self.obj.pose.bones.foreach_set(name, values)
+        self.obj.update_tag(refresh={"OBJECT", "DATA"})
+
+
+@contextlib.contextmanager
+def evaluable(sources, scene, warnings):
+    """Within this block every armature of ``sources`` is evaluated by ``scene``'s view layer.
+
+    Blender does not evaluate the animation of an armature that is disabled in viewports,
+    in an excluded or disabled collection, or not in the scene: its pose stays the rest
+    pose. Such an armature is enabled and linked to the scene's collection for the block,
+    then put back exactly (flags, links, object and bone channels), and a warning says so.
+
+    Args:
+        warnings: {armature name: list} to append each armature's warning to.
+
+    Raises:
+        RagdollError: when an armature still is not evaluated (nothing is changed then).
+    """
+    restores = []
+    try:
+        for source in sources:
+            if _is_evaluated(source):
+                continue
+            if source.name not in scene.objects:
+                reason = f"not in scene '{scene.name}'"
+            elif source.hide_viewport:
+                reason = "disabled in viewports"
+            else:
+                reason = (f"in a collection excluded from or disabled in view layer "
+                          f"'{bpy.context.view_layer.name}'")
+            record = {"source": source, "channels": _Channels(source),
+                      "hidden": source.hide_viewport, "linked": False}
+            restores.append(record)
+            source.hide_viewport = False
+            if not _is_evaluated(source) and source.name not in scene.collection.objects:
+                scene.collection.objects.link(source)
+                record["linked"] = True
+            if not _is_evaluated(source):
+                raise RagdollError(
+                    f"Armature '{source.name}' is not evaluated by view layer "
+                    f"'{bpy.context.view_layer.name}' ({reason}): enable it and its collection "
+                    "in the Outliner, then bake again")
+            warnings[source.name].append(
+                f"Armature '{source.name}' is {reason}, where Blender does not evaluate its "
+                "animation: it was enabled for the bake and put back as it was")
+        yield
+    finally:
+        for record in reversed(restores):
+            source = record["source"]
+            if record["linked"]:
+                scene.collection.objects.unlink(source)
+            source.hide_viewport = record["hidden"]
+            record["channels"].restore()
+
+
+def _keyed_range(action):
+    """(first, last) keyed frame of a layered action, or None without keys."""
+    low, high = np.inf, -np.inf
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                for curve in bag.fcurves:
+                    if len(curve.keyframe_points):
+                        first, last = curve.range()
+                        low, high = min(low, first), max(high, last)
+    return (low, high) if low <= high else None
+
+
+def animation_warnings(source, start, end, poses):
+    """Warnings about an armature whose pose does not change over the bake's frames.
+
+    They say why: no animation at all, every NLA track muted (and no action), or a frame
+    range outside the keyed frames. An armature whose pose changes gets none.
+
+    Args:
+        start, end: the bake's first and last frame.
+        poses: (F, n, 4, 4) the pose matrices read at every frame.
+    """
+    if len(poses) > 1 and np.ptp(poses, axis=0).max() > STILL_TOLERANCE:
+        return []
+    animation = source.animation_data
+    action = animation.action if animation else None
+    tracks = list(animation.nla_tracks) if animation else []
+    strips = [strip for track in tracks for strip in track.strips]
+    solo = [track for track in tracks if track.is_solo]
+    playing = [strip for track in (solo or tracks) if not track.mute
+               for strip in track.strips if not strip.mute
+               and (animation.use_nla and strip.action is not None)]
+    name = source.name
+    if action is None and not strips:
+        return [f"Armature '{name}' has no animation (no action, no NLA strip): it bakes "
+                "its current pose at every frame; give it an action"]
+    if action is None and not playing:
+        return [f"Every NLA track of '{name}' is muted (or the NLA is off) and it has no "
+                "active action: it bakes its rest pose; unmute a track in the NLA editor"]
+    ranges = [(strip.frame_start, strip.frame_end) for strip in playing]
+    keyed = _keyed_range(action) if action is not None else None
+    if keyed is not None:
+        ranges.append(keyed)
+    if not ranges:
+        return [f"Armature '{name}' has an action without keys: it bakes its current pose "
+                "at every frame; key the action"]
+    low, high = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    if end < low or start > high:
+        return [f"Frames {start}-{end} lie outside the animation of '{name}' (keyed at frames "
+                f"{low:g}-{high:g}): it holds one pose throughout; bake frames in "
+                f"{low:g}-{high:g}"]
+    return []
+
+
+def _frame_list(frames):
+    """'5-24, 30' for sorted frame numbers."""
+    parts, first = [], None
+    for index, frame in enumerate(frames):
+        if first is None:
+            first = frame
+        if index + 1 == len(frames) or frames[index + 1] != frame + 1:
+            parts.append(f"{first}" if first == frame else f"{first}-{frame}")
+            first = None
+    return ", ".join(parts)
+
+
+def require_finite(name, bone_names, frames, world):
+    """Raise RagdollError naming the bones and frames whose sampled transform is not finite.
+
+    Args:
+        name: the armature's name.
+        bone_names: (n,) bone names in the order of ``world``.
+        frames: (F,) frame numbers of ``world``.
+        world: (F, n, 4, 4) sampled world frames of the bones.
+    """
+    bad = ~np.isfinite(world).all(axis=(-2, -1))
+    if not bad.any():
+        return
+    bones = [bone_names[b] for b in np.flatnonzero(bad.any(axis=0))]
+    shown = ", ".join(f"'{bone}'" for bone in bones[:6]) + (
+        f" and {len(bones) - 6} more" if len(bones) > 6 else "")
+    raise RagdollError(
+        f"Armature '{name}' has non-finite (NaN or infinite) transforms in bone"
+        f"{'s' if len(bones) > 1 else ''} {shown} at frame"
+        f"{'s' if bad.any(axis=1).sum() > 1 else ''} "
+        f"{_frame_list([int(f) for f in frames[bad.any(axis=1)]])}: fix those keys (or "
+        "drivers and constraints) in the Graph Editor, then bake again")
+
+
+def bake_memory_bytes(sessions, count):
+    """Estimated bytes of the per-frame arrays a bake of ``count`` frames keeps (see bake.py:
+    poses, world frames, targets, the tracking log, the keyed channels and their buffers)."""
+    total = 0
+    for session in sessions:
+        bones = len(session.bridge.names)
+        bodies = len(session.layout.bones)
+        model = session.simulation.model
+        floats = (7 * 16 * bones + 10 * bones + 20 * bodies + model.nq + model.nv + model.nu
+                  + 6 * len(session.ragdoll.foot_geoms) + 80)
+        total += 8 * floats
+    return total * count
+
+
+def memory_limit_bytes():
+    """(limit in bytes, what it is): a share of physical memory, at most MEMORY_CAP_BYTES."""
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        physical = None
+    if physical and physical * MEMORY_FRACTION < MEMORY_CAP_BYTES:
+        return int(physical * MEMORY_FRACTION), (
+            f"{MEMORY_FRACTION:.0%} of this machine's {physical / 2**30:.1f} GiB")
+    return MEMORY_CAP_BYTES, "the most one bake may use"
+
+
+def require_memory(sessions, start, end):
+    """Raise RagdollError when baking frames ``start``-``end`` needs more memory than allowed."""
+    count = end - start + 1
+    needed = bake_memory_bytes(sessions, count)
+    limit, what = memory_limit_bytes()
+    if needed > limit:
+        raise RagdollError(
+            f"Frames {start}-{end} ({count} frames) need about {needed / 2**30:.1f} GiB for the "
+            f"bake's frame arrays, above the limit of {limit / 2**30:.1f} GiB ({what}): bake a "
+            "shorter range, or the range in parts")
