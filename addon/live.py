@@ -159,15 +159,33 @@ def on_frame_change(scene, depsgraph):
     _state["running"] = True
     try:
         step_together(sources, scene, depsgraph)
-    except RagdollError as error:
-        names = ", ".join(f"'{source.name}'" for source in sources)
-        for source in sources:
-            source.active_ragdoll.status = str(error)
-            _live_names.discard(source.name)
-            _sessions.pop(source.name, None)
-        print(f"Active Ragdoll: live preview of {names} stopped: {error}", file=sys.stderr)
+    except Exception as error:
+        stop(sources, error)
     finally:
         _state["running"] = False
+
+
+def error_text(error):
+    """One line for an error that stopped live preview: a RagdollError's own message, or
+    the type and message of an unexpected exception."""
+    if isinstance(error, RagdollError):
+        return str(error)
+    return f"unexpected {type(error).__name__}: {error} (please report it)"
+
+
+def stop(sources, error):
+    """Turn live preview off for ``sources`` after ``error``; its text goes to each one's
+    ``live_error`` (shown in the sidebar) and one line to stderr."""
+    text = error_text(error)
+    for source in sources:
+        settings = source.active_ragdoll
+        settings.live_error = text
+        settings.status = ""
+        settings.live = False
+        _live_names.discard(source.name)
+        _sessions.pop(source.name, None)
+    names = ", ".join(f"'{source.name}'" for source in sources)
+    print(f"Active Ragdoll: live preview of {names} stopped: {text}", file=sys.stderr)
 
 
 @persistent
@@ -178,13 +196,23 @@ def on_load(*_args):
 
 
 def start(source, scene):
-    """Turn live preview on for ``source``: the rig's baked action is kept but detached."""
+    """Turn live preview on for ``source``: the rig's baked action is kept but detached.
+
+    Raises:
+        RagdollError: when the first step fails; live preview is off again then.
+    """
     rig = ensure_physics_rig(source)
     _detach_baked_action(rig)
     source.active_ragdoll.status = ""
+    source.active_ragdoll.live_error = ""
     source.active_ragdoll.live = True
     refresh_live_set()
-    step_live(source, scene, bpy.context.evaluated_depsgraph_get(), reset=True)
+    try:
+        step_live(source, scene, bpy.context.evaluated_depsgraph_get(), reset=True)
+    except Exception as error:
+        together = live_sources(scene)
+        stop(together if source in together else [source], error)
+        raise RagdollError(f"Live preview stopped: {error_text(error)}") from error
 
 
 _HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),

@@ -58,6 +58,8 @@ class RagdollSettings(bpy.types.PropertyGroup):
         frame_end=bpy.props.IntProperty(name="End", default=250),
         status=bpy.props.StringProperty(
             name="Status", description="Last message of the live preview or bake"),
+        live_error=bpy.props.StringProperty(
+            name="Live Preview Error", description="Why live preview last turned itself off"),
         last_report=bpy.props.StringProperty(
             name="Last Bake", description="JSON summary of the last bake"),
         load=bpy.props.PointerProperty(type=RagdollLoadSettings),

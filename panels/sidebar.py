@@ -50,6 +50,11 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
             row.label(text="Together:", icon="COMMUNITY")
             row.operator("ragdoll.bake_together", text="Selected").scope = "SELECTED"
             row.operator("ragdoll.bake_together", text="All").scope = "ALL"
+        if settings.live_error and not settings.live:
+            box = layout.box()
+            for index, line in enumerate(_wrap(f"Live preview stopped: {settings.live_error}",
+                                               42)):
+                box.label(text=line, icon="ERROR" if index == 0 else "BLANK1")
         if settings.status:
             box = layout.box()
             for line in _wrap(settings.status, 42):
