@@ -20,7 +20,8 @@ from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .load_io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions, scene_fps
-from .source_checks import animation_warnings, evaluable, require_finite, require_memory
+from .source_checks import (animation_warnings, evaluable, require_finite, require_finite_keys,
+                            require_memory)
 from .world_io import ball_object
 
 REPORT_VERSION = 2
@@ -109,6 +110,7 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         raise RagdollError("No armature to bake: select or name at least one")
     for source in sources:
         require_armature(source)
+        require_finite_keys(source)
     start, end = shared_frame_range(sources, scene, frame_start, frame_end)
     progress = progress or (lambda fraction, text: None)
     frames = np.arange(start, end + 1)

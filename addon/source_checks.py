@@ -3,6 +3,7 @@ over the range, are its sampled bones finite, and do the frame arrays fit in mem
 
 import contextlib
 import os
+import re
 
 import bpy
 import numpy as np
@@ -15,6 +16,11 @@ MEMORY_FRACTION = 0.5
 MEMORY_CAP_BYTES = 8 * 2**30
 # Pose change (matrix entries, Blender units) below which an armature counts as not moving.
 STILL_TOLERANCE = 1e-6
+# Blender keeps an infinite key as float32's largest value; a bone farther than this from
+# the origin (m) is as unusable as an infinite one.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+MAX_DISTANCE_M = 1e6
+_BONE_PATH = re.compile(r'pose\.bones\["(.+?)"\]\.(\w+)')
 
 
 def _is_evaluated(obj):
@@ -167,7 +173,8 @@ def _frame_list(frames):
 
 
 def require_finite(name, bone_names, frames, world):
-    """Raise RagdollError naming the bones and frames whose sampled transform is not finite.
+    """Raise RagdollError naming the bones and frames whose sampled transform is not finite
+    (or is farther than MAX_DISTANCE_M).
 
     Args:
         name: the armature's name.
@@ -175,18 +182,67 @@ def require_finite(name, bone_names, frames, world):
         frames: (F,) frame numbers of ``world``.
         world: (F, n, 4, 4) sampled world frames of the bones.
     """
-    bad = ~np.isfinite(world).all(axis=(-2, -1))
+    bad = ~(np.isfinite(world).all(axis=(-2, -1))
+            & (np.abs(world[..., :3, 3]) < MAX_DISTANCE_M).all(axis=-1))
     if not bad.any():
         return
     bones = [bone_names[b] for b in np.flatnonzero(bad.any(axis=0))]
     shown = ", ".join(f"'{bone}'" for bone in bones[:6]) + (
         f" and {len(bones) - 6} more" if len(bones) > 6 else "")
     raise RagdollError(
-        f"Armature '{name}' has non-finite (NaN or infinite) transforms in bone"
+        f"Armature '{name}' has non-finite (NaN, infinite or beyond {MAX_DISTANCE_M:g} m) "
+        f"transforms in bone"
         f"{'s' if len(bones) > 1 else ''} {shown} at frame"
         f"{'s' if bad.any(axis=1).sum() > 1 else ''} "
         f"{_frame_list([int(f) for f in frames[bad.any(axis=1)]])}: fix those keys (or "
         "drivers and constraints) in the Graph Editor, then bake again")
+
+
+def _curves_in_play(source):
+    """[(action, F-curves)] the armature's animation evaluates: its action's slot and the
+    unmuted NLA strips' slots."""
+    animation = source.animation_data
+    if animation is None:
+        return []
+    pairs = [(animation.action, animation.action_slot)]
+    pairs += [(strip.action, strip.action_slot) for track in animation.nla_tracks
+              if not track.mute for strip in track.strips if not strip.mute]
+    found = []
+    for action, slot in pairs:
+        if action is None or slot is None:
+            continue
+        bags = [strip.channelbag(slot) for layer in action.layers for strip in layer.strips]
+        found.append((action, [curve for bag in bags if bag is not None
+                               for curve in bag.fcurves]))
+    return found
+
+
+def require_finite_keys(source):
+    """Raise RagdollError naming the keys of the armature's animation that are not finite
+    (value or handle NaN, infinite or FLOAT32_MAX), with their bones and frames, before any
+    frame is read."""
+    bad = []
+    for action, curves in _curves_in_play(source):
+        for curve in curves:
+            count = len(curve.keyframe_points)
+            points = np.empty((3, count * 2))
+            for row, name in enumerate(("co", "handle_left", "handle_right")):
+                curve.keyframe_points.foreach_get(name, points[row])
+            values = points.reshape(3, count, 2)
+            broken = ~(np.abs(values) < FLOAT32_MAX).all(axis=(0, 2))
+            if broken.any():
+                bone = _BONE_PATH.match(curve.data_path)
+                where = (f"bone '{bone[1]}' ({bone[2]})" if bone
+                         else f"'{curve.data_path}'")
+                frames = points[0].reshape(count, 2)[broken, 0]
+                shown = ", ".join("?" if not np.isfinite(f) else f"{f:g}" for f in frames[:5])
+                bad.append(f"{where} of action '{action.name}' at frame"
+                           f"{'s' if len(frames) > 1 else ''} {shown}")
+    if bad:
+        raise RagdollError(
+            f"Armature '{source.name}' has non-finite (NaN or infinite) keys: "
+            f"{'; '.join(sorted(set(bad))[:6])}: fix those keys in the Graph Editor, then "
+            "bake again")
 
 
 def bake_memory_bytes(sessions, count):
