@@ -1,0 +1,269 @@
+"""Bad input a bake must not get silently wrong (issue 12, items 3-6): armatures Blender does
+not evaluate, animations that do not move over the range, non-finite keys, rigs too small or
+too simple, huge ranges, settings at the ends of their ranges, and balls too fast to hit."""
+
+import json
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon import live
+from active_ragdoll.addon.bake import bake
+from active_ragdoll.addon.compat import new_fcurve
+from active_ragdoll.addon.properties import config_from_object
+from active_ragdoll.addon.report_json import strict_json
+from active_ragdoll.operators.bake import summary_line
+from active_ragdoll.physics import RagdollConfig, RagdollError
+from active_ragdoll.physics.config import SETTINGS
+from active_ragdoll.physics.tracking import TrackingLog
+from blender_rigs import action_keys, axis_angle, key_action, make_armature
+from conftest import WALK_BLEND
+from physics_helpers import standing_simulation
+from test_cli import run_cli
+
+ARM_DEG = 80.0
+
+
+def _refuse_constant(token):
+    raise ValueError(f"not strict JSON: {token}")
+
+
+def arm_raiser(scene):
+    """The test humanoid raising its left arm ARM_DEG degrees over frames 1-24."""
+    obj = make_armature()
+    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), ARM_DEG))]})
+    scene.frame_start, scene.frame_end = 1, 24
+    return obj
+
+
+def baked_angle_deg(report, bone, frame):
+    """Rotation angle of ``bone`` in the baked action at ``frame``, read from its keys."""
+    keys = action_keys(bpy.data.actions[report["output_action"]])
+    w = keys[(f'pose.bones["{bone}"].rotation_quaternion', 0)].reshape(-1, 2)
+    value = w[w[:, 0] == frame, 1][0]
+    return math.degrees(2 * math.acos(min(1.0, abs(value))))
+
+
+def _hide(scene, source, how):
+    """Make ``source`` something Blender does not evaluate; returns a check it is put back."""
+    if how == "hide_viewport":
+        source.hide_viewport = True
+        return lambda: source.hide_viewport and scene.collection.objects.get(source.name)
+    if how == "excluded":
+        collection = bpy.data.collections.new("Excluded")
+        scene.collection.children.link(collection)
+        scene.collection.objects.unlink(source)
+        collection.objects.link(source)
+        layer = bpy.context.view_layer.layer_collection.children["Excluded"]
+        layer.exclude = True
+        return lambda: (layer.exclude and [c.name for c in source.users_collection]
+                        == ["Excluded"])
+    scene.collection.objects.unlink(source)
+    return lambda: not source.users_collection and source.name not in scene.objects
+
+
+@pytest.mark.parametrize("how", ["hide_viewport", "excluded", "not_in_scene"])
+def test_unevaluated_armature_bakes_its_animation_and_is_put_back(empty_scene, how):
+    source = arm_raiser(empty_scene)
+    rest = np.array([tuple(b.rotation_quaternion) for b in source.pose.bones])
+    put_back = _hide(empty_scene, source, how)
+    report = bake(source, empty_scene, 1, 24)
+    assert baked_angle_deg(report, "upper_arm.L", 24) > 0.9 * ARM_DEG, "the animation, not rest"
+    assert any("where Blender does not evaluate" in w for w in report["warnings"])
+    assert put_back(), "links and flags are as they were"
+    after = np.array([tuple(b.rotation_quaternion) for b in source.pose.bones])
+    assert np.array_equal(after, rest), "the source's channels are as they were"
+
+
+def _no_animation(source):
+    source.animation_data_clear()
+
+
+def _muted_nla(source):
+    animation = source.animation_data
+    action, slot = animation.action, animation.action_slot
+    animation.action = None
+    track = animation.nla_tracks.new()
+    strip = track.strips.new("Raise", 1, action)
+    strip.action_slot = slot
+    track.mute = True
+
+
+@pytest.mark.parametrize("change, frames, words", [
+    (_no_animation, (1, 24), "has no animation"),
+    (_muted_nla, (1, 24), "is muted"),
+    (None, (100, 110), "lie outside the animation"),
+])
+def test_still_animation_is_warned_in_report_and_summary(empty_scene, change, frames, words):
+    source = arm_raiser(empty_scene)
+    if change is not None:
+        change(source)
+    report = bake(source, empty_scene, *frames)
+    assert any(words in w for w in report["warnings"]), report["warnings"]
+    assert words in summary_line(report)
+
+
+def test_moving_animation_gets_no_animation_warning(empty_scene):
+    source = arm_raiser(empty_scene)
+    report = bake(source, empty_scene, 1, 24)
+    assert report["warnings"] == [] and "warning" not in summary_line(report)
+
+
+def _key_curve(source, path, index):
+    """The F-curve of ``path[index]`` in the armature's action, made with keys at 1 and 12."""
+    bag = source.animation_data.action.layers[0].strips[0].channelbag(
+        source.animation_data.action_slot)
+    curve = bag.fcurves.find(path, index=index)
+    if curve is None:
+        curve = new_fcurve(bag, path, index, path.split('"')[1])
+        curve.keyframe_points.add(2)
+        curve.keyframe_points.foreach_set("co", [1, 0.0, 12, 0.0])
+    return curve
+
+
+@pytest.mark.parametrize("path, index, value, bone, frame", [
+    ('pose.bones["upper_arm.L"].rotation_quaternion', 1, float("nan"), "upper_arm.L", 24),
+    ('pose.bones["hips"].location', 0, float("inf"), "hips", 12),
+])
+def test_non_finite_keys_are_refused_with_bone_and_frame(empty_scene, path, index, value,
+                                                         bone, frame):
+    source = arm_raiser(empty_scene)
+    curve = _key_curve(source, path, index)
+    curve.keyframe_points[1].co[1] = value
+    curve.update()
+    with pytest.raises(RagdollError, match=rf"non-finite.*keys: bone '{bone}'.*at frame {frame}"):
+        bake(source, empty_scene, 1, 24)
+    assert "Humanoid_physics" not in bpy.data.actions, "nothing is written"
+
+
+def test_non_finite_pose_without_keys_is_refused_with_bones_and_frames(empty_scene):
+    source = arm_raiser(empty_scene)
+    source.pose.bones["upper_arm.L"].scale = (float("nan"), 1.0, 1.0)
+    with pytest.raises(RagdollError, match=r"non-finite.*transforms in bones 'upper_arm.L', "
+                                           r"'forearm.L', 'hand.L' at frames 1-24"):
+        bake(source, empty_scene, 1, 24)
+    assert "Humanoid_physics" not in bpy.data.actions
+
+
+def test_report_json_is_strict(empty_scene):
+    text = strict_json({"a": float("nan"), "b": [1.0, float("inf"), -float("inf")],
+                        "c": (np.float64("nan"), 2)})
+    assert json.loads(text, parse_constant=_refuse_constant) == {
+        "a": None, "b": [1.0, None, None], "c": [None, 2]}
+    source = make_armature("Stick", {"stick": (None, (0, 0, 1), (0, 0, 1.5))})
+    key_action(source, {"stick": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), 30))]})
+    report = bake(source, empty_scene, 1, 24)
+    parsed = json.loads(strict_json(report), parse_constant=_refuse_constant)
+    assert parsed["per_frame"]["com_support_distance_m"][0] is None, "no feet: null, not NaN"
+
+
+def test_single_bone_rig_bakes_as_one_body(empty_scene):
+    source = make_armature("Stick", {"stick": (None, (0, 0, 1), (0, 0, 1.5))})
+    key_action(source, {"stick": [(1, (1, 0, 0, 0)), (12, axis_angle((1, 0, 0), 30)),
+                                  (24, axis_angle((1, 0, 0), 30))]})
+    report = bake(source, empty_scene, 1, 24)
+    assert report["bodies"] == 1 and report["dofs"] == 6
+    assert 20.0 < baked_angle_deg(report, "stick", 24) < 40.0, "the pin follows the animation"
+
+
+def test_two_centimetre_character_is_refused(empty_scene):
+    source = make_armature(scale=(0.02 / 1.75,) * 3)
+    with pytest.raises(RagdollError, match=r"1\.97 cm across.*real size"):
+        bake(source, empty_scene, 1, 24)
+
+
+def test_huge_frame_range_is_refused_by_bake_operator_and_cli(empty_scene, tmp_path):
+    source = arm_raiser(empty_scene)
+    with pytest.raises(RagdollError, match=r"about [\d.]+ GiB .* above the limit of [\d.]+ GiB"):
+        bake(source, empty_scene, 1, 100_000_000)
+    with pytest.raises(RuntimeError, match="GiB for the bake's frame arrays"):
+        bpy.ops.ragdoll.bake(armature=source.name, frame_start=1, frame_end=100_000_000)
+    assert "Humanoid_physics" not in bpy.data.actions
+    out = tmp_path / "baked.blend"
+    result = run_cli("bake", WALK_BLEND, "--end", "100000000", "--out", str(out))
+    assert result.returncode == 1
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: Frames 1-100000000") and "GiB" in last
+    assert not out.exists()
+
+
+def test_live_preview_turns_off_and_says_why(empty_scene):
+    tiny = make_armature("Tiny", scale=(0.02 / 1.75,) * 3)
+    with pytest.raises(RagdollError, match="real size"):
+        live.start(tiny, empty_scene)
+    assert not tiny.active_ragdoll.live and "real size" in tiny.active_ragdoll.live_error
+
+    source = arm_raiser(empty_scene)
+    empty_scene.frame_set(1)
+    assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
+    empty_scene.frame_set(2)
+    source.scale = (0.02 / 1.75,) * 3
+    empty_scene.frame_set(3)
+    settings = source.active_ragdoll
+    assert not settings.live, "the button is back to Live Preview"
+    assert "real size" in settings.live_error
+    empty_scene.frame_set(4)
+    assert not settings.live
+    assert "unexpected ValueError: bad" in live.error_text(ValueError("bad"))
+
+
+def _walk_bake(**values):
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    source = bpy.data.objects["Humanoid"]
+    config = config_from_object(source).with_values(**values)
+    return bake(source, bpy.context.scene, 1, 48, config)
+
+
+ENDS = [(setting.name, value) for setting in SETTINGS
+        for value in (setting.minimum, setting.maximum)]
+
+
+@pytest.mark.parametrize("name, value", ENDS, ids=[f"{n}={v:g}" for n, v in ENDS])
+def test_every_range_end_stays_with_the_animation_or_says_why(name, value):
+    try:
+        report = _walk_bake(**{name: value})
+    except RagdollError as error:
+        assert name == "kd" and value == 0.0, f"only an undamped spring may blow up: {error}"
+        assert "became unstable" in str(error)
+        return
+    assert not report["diverged"], summary_line(report)
+    assert report["root_height_m"]["max"] < 1.2, "no launch"
+    if not report["fell"]:
+        assert report["tracking"]["max_root_position_error_m"] < 0.25
+
+
+def test_top_damping_is_capped_and_said(walk_scene):
+    report = _walk_bake(kd=10000.0)
+    assert report["tracking"]["max_root_position_error_m"] < 0.1, "was 20 m up"
+    assert any("kd 10000" in w and "physics step" in w for w in report["warnings"])
+
+
+def test_root_leaving_the_animation_is_reported_as_diverged():
+    simulation, target = standing_simulation(RagdollConfig())
+    frames = np.arange(1, 13)
+    log = TrackingLog(simulation, frames)
+    log.record()
+    for index in range(1, len(frames)):
+        simulation.step_frame(target, target)
+        if index == 6:
+            simulation.data.qpos[2] += 5.0
+            simulation.data.qvel[2] = 0.0
+        log.record()
+    summary = log.summary(type(target).stack([target] * len(frames)))
+    assert summary["diverged"] and summary["diverged_frame"] == 7
+    report = dict(summary, frames=12, armature="Humanoid", output_action="A",
+                  timing_s={"total": 0.0}, warnings=[])
+    assert "diverged at frame 7" in summary_line(report)
+
+
+@pytest.mark.parametrize("speed_ms, warned", [(100_000.0, True), (8.0, False)])
+def test_ball_faster_than_its_radius_per_step_is_warned(empty_scene, speed_ms, warned):
+    source = arm_raiser(empty_scene)
+    ball = source.active_ragdoll.ball
+    ball.enabled, ball.speed_ms, ball.launch_frame = True, speed_ms, 3
+    report = bake(source, empty_scene, 1, 6)
+    said = [w for w in report["warnings"] if "per physics step" in w]
+    assert bool(said) == warned
+    assert ("per physics step" in summary_line(report)) == warned
