@@ -10,7 +10,7 @@ import numpy as np
 from ..physics import RagdollError, TargetPose, target_from_world
 from ..physics.config import SETTINGS
 from ..physics.recognition import role_report
-from ..physics.tracking import TrackingLog
+from ..physics.tracking import MAX_ROOT_SPEED_MS, TrackingLog
 from ..physics.transforms import rigid
 from ..physics.world_report import world_summary
 from . import live
@@ -220,11 +220,17 @@ def _key_character(session, source, frames, character, record):
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])
     warnings = list(session.warnings)
+    limit = measures["divergence_limit_m"]
     if measures["diverged"]:
         warnings.append(
-            f"The simulation diverged at frame {measures['diverged_frame']}: its root left the "
-            f"animation by more than {measures['divergence_limit_m']:.2f} m without falling; "
-            "lower kp, kd or the pin strength, or raise physics_hz")
+            f"The simulation diverged at frame {measures['diverged_frame']}: its root rose more "
+            f"than {limit:.2f} m above the animation's or moved faster than "
+            f"{MAX_ROOT_SPEED_MS:g} m/s; lower kp, kd or the pin strength, or raise physics_hz")
+    elif measures["left_animation_frame"] is not None:
+        warnings.append(
+            f"The root left the animation by more than {limit:.2f} m at frame "
+            f"{measures['left_animation_frame']} without falling: something held it back or "
+            "pushed it away; check the result")
     if carry is not None:
         load_action = key_load_copy(source, session.load, carry.pop("load_pose"), frames)
         carry["output_action"] = load_action.name

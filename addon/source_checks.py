@@ -141,7 +141,7 @@ def animation_warnings(source, start, end, poses):
     name = source.name
     if action is None and not strips:
         return [f"Armature '{name}' has no animation (no action, no NLA strip): it bakes "
-                "its current pose at every frame; give it an action"]
+                "its current pose at every frame; give it an action if it should move"]
     if action is None and not playing:
         return [f"Every NLA track of '{name}' is muted (or the NLA is off) and it has no "
                 "active action: it bakes its rest pose; unmute a track in the NLA editor"]

@@ -8,10 +8,13 @@ from .transforms import matrix_from_quat, quat_angle, rigid
 # The ragdoll counts as fallen when its root is lower than this fraction of the root height
 # the animation asks for at that frame (so crouching in the animation is not a fall).
 FALL_HEIGHT_FRACTION = 0.5
-# The simulation counts as diverged when its root leaves the animation's by more than this
-# many times the character's reach (Simulation.reach_m, ~1 m for an adult) without having
-# fallen, or rises that far above it at any time: no fall and no push does that.
+# The root counts as having left the animation when it is farther from the animation's than
+# this many times the character's reach (Simulation.reach_m, ~1 m for an adult) before any
+# fall (held back by another character, or drifting); as diverged when it rises that far
+# above the animation's root, or moves faster than MAX_ROOT_SPEED_MS: no fall, push or hit
+# of the samples comes near either.
 DIVERGED_REACH_MULTIPLE = 1.5
+MAX_ROOT_SPEED_MS = 20.0
 
 
 class TrackingLog:
@@ -32,6 +35,7 @@ class TrackingLog:
         self._bodies = ragdoll.body_ids
         self._feet = ragdoll.foot_geoms
         self._root = ragdoll.root_qpos_adr
+        self._root_dof = ragdoll.root_dof_adr
         self._own_geom = np.zeros(ragdoll.model.ngeom, dtype=bool)
         self._own_geom[ragdoll.geoms] = True
         self.qpos = np.empty((count, data.qpos.size))
@@ -160,8 +164,9 @@ class TrackingLog:
         root_error = self.root_position_error_m(targets)
         limit = DIVERGED_REACH_MULTIPLE * self.simulation.reach_m
         standing = self.frames < fall_frame if fall_frame is not None else True
-        diverged = ((root_error > limit) & standing) | (
-            heights - targets.root_pos[:, 2] > limit)
+        away = (root_error > limit) & standing
+        speed = np.linalg.norm(self.qvel[:, self._root_dof:self._root_dof + 3], axis=-1)
+        diverged = (heights - targets.root_pos[:, 2] > limit) | (speed > MAX_ROOT_SPEED_MS)
         diverged_frame = int(self.frames[np.argmax(diverged)]) if diverged.any() else None
         feet = self.lowest_foot_point_m()
         has_joints = errors.shape[1] > 0
@@ -184,6 +189,8 @@ class TrackingLog:
             "diverged": diverged_frame is not None,
             "diverged_frame": diverged_frame,
             "divergence_limit_m": limit,
+            "left_animation_frame": int(self.frames[np.argmax(away)]) if away.any() else None,
+            "max_root_speed_ms": float(speed.max()) if len(speed) else 0.0,
             "per_frame": {
                 "root_height_m": _rounded(heights),
                 "animated_root_height_m": _rounded(targets.root_pos[:, 2]),

@@ -240,7 +240,9 @@ def test_top_damping_is_capped_and_said(walk_scene):
     assert any("kd 10000" in w and "physics step" in w for w in report["warnings"])
 
 
-def test_root_leaving_the_animation_is_reported_as_diverged():
+@pytest.mark.parametrize("axis, diverged", [(2, True), (0, False)])
+def test_root_leaving_the_animation_is_reported(axis, diverged):
+    """Lifted 5 m: diverged; moved 5 m aside (held back, pushed): left the animation."""
     simulation, target = standing_simulation(RagdollConfig())
     frames = np.arange(1, 13)
     log = TrackingLog(simulation, frames)
@@ -248,14 +250,14 @@ def test_root_leaving_the_animation_is_reported_as_diverged():
     for index in range(1, len(frames)):
         simulation.step_frame(target, target)
         if index == 6:
-            simulation.data.qpos[2] += 5.0
-            simulation.data.qvel[2] = 0.0
+            simulation.data.qpos[axis] += 5.0
         log.record()
     summary = log.summary(type(target).stack([target] * len(frames)))
-    assert summary["diverged"] and summary["diverged_frame"] == 7
+    assert summary["diverged"] == diverged and summary["left_animation_frame"] == 7
+    assert summary["diverged_frame"] == (7 if diverged else None)
     report = dict(summary, frames=12, armature="Humanoid", output_action="A",
                   timing_s={"total": 0.0}, warnings=[])
-    assert "diverged at frame 7" in summary_line(report)
+    assert ("diverged at frame 7" in summary_line(report)) == diverged
 
 
 @pytest.mark.parametrize("speed_ms, warned", [(100_000.0, True), (8.0, False)])
