@@ -30,22 +30,21 @@ def _is_evaluated(obj):
 class _Channels:
     """The transform channels of an object and its pose bones, to put back exactly."""
 
-    OBJECT = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle",
-              "scale")
-    BONE = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle",
-            "scale")
+    NAMES = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle",
+             "scale")
 
     def __init__(self, obj):
         self.obj = obj
-        self.object = {name: tuple(getattr(obj, name)) for name in self.OBJECT}
+        self.object = {name: tuple(getattr(obj, name)) for name in self.NAMES}
         bones = obj.pose.bones
         self.bones = {}
-        for name in self.BONE:
+        for name in self.NAMES:
             values = np.empty(len(bones) * len(getattr(bones[0], name)), dtype=np.float32)
             bones.foreach_get(name, values)
             self.bones[name] = values
 
     def restore(self):
+        """Put every channel back as it was read."""
         for name, value in self.object.items():
             setattr(self.obj, name, value)
         for name, values in self.bones.items():
@@ -105,16 +104,16 @@ def evaluable(sources, scene, warnings):
             record["channels"].restore()
 
 
-def _keyed_range(action):
-    """(first, last) keyed frame of a layered action, or None without keys."""
+def _keyed_range(action, slot):
+    """(first, last) keyed frame of a layered action's ``slot``, or None without keys."""
     low, high = np.inf, -np.inf
     for layer in action.layers:
         for strip in layer.strips:
-            for bag in strip.channelbags:
-                for curve in bag.fcurves:
-                    if len(curve.keyframe_points):
-                        first, last = curve.range()
-                        low, high = min(low, first), max(high, last)
+            bag = strip.channelbag(slot) if slot is not None else None
+            for curve in bag.fcurves if bag is not None else ():
+                if len(curve.keyframe_points):
+                    first, last = curve.range()
+                    low, high = min(low, first), max(high, last)
     return (low, high) if low <= high else None
 
 
@@ -144,9 +143,9 @@ def animation_warnings(source, start, end, poses):
                 "its current pose at every frame; give it an action if it should move"]
     if action is None and not playing:
         return [f"Every NLA track of '{name}' is muted (or the NLA is off) and it has no "
-                "active action: it bakes its rest pose; unmute a track in the NLA editor"]
+                "active action: it bakes its current pose; unmute a track in the NLA editor"]
     ranges = [(strip.frame_start, strip.frame_end) for strip in playing]
-    keyed = _keyed_range(action) if action is not None else None
+    keyed = _keyed_range(action, animation.action_slot) if action is not None else None
     if keyed is not None:
         ranges.append(keyed)
     if not ranges:
