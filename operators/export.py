@@ -5,6 +5,7 @@ import os
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
+from ..addon.safe_output import OutputFiles
 from ..addon.session import build_sessions, scene_fps
 from ..physics import RagdollError
 from .target import RagdollOperatorMixin
@@ -17,13 +18,13 @@ def export_mjcf(sources, scene, filepath):
     folder = os.path.dirname(os.path.abspath(filepath))
     if not os.path.isdir(folder):
         raise RagdollError(f"Cannot write '{filepath}': the folder '{folder}' does not exist")
-    temporary = f"{filepath}.part"
-    try:
-        with open(temporary, "w", encoding="utf-8") as stream:
+
+    def write(path):
+        with open(path, "w", encoding="utf-8") as stream:
             stream.write(xml)
-        os.replace(temporary, filepath)
-    except OSError as error:
-        raise RagdollError(f"Cannot write '{filepath}': {error.strerror}") from None
+    with OutputFiles([filepath], "MJCF export") as files:
+        files.write(filepath, write)
+        files.commit()
     return filepath
 
 

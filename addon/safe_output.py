@@ -1,0 +1,242 @@
+"""Output files that are whole or absent, written by one process at a time, never an input.
+
+Every command and the MJCF export write through ``OutputFiles``: each output is written to a
+hidden temporary file beside it (``.NAME.XXXXXXXX.tmp.EXT``: unique, so it is never another
+file), and all outputs are renamed into place together at the end, all or none. Temporary
+files are removed on any error, KeyboardInterrupt included; a process killed outright
+(SIGKILL) leaves only such hidden files, never one that looks like a finished output.
+"""
+
+import errno
+import os
+import re
+import shutil
+import signal
+import tempfile
+
+try:
+    import fcntl
+except ImportError:  # Windows: outputs are not locked.
+    fcntl = None
+
+from ..physics import RagdollError
+
+# Below this many free bytes in the output's folder a failed write is reported as disk full.
+DISK_FULL_BYTES = 64 * 1024
+
+
+def same_file(a, b):
+    """Whether the paths ``a`` and ``b`` name one file (symlinks, relative paths and hard
+    links included)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def find_clash(inputs, outputs):
+    """The first ``(output, other)`` of the ``(label, path)`` pairs where an output is one of
+    the inputs or another output; None when every output is a file of its own."""
+    for index, output in enumerate(outputs):
+        for other in list(inputs) + list(outputs[:index]):
+            if same_file(output[1], other[1]):
+                return output, other
+    return None
+
+
+def cannot_write(path, detail, code=None):
+    """RagdollError for a failed write of ``path``, saying "disk full" when the error's errno
+    ``code`` is ENOSPC, or when there is none (Blender's save) and the disk is nearly full."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        nearly_full = shutil.disk_usage(folder).free < DISK_FULL_BYTES
+    except OSError:
+        nearly_full = False
+    if code == errno.ENOSPC or (code is None and nearly_full):
+        detail = "disk full: free some space or write elsewhere"
+    return RagdollError(f"Cannot write '{path}': {detail}")
+
+
+class OutputFiles:
+    """Context manager that locks the outputs ``paths`` against other processes, hands out
+    temporary files for them, and ``commit`` moves them all into place.
+
+    Leaving the context without a commit (an error, an interrupt) removes every temporary
+    file and keeps the outputs as they were. ``writer`` names this command in the message a
+    second process gets while it writes.
+    """
+
+    def __init__(self, paths, writer):
+        self.paths = [os.path.abspath(path) for path in paths]
+        self.writer = writer
+        self._temporary = {}
+        self._locks = []
+
+    def __enter__(self):
+        try:
+            for path in sorted(set(self.paths)):
+                self._locks.append(_lock(path, self.writer))
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def __exit__(self, *exc_info):
+        blocked = _block_signals()
+        try:
+            self._release()
+        finally:
+            _unblock_signals(blocked)
+
+    def write(self, path, write):
+        """Call ``write(temporary_path)`` for the output ``path``; an OSError becomes a
+        RagdollError that names ``path``. Returns the temporary path."""
+        path = os.path.abspath(path)
+        folder, name = os.path.split(path)
+        extension = os.path.splitext(name)[1]
+        try:
+            handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{name}.",
+                                                 suffix=f".tmp{extension}")
+            os.close(handle)
+        except OSError as error:
+            raise cannot_write(path, error.strerror, error.errno) from None
+        self._temporary[path] = temporary
+        try:
+            write(temporary)
+        except OSError as error:
+            raise cannot_write(path, error.strerror or str(error), error.errno) from None
+        return temporary
+
+    def commit(self):
+        """Move every written temporary file onto its output: all of them or none (a failure
+        puts back the files that were there before)."""
+        missing = [path for path in self.paths if path not in self._temporary]
+        if missing:
+            raise ValueError(f"OutputFiles.commit: nothing was written for {missing}")
+        moved = []
+        try:
+            for path in self.paths:
+                os.chmod(self._temporary[path], _mode_for(path))
+                moved.append([path, _keep_aside(path), False])
+                os.replace(self._temporary[path], path)
+                del self._temporary[path]
+                moved[-1][2] = True
+        except BaseException as error:
+            failed = path
+            blocked = _block_signals()
+            try:
+                for path, backup, replaced in reversed(moved):
+                    if backup is not None:
+                        os.replace(backup, path)
+                    elif replaced:
+                        _remove(path)
+            finally:
+                _unblock_signals(blocked)
+            if isinstance(error, OSError):
+                raise cannot_write(failed, error.strerror or str(error), error.errno) from None
+            raise
+        for _, backup, _ in moved:
+            if backup is not None:
+                _remove(backup)
+
+    def _release(self):
+        for temporary in self._temporary.values():
+            # Blender saves to "<path>@" and renames it; a ".blend1" is its backup copy.
+            for leftover in (temporary, temporary + "@", temporary + "1"):
+                _remove(leftover)
+        self._temporary.clear()
+        while self._locks:
+            lock_path, handle = self._locks.pop()
+            _remove(lock_path)
+            os.close(handle)
+
+
+def _mode_for(path):
+    """The permissions of the file ``path`` if there is one, else those of a new file."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def _keep_aside(path):
+    """A hard link (else a renamed copy) of the existing file ``path``, to put back if the
+    commit fails; None when there is no such file."""
+    if not os.path.isfile(path) or os.path.islink(path):
+        return None
+    folder, name = os.path.split(path)
+    backup = os.path.join(folder, f".{name}.{os.getpid()}.old")
+    _remove(backup)
+    try:
+        os.link(path, backup)
+    except OSError:
+        os.replace(path, backup)
+    return backup
+
+
+def _lock(path, writer):
+    """Take the lock file ``.NAME.lock`` beside ``path`` without waiting; returns
+    ``(lock_path, handle)``."""
+    folder, name = os.path.split(path)
+    lock_path = os.path.join(folder, f".{name}.lock")
+    while True:
+        handle = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        if fcntl is None:
+            return lock_path, handle
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            holder = os.read(handle, 200).decode("utf-8", "replace").strip() or "process"
+            os.close(handle)
+            if error.errno not in (errno.EAGAIN, errno.EACCES):
+                raise cannot_write(path, f"cannot lock it ({error.strerror})",
+                                   error.errno) from None
+            raise RagdollError(f"another {holder} is writing '{path}': wait for it to finish "
+                               "or choose another output") from None
+        try:
+            current = os.stat(lock_path)
+        except FileNotFoundError:
+            current = None
+        if current is not None and os.path.samestat(os.fstat(handle), current):
+            os.ftruncate(handle, 0)
+            os.write(handle, f"{writer} (process {os.getpid()})".encode())
+            _remove_stale_temporaries(folder, name)
+            return lock_path, handle
+        # The holder finished and removed the lock file between our open and our flock.
+        os.close(handle)
+
+
+def _remove_stale_temporaries(folder, name):
+    """Remove the temporary files of ``name`` that a killed process left behind (called with
+    the lock held: no live process writes them)."""
+    extension = re.escape(os.path.splitext(name)[1])
+    stale = re.compile(rf"\.{re.escape(name)}\.[a-z0-9_]{{8}}\.tmp{extension}(@|1)?")
+    for entry in os.listdir(folder):
+        if stale.fullmatch(entry):
+            _remove(os.path.join(folder, entry))
+
+
+def _remove(path):
+    try:
+        os.remove(path)
+    except FileNotFoundError:
+        pass
+
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _block_signals():
+    """Hold SIGINT and SIGTERM back while files are cleaned up; returns what to restore."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+
+
+def _unblock_signals(previous):
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
