@@ -16,7 +16,11 @@ PACKAGE = "active_ragdoll"
 
 def main(argv=None):
     """Run the command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
-    from .commands import run
+    try:
+        from .commands import run
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
     return run(sys.argv[1:] if argv is None else argv)
 

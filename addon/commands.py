@@ -1,30 +1,48 @@
 """The command-line commands: bake, export-mjcf, render, plot."""
 
 import argparse
+import hashlib
 import json
 import os
+import signal
 import sys
+import traceback
 
 import bpy
 
 from ..physics import RagdollError
-from ..physics.config import SETTINGS, parse_setting
+from ..physics.config import SETTINGS, SETTINGS_BY_NAME, parse_setting
+from ..physics.projectile import check_ball_value
 from .bake import REPORT_VERSION, bake_together
 from .physics_rig import find_physics_rig, ragdoll_sources
 from .properties import config_from_object
+from .safe_output import OutputFiles, cannot_write, find_clash
 
 
-# --set keys stored on the armature's load, ball and world settings: key -> (group, field).
-LOAD_SETTINGS = {"load_mass_kg": ("load", "mass_kg"),
-                 "load_break_force_n": ("load", "break_force_n"),
-                 "ball_mass_kg": ("ball", "mass_kg"), "ball_speed_ms": ("ball", "speed_ms"),
-                 "ball_radius_m": ("ball", "radius_m"),
-                 "balance_threshold": ("world", "balance_threshold_ns"),
-                 "drag_coefficient": ("world", "drag_coefficient")}
+def _non_negative(label, value):
+    if not value >= 0 or value == float("inf"):
+        raise RagdollError(f"{label} is {value:g}: it must be a finite number >= 0")
+    return value
+
+
+# --set keys stored on the armature's load, ball and world settings:
+# key -> (group, field, the check the bake applies to the value).
+LOAD_SETTINGS = {"load_mass_kg": ("load", "mass_kg", _non_negative),
+                 "load_break_force_n": ("load", "break_force_n", _non_negative),
+                 "ball_mass_kg": ("ball", "mass_kg", check_ball_value),
+                 "ball_speed_ms": ("ball", "speed_ms", check_ball_value),
+                 "ball_radius_m": ("ball", "radius_m", check_ball_value),
+                 "balance_threshold": ("world", "balance_threshold_ns", _non_negative),
+                 "drag_coefficient": ("world", "drag_coefficient", _non_negative)}
+SET_KEYS = [setting.name for setting in SETTINGS] + list(LOAD_SETTINGS)
 
 
 class UsageError(RagdollError):
     """Bad command-line arguments (exit status 2)."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived (raised like KeyboardInterrupt, so that outputs are cleaned up)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,10 +53,16 @@ class _Parser(argparse.ArgumentParser):
 def build_parser():
     parser = _Parser(prog="python -m active_ragdoll",
                      description="MuJoCo active ragdoll for Blender armatures.")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error")
+    debug = argparse.ArgumentParser(add_help=False)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)
     commands = parser.add_subparsers(dest="command", required=True)
 
     bake_cmd = commands.add_parser(
-        "bake", help="simulate armatures (in one shared world) and key the result")
+        "bake", parents=[debug],
+        help="simulate armatures (in one shared world) and key the result")
     bake_cmd.add_argument("scene", help=".blend file to read (it is not modified)")
     bake_cmd.add_argument("--armature", action="append", default=[],
                           help="armature to bake; repeat it to bake several together in one "
@@ -47,11 +71,11 @@ def build_parser():
     bake_cmd.add_argument("--end", type=int, help="last frame (default: scene end)")
     bake_cmd.add_argument("--out", help="baked .blend to write (default: SCENE_baked.blend)")
     bake_cmd.add_argument("--report", help="JSON report to write")
-    names = ", ".join([setting.name for setting in SETTINGS] + list(LOAD_SETTINGS))
     bake_cmd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                          help=f"override a setting ({names})")
+                          help=f"override a setting ({', '.join(SET_KEYS)})")
 
-    export = commands.add_parser("export-mjcf", help="write the ragdoll as MuJoCo MJCF XML")
+    export = commands.add_parser("export-mjcf", parents=[debug],
+                                 help="write the ragdoll as MuJoCo MJCF XML")
     export.add_argument("scene")
     export.add_argument("--armature", action="append", default=[],
                         help="armature to export; repeat it for one world of several "
@@ -59,15 +83,16 @@ def build_parser():
     export.add_argument("--out", required=True, help="XML file to write")
 
     render = commands.add_parser(
-        "render", help="contact sheet of the animation (top) and the baked ragdoll (bottom)")
+        "render", parents=[debug],
+        help="contact sheet of the animation (top) and the baked ragdoll (bottom)")
     render.add_argument("scene", help="a baked .blend (see bake --out)")
     render.add_argument("--armature")
     render.add_argument("--frames", help="comma-separated frames (default: 6 across the range)")
     render.add_argument("--out", required=True, help="PNG file to write")
 
     plot = commands.add_parser(
-        "plot", help="tracking error, root height and COM support over time, one curve per "
-                     "report")
+        "plot", parents=[debug],
+        help="tracking error, root height and COM support over time, one curve per report")
     plot.add_argument("reports", nargs="+", metavar="REPORT.json",
                       help="bake reports (bake --report)")
     plot.add_argument("--out", required=True, help="PNG file to write")
@@ -79,17 +104,48 @@ def build_parser():
 
 
 def run(argv):
-    """Run one command; returns the process exit status (0 ok, 1 failed, 2 bad usage)."""
+    """Run one command; returns the process exit status: 0 ok, 1 failed, 2 bad usage,
+    130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM)."""
+    debug = "--debug" in argv
+    previous = _raise_on_sigterm()
     try:
         args = build_parser().parse_args(argv)
+        debug = args.debug
         return {"bake": _bake, "export-mjcf": _export, "render": _render,
                 "plot": _plot}[args.command](args)
     except UsageError as error:
-        print(f"error: {error} (see --help)", file=sys.stderr)
-        return 2
+        return _fail(f"{error} (see --help)", 2)
     except RagdollError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+        return _fail(error, 1)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+    except Terminated:
+        return _fail("terminated", 143)
+    except Exception as error:
+        if debug:
+            _end_progress_line()
+            traceback.print_exc()
+            return 1
+        return _fail(f"{type(error).__name__}: {error}", 1)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _fail(message, status):
+    _end_progress_line()
+    print(f"error: {message}", file=sys.stderr)
+    return status
+
+
+def _raise_on_sigterm():
+    """Make SIGTERM raise Terminated (main thread only); returns the handler it replaced."""
+    def terminate(signum, frame):
+        raise Terminated()
+    try:
+        return signal.signal(signal.SIGTERM, terminate)
+    except ValueError:
+        return None
 
 
 def open_scene(path):
@@ -141,85 +197,124 @@ def pick_armature(scene, name):
 
 
 def _parse_sets(pairs):
-    """({config setting: value}, {load setting: value}) from KEY=VALUE strings."""
+    """({config setting: value}, {(group, field): value}) from KEY=VALUE strings, checked as
+    the bake checks them; any bad one is a UsageError."""
     values, load_values = {}, {}
     for pair in pairs:
         key, separator, text = (part.strip() for part in pair.partition("="))
         if not separator:
             raise UsageError(f"--set takes KEY=VALUE, got '{pair}'")
-        if key in LOAD_SETTINGS:
+        if key not in SETTINGS_BY_NAME and key not in LOAD_SETTINGS:
+            raise UsageError(f"Unknown setting '{key}'; known settings: {', '.join(SET_KEYS)}")
+        try:
+            if key in SETTINGS_BY_NAME:
+                values[key] = parse_setting(key, text)
+                continue
+            group, field, check = LOAD_SETTINGS[key]
             try:
                 number = float(text)
             except ValueError:
                 raise RagdollError(f"Setting '{key}' got '{text}': it must be a number") from None
-            if not number >= 0 or number == float("inf"):
-                raise RagdollError(f"Setting '{key}' is {text}: it must be a finite number >= 0")
-            load_values[LOAD_SETTINGS[key]] = number
-        else:
-            values[key] = parse_setting(key, text)
+            load_values[group, field] = check(f"Setting '{key}'", number)
+        except RagdollError as error:
+            raise UsageError(str(error)) from None
     return values, load_values
 
 
-def _check_writable(path):
-    if os.path.isdir(path):
-        raise RagdollError(f"Cannot write '{path}': it is a folder")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise RagdollError(f"Cannot write '{path}': the folder '{folder}' does not exist")
-    if not os.access(folder, os.W_OK):
-        raise RagdollError(f"Cannot write '{path}': the folder '{folder}' is not writable")
+def _check_outputs(inputs, outputs):
+    """Refuse (UsageError) an output that is an input or another output, then one that cannot
+    be written; ``inputs`` and ``outputs`` are ``(label, path)`` pairs."""
+    clash = find_clash(inputs, outputs)
+    if clash:
+        (label, path), (other_label, other) = clash
+        raise UsageError(f"{label} '{path}' is the same file as {other_label} '{other}': "
+                         f"it would be overwritten; choose another {label}")
+    for _, path in outputs:
+        if os.path.isdir(path):
+            raise RagdollError(f"Cannot write '{path}': it is a folder")
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' does not exist")
+        if not os.access(folder, os.W_OK):
+            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' is not writable")
 
 
-def _write_atomically(path, write):
-    """Call ``write(temporary_path)`` and move the result to ``path`` only if it succeeded."""
-    root, extension = os.path.splitext(path)
-    temporary = f"{root}.part{extension}"
-    try:
-        write(temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-        raise
+_progress_line = {"open": False}
 
 
 def _progress_printer(label):
     def show(fraction, text):
         print(f"\r{label}: {fraction * 100:5.1f}% {text:<28}", end="", file=sys.stderr,
               flush=True)
+        _progress_line["open"] = fraction < 1.0
         if fraction >= 1.0:
             print(file=sys.stderr)
     return show
 
 
+def _end_progress_line():
+    """End an unfinished progress line so that an error message gets a line of its own."""
+    if _progress_line["open"]:
+        print(file=sys.stderr)
+        _progress_line["open"] = False
+
+
+def save_blend(path, shown_path):
+    """Save a copy of the open file to ``path`` and read it back (Blender reports success
+    for a file cut short by a full disk); ``shown_path`` is the output named in errors."""
+    filepaths = bpy.context.preferences.filepaths
+    versions, filepaths.save_version = filepaths.save_version, 0
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=path, copy=True, compress=True)
+        with bpy.data.libraries.load(path):
+            pass
+    except (RuntimeError, OSError) as error:
+        detail = str(error).strip().splitlines()[-1] if str(error).strip() else "failed"
+        raise cannot_write(shown_path, detail.removeprefix("Error: ")) from None
+    finally:
+        filepaths.save_version = versions
+
+
+def _sha256(path):
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def _bake(args):
     overrides, load_overrides = _parse_sets(args.set)
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
-    for path in filter(None, (out, args.report)):
-        _check_writable(path)
+    outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
+    _check_outputs([("the scene", args.scene)], outputs)
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise UsageError(f"--end {args.end} must be after --start {args.start}")
-    scene = open_scene(args.scene)
-    sources = pick_armatures(scene, args.armature)
-    configs = [config_from_object(source).with_values(**overrides) for source in sources]
-    for source in sources:
-        for (group, name), value in load_overrides.items():
-            setattr(getattr(source.active_ragdoll, group), name, value)
-    reports = bake_together(sources, scene, args.start, args.end, configs=configs,
-                            progress=_progress_printer("bake"))
-    _write_atomically(out, lambda path: bpy.ops.wm.save_as_mainfile(
-        filepath=os.path.abspath(path), copy=True, compress=True))
-    for report in reports:
-        report["output_blend"] = os.path.abspath(out)
-    if args.report:
-        content = reports[0] if len(reports) == 1 else {
-            "version": REPORT_VERSION, "armatures": [r["armature"] for r in reports],
-            "characters": reports}
+    with OutputFiles([path for _, path in outputs], "bake") as files:
+        scene = open_scene(args.scene)
+        sources = pick_armatures(scene, args.armature)
+        configs = [config_from_object(source).with_values(**overrides) for source in sources]
+        for source in sources:
+            for (group, name), value in load_overrides.items():
+                setattr(getattr(source.active_ragdoll, group), name, value)
+        reports = bake_together(sources, scene, args.start, args.end, configs=configs,
+                                progress=_progress_printer("bake"))
+        saved = files.write(out, lambda path: save_blend(path, out))
+        for report in reports:
+            report["output_blend"] = os.path.abspath(out)
+        if args.report:
+            checksum = _sha256(saved)
+            for report in reports:
+                report["output_blend_sha256"] = checksum
+            content = reports[0] if len(reports) == 1 else {
+                "version": REPORT_VERSION, "armatures": [r["armature"] for r in reports],
+                "characters": reports}
 
-        def write_report(path):
-            with open(path, "w", encoding="utf-8") as stream:
-                json.dump(content, stream, indent=1)
-        _write_atomically(args.report, write_report)
+            def write_report(path):
+                with open(path, "w", encoding="utf-8") as stream:
+                    json.dump(content, stream, indent=1)
+            files.write(args.report, write_report)
+        files.commit()
     from ..operators.bake import summary_line
 
     for report in reports:
@@ -231,7 +326,7 @@ def _bake(args):
 def _export(args):
     from ..operators.export import export_mjcf
 
-    _check_writable(args.out)
+    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     export_mjcf(pick_armatures(scene, args.armature), scene, args.out)
     print(f"wrote {args.out}")
@@ -241,7 +336,7 @@ def _export(args):
 def _render(args):
     from .contact_sheet import default_frames, render_contact_sheet
 
-    _check_writable(args.out)
+    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     source = pick_armature(scene, args.armature)
     rig = find_physics_rig(source)
@@ -264,8 +359,10 @@ def _render(args):
             raise UsageError(f"Frame {frame} is outside the baked range {first}-{last}")
     companions = [(other, find_physics_rig(other)) for other in ragdoll_sources(scene)
                   if other is not source and find_physics_rig(other) is not None]
-    _write_atomically(args.out, lambda path: render_contact_sheet(
-        scene, source, rig, frames, path, companions=companions))
+    with OutputFiles([args.out], "render") as files:
+        files.write(args.out, lambda path: render_contact_sheet(
+            scene, source, rig, frames, path, companions=companions))
+        files.commit()
     shown = "".join(f", with '{other.name}'" for other, _ in companions)
     print(f"wrote {args.out} (top: animation, bottom: ragdoll{shown}; frames "
           f"{', '.join(map(str, frames))})")
@@ -288,7 +385,8 @@ def _plot(args):
     from .plot import default_label, plot_reports, read_report
 
     size = _parse_size(args.size)
-    _check_writable(args.out)
+    _check_outputs([(f"report {index + 1}", path) for index, path in enumerate(args.reports)],
+                   [("--out", args.out)])
     files = [(path, read_report(path)) for path in args.reports]
     reports = [report for _, found in files for report in found]
     if args.label and len(args.label) != len(reports):
@@ -297,7 +395,9 @@ def _plot(args):
                          "per report or none")
     labels = args.label or [default_label(path, report, shared=len(found) > 1)
                             for path, found in files for report in found]
-    _write_atomically(args.out, lambda path: plot_reports(reports, labels, path, size))
+    with OutputFiles([args.out], "plot") as outputs:
+        outputs.write(args.out, lambda path: plot_reports(reports, labels, path, size))
+        outputs.commit()
     print(f"wrote {args.out} ({size[0]}x{size[1]}: {len(reports)} report"
           f"{'s' if len(reports) > 1 else ''})")
     return 0

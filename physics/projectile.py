@@ -35,9 +35,15 @@ class ProjectileSpec:
     def __post_init__(self):
         for field, value in (("mass_kg", self.mass_kg), ("radius_m", self.radius_m),
                              ("speed_ms", self.speed_ms), ("distance_m", self.distance_m)):
-            if not (np.isfinite(value) and value > 0):
-                raise RagdollError(f"Ball '{self.name}' has {field} {value!r}: it must be a "
-                                   "number above 0")
+            check_ball_value(f"Ball '{self.name}' {field}", value)
+
+
+def check_ball_value(label, value):
+    """``value`` as a float; RagdollError naming ``label`` unless it is a finite number
+    above 0 (a ball's mass, radius, speed and distance)."""
+    if not (np.isfinite(value) and value > 0):
+        raise RagdollError(f"{label} is {value!r}: it must be a number above 0")
+    return float(value)
 
 
 def add_projectile(spec, projectile, index, prefix="", slot=None):

@@ -151,5 +151,5 @@ def test_ball_settings_from_the_command_line(tmp_path):
     assert report["impacts"][0]["broke_balance"] and report["fell"]
     refused = run_cli("bake", ball_hit, "--out", str(tmp_path / "no.blend"),
                       "--set", "balance_threshold=-1")
-    assert refused.returncode == 1 and "balance_threshold" in refused.stderr
+    assert refused.returncode == 2 and "balance_threshold" in refused.stderr
     assert not (tmp_path / "no.blend").exists()
