@@ -7,6 +7,7 @@ files are removed on any error, KeyboardInterrupt included; a process killed out
 (SIGKILL) leaves only such hidden files, never one that looks like a finished output.
 """
 
+import contextlib
 import errno
 import os
 import re
@@ -48,13 +49,14 @@ def find_clash(inputs, outputs):
 
 def cannot_write(path, detail, code=None):
     """RagdollError for a failed write of ``path``, saying "disk full" when the error's errno
-    ``code`` is ENOSPC, or when there is none (Blender's save) and the disk is nearly full."""
+    ``code`` is ENOSPC, or when there is none (Blender's save) and the message or the free
+    space says so."""
     folder = os.path.dirname(os.path.abspath(path))
     try:
         nearly_full = shutil.disk_usage(folder).free < DISK_FULL_BYTES
     except OSError:
         nearly_full = False
-    if code == errno.ENOSPC or (code is None and nearly_full):
+    if code == errno.ENOSPC or (code is None and (nearly_full or "No space left" in detail)):
         detail = "disk full: free some space or write elsewhere"
     return RagdollError(f"Cannot write '{path}': {detail}")
 
@@ -75,20 +77,18 @@ class OutputFiles:
         self._locks = []
 
     def __enter__(self):
-        try:
-            for path in sorted(set(self.paths)):
-                self._locks.append(_lock(path, self.writer))
-        except BaseException:
-            self._release()
-            raise
+        with _signals_held():
+            try:
+                for path in sorted(set(self.paths)):
+                    self._locks.append(_lock(path, self.writer))
+            except BaseException:
+                self._release()
+                raise
         return self
 
     def __exit__(self, *exc_info):
-        blocked = _block_signals()
-        try:
+        with _signals_held():
             self._release()
-        finally:
-            _unblock_signals(blocked)
 
     def write(self, path, write):
         """Call ``write(temporary_path)`` for the output ``path``; an OSError becomes a
@@ -96,13 +96,14 @@ class OutputFiles:
         path = os.path.abspath(path)
         folder, name = os.path.split(path)
         extension = os.path.splitext(name)[1]
-        try:
-            handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{name}.",
-                                                 suffix=f".tmp{extension}")
-            os.close(handle)
-        except OSError as error:
-            raise cannot_write(path, error.strerror, error.errno) from None
-        self._temporary[path] = temporary
+        with _signals_held():
+            try:
+                handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{name}.",
+                                                     suffix=f".tmp{extension}")
+                os.close(handle)
+            except OSError as error:
+                raise cannot_write(path, error.strerror, error.errno) from None
+            self._temporary[path] = temporary
         try:
             write(temporary)
         except OSError as error:
@@ -111,35 +112,29 @@ class OutputFiles:
 
     def commit(self):
         """Move every written temporary file onto its output: all of them or none (a failure
-        puts back the files that were there before)."""
+        puts back the files that were there before; SIGINT and SIGTERM wait until the end)."""
         missing = [path for path in self.paths if path not in self._temporary]
         if missing:
             raise ValueError(f"OutputFiles.commit: nothing was written for {missing}")
         moved = []
-        try:
-            for path in self.paths:
-                os.chmod(self._temporary[path], _mode_for(path))
-                moved.append([path, _keep_aside(path), False])
-                os.replace(self._temporary[path], path)
-                del self._temporary[path]
-                moved[-1][2] = True
-        except BaseException as error:
-            failed = path
-            blocked = _block_signals()
+        with _signals_held():
             try:
-                for path, backup, replaced in reversed(moved):
+                for path in self.paths:
+                    os.chmod(self._temporary[path], _mode_for(path))
+                    moved.append([path, _keep_aside(path), False])
+                    os.replace(self._temporary[path], path)
+                    del self._temporary[path]
+                    moved[-1][2] = True
+            except OSError as error:
+                for moved_path, backup, replaced in reversed(moved):
                     if backup is not None:
-                        os.replace(backup, path)
+                        os.replace(backup, moved_path)
                     elif replaced:
-                        _remove(path)
-            finally:
-                _unblock_signals(blocked)
-            if isinstance(error, OSError):
-                raise cannot_write(failed, error.strerror or str(error), error.errno) from None
-            raise
-        for _, backup, _ in moved:
-            if backup is not None:
-                _remove(backup)
+                        _remove(moved_path)
+                raise cannot_write(path, error.strerror or str(error), error.errno) from None
+            for _, backup, _ in moved:
+                if backup is not None:
+                    _remove(backup)
 
     def _release(self):
         for temporary in self._temporary.values():
@@ -230,13 +225,15 @@ def _remove(path):
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
-def _block_signals():
-    """Hold SIGINT and SIGTERM back while files are cleaned up; returns what to restore."""
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM back (they arrive at the end) while files are being made,
+    renamed or removed, so that an interrupt never leaves one untracked."""
     if not hasattr(signal, "pthread_sigmask"):
-        return None
-    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-
-
-def _unblock_signals(previous):
-    if previous is not None:
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        yield
+    finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
