@@ -144,8 +144,9 @@ class OutputFiles:
         self._temporary.clear()
         while self._locks:
             lock_path, handle = self._locks.pop()
-            _remove(lock_path)
-            os.close(handle)
+            if handle is not None:
+                _remove(lock_path)
+                os.close(handle)
 
 
 def _mode_for(path):
@@ -175,13 +176,13 @@ def _keep_aside(path):
 
 def _lock(path, writer):
     """Take the lock file ``.NAME.lock`` beside ``path`` without waiting; returns
-    ``(lock_path, handle)``."""
+    ``(lock_path, handle)``, or ``(None, None)`` where there is no flock (Windows)."""
     folder, name = os.path.split(path)
     lock_path = os.path.join(folder, f".{name}.lock")
+    if fcntl is None:
+        return None, None
     while True:
         handle = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        if fcntl is None:
-            return lock_path, handle
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as error:
