@@ -9,6 +9,7 @@ Two ways in, one implementation (``commands.run``):
 
 import importlib.util
 import os
+import signal
 import sys
 
 PACKAGE = "active_ragdoll"
@@ -16,11 +17,20 @@ PACKAGE = "active_ragdoll"
 
 def main(argv=None):
     """Run the command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    # A KeyboardInterrupt inside numpy's or bpy's import can surface as a SystemError: while
+    # they load, SIGINT and SIGTERM are only noted.
+    arrived = []
+    previous = {signum: signal.signal(signum, lambda signum, frame: arrived.append(signum))
+                for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         from .commands import run
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    if arrived:
+        interrupted = arrived[0] == signal.SIGINT
+        print(f"error: {'interrupted' if interrupted else 'terminated'}", file=sys.stderr)
+        return 130 if interrupted else 143
 
     return run(sys.argv[1:] if argv is None else argv)
 

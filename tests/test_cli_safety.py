@@ -174,6 +174,27 @@ def test_sigkill_during_the_save_leaves_only_hidden_temporaries_then_a_bake_clea
     assert sorted(os.listdir(tmp_path)) == ["out.blend", "out.json"]
 
 
+@pytest.mark.parametrize("moment", ["importing", "loading", "simulating"])
+def test_ctrl_c_at_any_moment_exits_130_with_one_line(tmp_path, moment):
+    run = popen("bake", os.path.join(REPO, "sample_scenes", "lift_carry.blend"),
+                "--out", str(tmp_path / "out.blend"), "--report", str(tmp_path / "out.json"))
+    if moment == "simulating":
+        seen = ""
+        while "simulating" not in seen:
+            character = run.stderr.read(1)
+            assert character, f"the bake ended first: {seen}"
+            seen += character
+    else:
+        time.sleep(0.3 if moment == "importing" else 0.7)
+    assert run.poll() is None
+    run.send_signal(signal.SIGINT)
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 130, stderr
+    assert error_lines(stderr) == ["error: interrupted"] and "Traceback" not in stderr
+    assert stderr.splitlines()[-1] == "error: interrupted"
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.fixture
 def small_disk(tmp_path):
     """A 4 MiB tmpfs mounted in tmp_path (skipped where this process may not mount)."""
