@@ -259,7 +259,7 @@ def _end_progress_line():
         _progress_line["open"] = False
 
 
-def save_blend(path, shown_path):
+def _save_blend(path, shown_path):
     """Save a copy of the open file to ``path`` and read it back (Blender reports success
     for a file cut short by a full disk); ``shown_path`` is the output named in errors."""
     filepaths = bpy.context.preferences.filepaths
@@ -299,7 +299,7 @@ def _bake(args):
                 setattr(getattr(source.active_ragdoll, group), name, value)
         reports = bake_together(sources, scene, args.start, args.end, configs=configs,
                                 progress=_progress_printer("bake"))
-        saved = files.write(out, lambda path: save_blend(path, out))
+        saved = files.write(out, lambda path: _save_blend(path, out))
         for report in reports:
             report["output_blend"] = os.path.abspath(out)
         if args.report:
