@@ -271,3 +271,43 @@ def test_an_unexpected_error_is_one_line_and_debug_shows_its_traceback(tmp_path)
         assert "Traceback (most recent call last)" in debug.stderr
         assert debug.stderr.strip().splitlines()[-1].startswith("RecursionError")
     assert sorted(os.listdir(tmp_path)) == ["deep.json"]
+
+
+def _write_text(text):
+    def write(path):
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(text)
+    return write
+
+
+def test_a_failed_second_rename_puts_the_first_output_back(tmp_path):
+    from active_ragdoll.addon.safe_output import OutputFiles
+    from active_ragdoll.physics import RagdollError
+
+    blend, report = tmp_path / "out.blend", tmp_path / "out.json"
+    blend.write_text("old blend")
+    with OutputFiles([blend, report], "bake") as files:
+        files.write(blend, _write_text("new blend"))
+        files.write(report, _write_text("new report"))
+        report.mkdir()
+        (report / "inside").write_text("")
+        with pytest.raises(RagdollError, match=f"Cannot write '{report}'"):
+            files.commit()
+    assert blend.read_text() == "old blend"
+    assert sorted(os.listdir(tmp_path)) == ["out.blend", "out.json"]
+
+
+def test_a_second_writer_of_an_output_is_refused_at_once(tmp_path):
+    from active_ragdoll.addon.safe_output import OutputFiles
+    from active_ragdoll.physics import RagdollError
+
+    out = tmp_path / "out.png"
+    with OutputFiles([out], "render"):
+        with pytest.raises(RagdollError, match=rf"another render \(process {os.getpid()}\) "
+                                               rf"is writing '{out}'"):
+            with OutputFiles([out], "plot"):
+                pass
+    with OutputFiles([out], "plot") as files:
+        files.write(out, _write_text("picture"))
+        files.commit()
+    assert out.read_text() == "picture" and os.listdir(tmp_path) == ["out.png"]
