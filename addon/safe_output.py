@@ -160,15 +160,15 @@ def _mode_for(path):
 
 
 def _keep_aside(path):
-    """A hard link (else a renamed copy) of the existing file ``path``, to put back if the
-    commit fails; None when there is no such file."""
-    if not os.path.isfile(path) or os.path.islink(path):
+    """A hard link (else a renamed copy) of the existing file or symlink ``path``, to put
+    back if the commit fails; None when there is none (or a folder is in the way)."""
+    if not os.path.lexists(path) or (os.path.isdir(path) and not os.path.islink(path)):
         return None
     folder, name = os.path.split(path)
     backup = os.path.join(folder, f".{name}.{os.getpid()}.old")
     _remove(backup)
     try:
-        os.link(path, backup)
+        os.link(path, backup, follow_symlinks=False)
     except OSError:
         os.replace(path, backup)
     return backup

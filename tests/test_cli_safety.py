@@ -280,12 +280,17 @@ def _write_text(text):
     return write
 
 
-def test_a_failed_second_rename_puts_the_first_output_back(tmp_path):
+@pytest.mark.parametrize("before", ["file", "symlink", "nothing"])
+def test_a_failed_second_rename_puts_the_first_output_back(tmp_path, before):
     from active_ragdoll.addon.safe_output import OutputFiles
     from active_ragdoll.physics import RagdollError
 
     blend, report = tmp_path / "out.blend", tmp_path / "out.json"
-    blend.write_text("old blend")
+    if before == "file":
+        blend.write_text("old blend")
+    elif before == "symlink":
+        (tmp_path / "elsewhere.blend").write_text("old blend")
+        blend.symlink_to("elsewhere.blend")
     with OutputFiles([blend, report], "bake") as files:
         files.write(blend, _write_text("new blend"))
         files.write(report, _write_text("new report"))
@@ -293,8 +298,13 @@ def test_a_failed_second_rename_puts_the_first_output_back(tmp_path):
         (report / "inside").write_text("")
         with pytest.raises(RagdollError, match=f"Cannot write '{report}'"):
             files.commit()
-    assert blend.read_text() == "old blend"
-    assert sorted(os.listdir(tmp_path)) == ["out.blend", "out.json"]
+    names = sorted(os.listdir(tmp_path))
+    if before == "nothing":
+        assert names == ["out.json"]
+    else:
+        assert blend.read_text() == "old blend" and blend.is_symlink() == (before == "symlink")
+        assert names == (["elsewhere.blend"] if before == "symlink" else []) + [
+            "out.blend", "out.json"]
 
 
 def test_a_second_writer_of_an_output_is_refused_at_once(tmp_path):
