@@ -60,6 +60,11 @@ PIN_WEIGHT_SUPPORT = 0.5
 # physics step (see Simulation.damping_limit). The default kd asks up to ~990 of it (the sample
 # humanoid's shins at 60 Hz), 80 at the default 600 Hz.
 MAX_DAMPING_STEP_RATIO = 1000.0
+# Least damping ratio of a joint servo, against the smallest inertia the joint moves: an
+# undamped spring (kd 0 with kp above 0) on the toes and hands diverges within a second at
+# 600 Hz (measured on the sample walk, kd 0: ratio 0.05 and 0.1 still diverge, 0.2 holds).
+# The defaults give every joint 1.5-13, so the floor only acts on very low kd.
+MIN_DAMPING_RATIO = 0.3
 # Bones shorter than this are not simulated (they copy the target).
 MIN_BONE_LENGTH_M = 0.02
 GRAVITY_MS2 = 9.81

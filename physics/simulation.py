@@ -157,6 +157,8 @@ class Simulation:
             multiplier[np.asarray(self.hold.hand_indices, dtype=int) - 1] *= HELD_HAND_GAIN
         kp = config.kp * control_mass * multiplier
         kd = config.kd * control_mass * multiplier
+        kd = np.maximum(kd, cfg.MIN_DAMPING_RATIO * 2.0 * np.sqrt(
+            kp * self.ragdoll.joint_inertia_kgm2))
         limit = self.damping_limit()
         if not keep_base:
             self.damping_capped = tuple(name for name, wanted, most

@@ -1,5 +1,7 @@
 """One MuJoCo world stepping one or more ragdolls together, one animation frame at a time."""
 
+import re
+
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -66,6 +68,7 @@ class World:
             simulation.place(target)
         mujoco.mj_forward(self.model, self.data)
         self.frame = frame
+        self._reset_frame = frame
         self._warning_counts = self._divergence_warning_count()
         if len(self.simulations) > 1:
             self._check_apart()
@@ -226,8 +229,18 @@ class World:
         """Raise RagdollError when MuJoCo warned of divergence or the state is not finite."""
         count = self._divergence_warning_count()
         if count > self._warning_counts or not np.isfinite(self.data.qpos).all():
-            detail = f" (MuJoCo: {_mujoco_messages[-1]})" if _mujoco_messages else ""
+            message = _mujoco_messages[-1] if _mujoco_messages else ""
+            detail = f" (MuJoCo: {message})" if message else ""
             raise RagdollError(
-                f"The simulation became unstable at frame {self.frame}{detail}: lower kp or "
-                "kd, lower the pin strength, or raise the physics rate")
+                f"The simulation became unstable at frame {self._warning_frame(message)}"
+                f"{detail}: lower kp or kd, lower the pin strength, or raise the physics rate")
+
+    def _warning_frame(self, message):
+        """The frame a MuJoCo warning's 'Time = t' (s since the reset) falls in; the current
+        frame when the message has no time (a chunk of frames is checked at its end)."""
+        match = re.search(r"Time = ([0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?)", message)
+        if match is None:
+            return self.frame
+        frame_s = self.model.opt.timestep * self.substeps
+        return min(self.frame, self._reset_frame + int(float(match.group(1)) / frame_s) + 1)
 

@@ -221,13 +221,8 @@ ENDS = [(setting.name, value) for setting in SETTINGS
 
 
 @pytest.mark.parametrize("name, value", ENDS, ids=[f"{n}={v:g}" for n, v in ENDS])
-def test_every_range_end_stays_with_the_animation_or_says_why(name, value):
-    try:
-        report = _walk_bake(**{name: value})
-    except RagdollError as error:
-        assert name == "kd" and value == 0.0, f"only an undamped spring may blow up: {error}"
-        assert "became unstable" in str(error)
-        return
+def test_every_range_end_stays_with_the_animation(name, value):
+    report = _walk_bake(**{name: value})
     assert not report["diverged"], summary_line(report)
     assert report["root_height_m"]["max"] < 1.2, "no launch"
     if not report["fell"]:
