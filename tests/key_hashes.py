@@ -1,0 +1,86 @@
+"""Fingerprints of every sample scene's baked keys: what a refactor must leave unchanged.
+
+``python tests/key_hashes.py --record`` bakes every sample scene and writes the fingerprints
+of the running Blender version into ``tests/data/key_hashes.json``; ``test_key_hashes.py``
+compares against them. Record again only in a commit that means to change the physics, and
+say so in its message.
+"""
+
+import hashlib
+import json
+import os
+import sys
+
+TESTS = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(TESTS)
+HASHES = os.path.join(TESTS, "data", "key_hashes.json")
+SCENES = ("walk", "lift_carry", "ball_hit", "stairs", "terrain", "two_walkers")
+
+
+def blender_version():
+    import bpy
+
+    return ".".join(map(str, bpy.app.version))
+
+
+def action_fingerprint(action):
+    """sha256 of an action's keys: every curve's data path, index and (frame, value) pairs,
+    as Blender stores them (float32), in a fixed order."""
+    import numpy as np
+
+    digest = hashlib.sha256()
+    curves = [curve for layer in action.layers for strip in layer.strips
+              for bag in strip.channelbags for curve in bag.fcurves]
+    for curve in sorted(curves, key=lambda c: (c.data_path, c.array_index)):
+        co = np.empty(len(curve.keyframe_points) * 2, dtype=np.float32)
+        curve.keyframe_points.foreach_get("co", co)
+        digest.update(f"{curve.data_path}[{curve.array_index}]".encode())
+        digest.update(co.tobytes())
+    return digest.hexdigest()
+
+
+def bake_scene_fingerprints(name):
+    """{action name: fingerprint} of the actions a bake of sample scene ``name`` writes."""
+    import bpy
+
+    from active_ragdoll.addon.bake import bake_together
+    from active_ragdoll.addon.physics_rig import ragdoll_sources
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", f"{name}.blend"))
+    scene = bpy.context.scene
+    before = set(bpy.data.actions.keys())
+    bake_together(ragdoll_sources(scene), scene)
+    return {action.name: action_fingerprint(action) for action in bpy.data.actions
+            if action.name not in before}
+
+
+def recorded():
+    """{Blender version: {scene: {action: fingerprint}}} from tests/data/key_hashes.json."""
+    if not os.path.exists(HASHES):
+        return {}
+    with open(HASHES, encoding="utf-8") as stream:
+        return json.load(stream)
+
+
+def main():
+    if sys.argv[1:] != ["--record"]:
+        print(__doc__)
+        return 2
+    sys.path.insert(0, TESTS)
+    import conftest  # noqa: F401  (Blender user folder, sys.path)
+
+    import active_ragdoll
+
+    active_ragdoll.register()
+    table = recorded()
+    table[blender_version()] = {name: bake_scene_fingerprints(name) for name in SCENES}
+    os.makedirs(os.path.dirname(HASHES), exist_ok=True)
+    with open(HASHES, "w", encoding="utf-8") as stream:
+        json.dump(table, stream, indent=1, sort_keys=True)
+        stream.write("\n")
+    print(f"recorded {blender_version()} in {HASHES}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
