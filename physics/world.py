@@ -1,6 +1,7 @@
 """One MuJoCo world stepping one or more ragdolls together, one animation frame at a time."""
 
 import re
+import weakref
 
 import mujoco
 import numpy as np
@@ -9,12 +10,29 @@ from mujoco import rollout
 from .errors import RagdollError
 
 _mujoco_messages = []
+# MuJoCo's warning callback is process-wide: the first World sets ours, the last one freed
+# puts back the one it found.
+_callback = {"worlds": 0, "previous": None}
 
 
 def _keep_warning(message):
     """MuJoCo warning callback: keep the text for our error message (no MUJOCO_LOG.TXT)."""
     _mujoco_messages.append(message.strip())
     del _mujoco_messages[:-5]
+
+
+def _hold_warning_callback():
+    if _callback["worlds"] == 0:
+        _callback["previous"] = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_keep_warning)
+    _callback["worlds"] += 1
+
+
+def _release_warning_callback():
+    _callback["worlds"] -= 1
+    if _callback["worlds"] == 0:
+        mujoco.set_mju_user_warning(_callback["previous"])
+        _callback["previous"] = None
 
 
 _DIVERGENCE_WARNINGS = [int(warning) for warning in (
@@ -44,7 +62,8 @@ class World:
     """
 
     def __init__(self, model, substeps):
-        mujoco.set_mju_user_warning(_keep_warning)
+        _hold_warning_callback()
+        weakref.finalize(self, _release_warning_callback)
         self.model = model
         self.data = mujoco.MjData(model)
         self.substeps = substeps

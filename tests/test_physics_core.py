@@ -1,6 +1,7 @@
 """The physics core on its own: layout, masses, control, and physical facts."""
 
 import math
+import os
 import subprocess
 import sys
 
@@ -152,3 +153,36 @@ def test_instability_raises_instead_of_nan():
     simulation.reset(1, targets[0])
     with pytest.raises(RagdollError, match="unstable"):
         run_frames(simulation, targets)
+
+
+def test_mujoco_warning_callback_is_put_back_when_the_last_world_is_freed(tmp_path):
+    # A fresh process: no world of another test is alive in it.
+    script = tmp_path / "worlds.py"
+    script.write_text("""
+import gc, sys
+import mujoco
+sys.path.insert(0, sys.argv[1])
+from physics_helpers import standing_simulation
+
+
+def theirs(message):
+    pass
+
+
+mujoco.set_mju_user_warning(theirs)
+first, _ = standing_simulation()
+second, _ = standing_simulation()
+states = [mujoco.get_mju_user_warning() is theirs]
+del first
+gc.collect()
+states.append(mujoco.get_mju_user_warning() is theirs)
+del second
+gc.collect()
+states.append(mujoco.get_mju_user_warning() is theirs)
+print(states)
+""")
+    tests = os.path.dirname(os.path.abspath(__file__))
+    result = subprocess.run([sys.executable, str(script), tests], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().endswith("[False, False, True]"), result.stdout
