@@ -7,7 +7,7 @@ DEMO := out/demo
 # Keep Blender (the bpy module) from writing into ~/.config.
 export BLENDER_USER_RESOURCES := $(CURDIR)/$(VENV)/blender-user
 
-.PHONY: setup demo test test-matrix dist bench scenes clean
+.PHONY: setup demo test test-matrix dist bench scenes docs clean
 
 setup: $(STAMP)
 
@@ -64,6 +64,10 @@ bench: setup
 
 scenes: setup
 	$(PY) sample_scenes/build.py
+
+# docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
+docs: setup
+	$(PY) tools/settings_doc.py
 
 clean:
 	rm -rf out .pytest_cache dist

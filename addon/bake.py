@@ -8,7 +8,6 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError, TargetPose, target_from_world
-from ..physics.config import SETTINGS
 from ..physics.recognition import role_report
 from ..physics.tracking import MAX_ROOT_SPEED_MS, TrackingLog
 from ..physics.transforms import rigid
@@ -17,12 +16,12 @@ from . import live
 from .action_writer import write_bone_action, write_object_action
 from .armature_io import basis_channels, orthonormal_frames, require_armature
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
-from .load_io import key_load_copy
+from .ball.io import ball_object
+from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions, scene_fps
 from .source_checks import (animation_warnings, evaluable, require_finite, require_finite_keys,
                             require_memory)
-from .world_io import ball_object
 
 REPORT_VERSION = 2
 ACTION_SUFFIX = "_physics"
@@ -117,7 +116,7 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended():
-        sessions = build_sessions(sources, scene_fps(scene), configs)
+        sessions = build_sessions(sources, scene, configs)
         require_memory(sessions, start, end)
         interactive = bool(sessions[0].animated_colliders) or any(
             session.load is not None or session.ball is not None for session in sessions)
@@ -258,7 +257,7 @@ def _key_character(session, source, frames, character, record):
         "simulated_bones": list(session.layout.names),
         "humanoid": bool(session.layout.humanoid),
         "total_mass_kg": float(session.layout.masses_kg.sum()),
-        "settings": {s.name: float(getattr(session.config, s.name)) for s in SETTINGS},
+        "settings": dict(session.settings),
         "root_rest_height_m": float(session.skeleton.rest_world[session.layout.bones[0], 2, 3]),
         "output_action": action.name,
         "warnings": warnings,

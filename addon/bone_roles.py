@@ -6,7 +6,7 @@ from ..physics import RagdollError, plan_bodies
 from ..physics.recognition import feature_availability
 from ..physics.segments import UNSIMULATED_ROLES
 from .armature_io import ArmatureBridge
-from .properties import role_overrides
+from .settings_io import role_overrides
 from .session import rest_signature
 
 _cache = {}

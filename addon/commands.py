@@ -10,31 +10,16 @@ import traceback
 import bpy
 
 from ..physics import RagdollError
-from ..physics.config import SETTINGS, SETTINGS_BY_NAME, parse_setting
-from ..physics.projectile import check_ball_value
+from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from .bake import REPORT_VERSION, bake_together
+from .export import export_mjcf
 from .physics_rig import find_physics_rig, ragdoll_sources
-from .properties import config_from_object
 from .report_json import strict_json
 from .safe_output import OutputFiles, cannot_write, find_clash
+from .settings_io import write_setting
+from .summary import summary_line
 
-
-def _non_negative(label, value):
-    if not value >= 0 or value == float("inf"):
-        raise RagdollError(f"{label} is {value:g}: it must be a finite number >= 0")
-    return value
-
-
-# --set keys stored on the armature's load, ball and world settings:
-# key -> (group, field, the check the bake applies to the value).
-LOAD_SETTINGS = {"load_mass_kg": ("load", "mass_kg", _non_negative),
-                 "load_break_force_n": ("load", "break_force_n", _non_negative),
-                 "ball_mass_kg": ("ball", "mass_kg", check_ball_value),
-                 "ball_speed_ms": ("ball", "speed_ms", check_ball_value),
-                 "ball_radius_m": ("ball", "radius_m", check_ball_value),
-                 "balance_threshold": ("world", "balance_threshold_ns", _non_negative),
-                 "drag_coefficient": ("world", "drag_coefficient", _non_negative)}
-SET_KEYS = [setting.name for setting in SETTINGS] + list(LOAD_SETTINGS)
+SET_KEYS = [setting.name for setting in ALL_SETTINGS]
 
 
 class UsageError(RagdollError):
@@ -197,28 +182,21 @@ def pick_armature(scene, name):
 
 
 def _parse_sets(pairs):
-    """({config setting: value}, {(group, field): value}) from KEY=VALUE strings, checked as
-    the bake checks them; any bad one is a UsageError."""
-    values, load_values = {}, {}
+    """{setting name: value} from KEY=VALUE strings, checked by the settings' declarations;
+    any bad one is a UsageError."""
+    values = {}
     for pair in pairs:
         key, separator, text = (part.strip() for part in pair.partition("="))
         if not separator:
             raise UsageError(f"--set takes KEY=VALUE, got '{pair}'")
-        if key not in SETTINGS_BY_NAME and key not in LOAD_SETTINGS:
+        setting = ALL_SETTINGS_BY_NAME.get(key)
+        if setting is None:
             raise UsageError(f"Unknown setting '{key}'; known settings: {', '.join(SET_KEYS)}")
         try:
-            if key in SETTINGS_BY_NAME:
-                values[key] = parse_setting(key, text)
-                continue
-            group, field, check = LOAD_SETTINGS[key]
-            try:
-                number = float(text)
-            except ValueError:
-                raise RagdollError(f"Setting '{key}' got '{text}': it must be a number") from None
-            load_values[group, field] = check(f"Setting '{key}'", number)
+            values[key] = setting.parse(text)
         except RagdollError as error:
             raise UsageError(str(error)) from None
-    return values, load_values
+    return values
 
 
 def _check_outputs(inputs, outputs):
@@ -284,7 +262,7 @@ def _sha256(path):
 
 
 def _bake(args):
-    overrides, load_overrides = _parse_sets(args.set)
+    overrides = _parse_sets(args.set)
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
     outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
     _check_outputs([("the scene", args.scene)], outputs)
@@ -293,11 +271,11 @@ def _bake(args):
     with OutputFiles([path for _, path in outputs], "bake") as files:
         scene = open_scene(args.scene)
         sources = pick_armatures(scene, args.armature)
-        configs = [config_from_object(source).with_values(**overrides) for source in sources]
+        # --set writes into the armatures, so the saved file says what was baked.
         for source in sources:
-            for (group, name), value in load_overrides.items():
-                setattr(getattr(source.active_ragdoll, group), name, value)
-        reports = bake_together(sources, scene, args.start, args.end, configs=configs,
+            for name, value in overrides.items():
+                write_setting(source, name, value)
+        reports = bake_together(sources, scene, args.start, args.end,
                                 progress=_progress_printer("bake"))
         saved = files.write(out, lambda path: _save_blend(path, out))
         for report in reports:
@@ -315,8 +293,6 @@ def _bake(args):
                     stream.write(strict_json(content, indent=1))
             files.write(args.report, write_report)
         files.commit()
-    from ..operators.bake import summary_line
-
     for report in reports:
         print(summary_line(report))
     print(f"wrote {out}" + (f" and {args.report}" if args.report else ""))
@@ -324,8 +300,6 @@ def _bake(args):
 
 
 def _export(args):
-    from ..operators.export import export_mjcf
-
     _check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     export_mjcf(pick_armatures(scene, args.armature), scene, args.out)

@@ -16,7 +16,7 @@ import numpy as np
 from mathutils import Vector
 
 from .physics_rig import SOURCE_KEY
-from .session import RagdollSession, scene_fps
+from .session import RagdollSession
 
 TARGET_COLOR = (0.35, 0.55, 0.95, 1.0)
 RAGDOLL_COLOR = (0.95, 0.55, 0.2, 1.0)
@@ -114,13 +114,13 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
     ``companions``: (armature, physics rig) pairs of other characters to show in the same
     rows, such as those baked in one world with ``source``; the camera follows ``source``.
     """
-    layout = RagdollSession(source, scene_fps(scene)).layout
+    layout = RagdollSession(source, scene).layout
     collection = bpy.data.collections.new("contact_sheet")
     scene.collection.children.link(collection)
     target_objects = _add_capsules(source, layout, TARGET_COLOR, collection)
     ragdoll_objects = _add_capsules(rig, layout, RAGDOLL_COLOR, collection)
     for other, other_rig in companions:
-        other_layout = RagdollSession(other, scene_fps(scene)).layout
+        other_layout = RagdollSession(other, scene).layout
         target_objects += _add_capsules(other, other_layout, TARGET_COLOR, collection)
         ragdoll_objects += _add_capsules(other_rig, other_layout, RAGDOLL_COLOR, collection)
     characters = {source, rig, *(obj for pair in companions for obj in pair)}

@@ -15,10 +15,10 @@ from mathutils import Matrix
 
 from ..physics import RagdollError
 
-from .load_io import load_copy, load_matrices
+from .load.io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
-from .properties import config_from_object
 from .session import build_sessions, scene_fps
+from .settings_io import config_from_object
 
 _sessions = {}
 _live_names = set()
@@ -65,7 +65,7 @@ def sessions_for(sources, scene):
         len(sessions[0].simulation.world.simulations) == len(sessions))
     if not together or not all(session.matches(source, fps, config)
                                for session, source, config in zip(sessions, sources, configs)):
-        sessions = build_sessions(sources, fps, configs)
+        sessions = build_sessions(sources, scene, configs)
         _sessions.update((source.name, session) for source, session in zip(sources, sessions))
         return sessions
     for session, source, config in zip(sessions, sources, configs):

@@ -2,11 +2,13 @@
 
 import bpy
 
-from ..physics.config import SETTINGS, RagdollConfig
+from ..physics.config import SETTINGS
 from ..physics.recognition import OVERRIDE_ROLES
-from .load_settings import RagdollLoadSettings
-from .world_settings import (RagdollBallSettings, RagdollWorldSettings,
-                             register_collider_toggle, unregister_collider_toggle)
+from .ball.property_group import RagdollBallSettings
+from .load.property_group import RagdollLoadSettings
+from .settings_io import AUTO_ROLE, setting_properties
+from .world.property_group import (RagdollWorldSettings, register_collider_toggle,
+                                   unregister_collider_toggle)
 
 
 def _on_live_toggle(self, context):
@@ -21,7 +23,6 @@ def _on_role_change(self, context):
     live.forget(self.id_data.name)
 
 
-AUTO_ROLE = "AUTO"
 ROLE_ITEMS = [(AUTO_ROLE, "Auto", "Use the role detected from the bone's name and the skeleton")]
 ROLE_ITEMS += [("none", "Not Simulated", "No rigid body: the bone copies the animation")
                if role == "none" else
@@ -29,23 +30,10 @@ ROLE_ITEMS += [("none", "Not Simulated", "No rigid body: the bone copies the ani
                for role in OVERRIDE_ROLES]
 
 
-def _setting_property(setting):
-    # Soft limits only: a value typed or scripted outside the range reaches the validation
-    # in RagdollConfig and gets a clear error, instead of being clamped silently.
-    return bpy.props.FloatProperty(
-        name=setting.label,
-        description=f"{setting.description} ({setting.unit})" if setting.unit
-        else setting.description,
-        default=setting.default,
-        soft_min=setting.minimum,
-        soft_max=setting.maximum,
-    )
-
-
 class RagdollSettings(bpy.types.PropertyGroup):
     """Per-armature ragdoll settings (``object.active_ragdoll``)."""
 
-    __annotations__ = {setting.name: _setting_property(setting) for setting in SETTINGS}
+    __annotations__ = setting_properties(SETTINGS)
     __annotations__.update(
         live=bpy.props.BoolProperty(
             name="Live Preview",
@@ -85,26 +73,6 @@ class RagdollBoneSettings(bpy.types.PropertyGroup):
 
 CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings, RagdollSettings,
            RagdollBoneSettings)
-
-
-def config_from_object(obj):
-    """RagdollConfig from an armature's settings and its bones' settings (validated)."""
-    settings = obj.active_ragdoll
-    values = {setting.name: float(getattr(settings, setting.name)) for setting in SETTINGS}
-    gains, pins = {}, {}
-    for pose_bone in obj.pose.bones:
-        bone_settings = pose_bone.active_ragdoll
-        if bone_settings.gain_multiplier != 1.0:
-            gains[pose_bone.name] = float(bone_settings.gain_multiplier)
-        if bone_settings.pin_weight > 0.0:
-            pins[pose_bone.name] = float(bone_settings.pin_weight)
-    return RagdollConfig(bone_gain=gains, bone_pin=pins, **values)
-
-
-def role_overrides(obj):
-    """{bone name: role} of the bones whose role the artist set (everything but Auto)."""
-    return {pose_bone.name: pose_bone.active_ragdoll.role for pose_bone in obj.pose.bones
-            if pose_bone.active_ragdoll.role != AUTO_ROLE}
 
 
 def register():

@@ -7,11 +7,14 @@ import bpy
 import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
+from ..physics.config import SETTINGS
 from ..physics.foot_placement import FootPlacer
+from ..physics.load import LOAD_SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
-from .load_io import read_load
-from .world_io import balance_settings, foot_settings, read_ball, read_colliders
-from .properties import config_from_object, role_overrides
+from .ball.io import read_ball
+from .load.io import read_load
+from .settings_io import all_settings, config_from_object, read_settings, role_overrides
+from .world.io import balance_settings, drag_coefficient, foot_settings, read_colliders
 
 
 def scene_fps(scene):
@@ -23,7 +26,7 @@ def load_signature(source):
     """What about the load needs a rebuild when it changes (which object, its shape)."""
     settings = source.active_ragdoll.load
     obj = settings.object
-    if obj is None or settings.mass_kg <= 0:
+    if obj is None or settings.load_mass_kg <= 0:
         return None
     return (obj.name, settings.use_box, tuple(obj.dimensions), len(obj.data.vertices))
 
@@ -44,8 +47,9 @@ class RagdollSession:
 
     Args:
         source: the animated armature object.
-        fps: animation frame rate.
+        scene: the scene it is in (its colliders join the world).
         config: physics.RagdollConfig; read from the armature's settings when None.
+        fps: animation frame rate (default: the scene's).
 
     Raises:
         RagdollError: for an unusable armature or invalid settings.
@@ -53,9 +57,9 @@ class RagdollSession:
     Several armatures sharing one world are built with ``build_sessions``.
     """
 
-    def __init__(self, source, fps, config=None):
-        self._read(source, fps, config, prefix="")
-        _build_world([self], bpy.context.scene, [source])
+    def __init__(self, source, scene, config=None, fps=None):
+        self._read(source, scene_fps(scene) if fps is None else fps, config, prefix="")
+        _build_world([self], scene, [source])
 
     @classmethod
     def read(cls, source, fps, config=None, prefix=""):
@@ -77,7 +81,7 @@ class RagdollSession:
         self.warnings = []
         self.load = read_load(source, self.warnings)
         self.ball = read_ball(source, self.layout)
-        self.drag = float(source.active_ragdoll.world.drag_coefficient)
+        self.drag = drag_coefficient(source)
         self.posture_method = source.active_ragdoll.load.posture
         self.balance = balance_settings(source)
         self.foot_settings = foot_settings(source)
@@ -88,6 +92,9 @@ class RagdollSession:
         self.live_rig = None
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
+        # Every setting, as baked: the ragdoll's from the config (which may be given).
+        self.settings = {**all_settings(source),
+                         **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
 
     def character(self):
         """The physics.CharacterSpec of this armature."""
@@ -119,15 +126,17 @@ class RagdollSession:
 
     def update_load_settings(self, source):
         """Apply load mass, break force, reach and posture method changes without a rebuild."""
-        simulation, settings = self.simulation, source.active_ragdoll.load
+        simulation = self.simulation
         if simulation.hold is None:
             return
-        if settings.mass_kg > 0 and settings.mass_kg != simulation.hold.load.mass_kg:
-            simulation.set_load_mass(float(settings.mass_kg))
+        values = read_settings(source, LOAD_SETTINGS)
+        mass = values["load_mass_kg"]
+        if mass > 0 and mass != simulation.hold.load.mass_kg:
+            simulation.set_load_mass(mass)
         simulation.hold.load = replace(simulation.hold.load,
-                                       break_force_n=float(settings.break_force_n),
-                                       grab_distance_m=float(settings.grab_distance_m))
-        simulation.posture.method = settings.posture
+                                       break_force_n=values["load_break_force_n"],
+                                       grab_distance_m=values["load_grab_distance_m"])
+        simulation.posture.method = source.active_ragdoll.load.posture
 
     def live_frames(self):
         """The LiveFrames (one-frame conversions) of this armature and its current ragdoll."""
@@ -146,7 +155,7 @@ class RagdollSession:
             rotation, position = frames.body_frames(matrix, pose)
         else:
             world = self.bridge.world_frames(matrix, pose)
-            continuing = self.simulation.frame == bpy.context.scene.frame_current - 1
+            continuing = self.simulation.frame == depsgraph.scene.frame_current - 1
             self.feet_surfaces = self.feet.place_one(
                 world, self.feet_surfaces if continuing else None)
             bodies = world[self.layout.bones]
@@ -160,7 +169,7 @@ def character_prefix(source):
     return f"{source.name}/"
 
 
-def build_sessions(sources, fps, configs=None):
+def build_sessions(sources, scene, configs=None, fps=None):
     """RagdollSessions of one or more armatures that share one MuJoCo world.
 
     They collide with each other, the scene's colliders and each other's loads. The world
@@ -169,8 +178,9 @@ def build_sessions(sources, fps, configs=None):
 
     Args:
         sources: distinct armature objects.
-        fps: animation frame rate.
+        scene: the scene they are in (its colliders join the world).
         configs: one physics.RagdollConfig (or None: the armature's settings) per armature.
+        fps: animation frame rate (default: the scene's).
 
     Raises:
         RagdollError: for an unusable armature, invalid settings, or an armature given twice.
@@ -181,10 +191,11 @@ def build_sessions(sources, fps, configs=None):
         raise RagdollError(f"Armature {', '.join(twice)} is given more than once: name each "
                            "armature once")
     configs = [None] * len(sources) if configs is None else configs
+    fps = scene_fps(scene) if fps is None else fps
     sessions = [RagdollSession.read(source, fps, config,
                                     character_prefix(source) if len(sources) > 1 else "")
                 for source, config in zip(sources, configs, strict=True)]
-    _build_world(sessions, bpy.context.scene, sources)
+    _build_world(sessions, scene, sources)
     return sessions
 
 

@@ -40,7 +40,7 @@ from mujoco import rollout  # noqa: E402
 import active_ragdoll  # noqa: E402
 from active_ragdoll.addon import live  # noqa: E402
 from active_ragdoll.addon.bake import _read_targets, bake, bake_together  # noqa: E402
-from active_ragdoll.addon.session import RagdollSession, scene_fps  # noqa: E402
+from active_ragdoll.addon.session import RagdollSession  # noqa: E402
 from sample_scenes.build import add_humanoid_copy, build_walk_scene  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -143,7 +143,7 @@ def pure_stepping_s(source, scene, frames):
     """Seconds MuJoCo alone needs for the bake's steps: the same model, initial state and
     control sequence, rolled out in C by ``mujoco.rollout`` (no Python per step).
     """
-    session = RagdollSession(source, scene_fps(scene))
+    session = RagdollSession(source, scene)
     frame_numbers = np.arange(scene.frame_start, scene.frame_start + frames)
     targets = _read_targets([session], [source], scene, frame_numbers, lambda *_: None)[0].targets
     simulation = session.simulation

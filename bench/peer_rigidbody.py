@@ -38,7 +38,7 @@ import bmesh  # noqa: E402
 from mathutils import Matrix  # noqa: E402
 
 import active_ragdoll  # noqa: E402
-from active_ragdoll.addon.session import RagdollSession, scene_fps  # noqa: E402
+from active_ragdoll.addon.session import RagdollSession  # noqa: E402
 from active_ragdoll.physics.anthropometry import RADIUS_PER_LENGTH  # noqa: E402
 from active_ragdoll.physics.segments import bone_role  # noqa: E402
 from sample_scenes.build import build_walk_scene  # noqa: E402
@@ -77,7 +77,7 @@ def make_active(objects):
 
 def build_peer(source, scene):
     """Add the rigid-body ragdoll of ``source`` to ``scene``; return its body objects."""
-    session = RagdollSession(source, scene_fps(scene))
+    session = RagdollSession(source, scene)
     layout = session.layout
     substeps = int(session.ragdoll.substeps)
     scene.frame_set(scene.frame_start)

@@ -2,12 +2,12 @@
 
 import bpy
 
+from ..addon.ball.ops import RAGDOLL_OT_throw
+from ..addon.load.ops import RAGDOLL_OT_add_load
 from .bake import RAGDOLL_OT_bake, RAGDOLL_OT_bake_together
 from .build import RAGDOLL_OT_create, RAGDOLL_OT_reset
 from .export import RAGDOLL_OT_export_mjcf
 from .live import RAGDOLL_OT_live
-from .load import RAGDOLL_OT_add_load
-from .throw import RAGDOLL_OT_throw
 
 CLASSES = (RAGDOLL_OT_create, RAGDOLL_OT_live, RAGDOLL_OT_reset, RAGDOLL_OT_bake,
            RAGDOLL_OT_bake_together, RAGDOLL_OT_export_mjcf, RAGDOLL_OT_add_load,

@@ -5,27 +5,9 @@ import bpy
 from ..addon.bake import bake, bake_together
 from ..addon.physics_rig import ragdoll_sources, source_of
 from ..addon.report_json import strict_json
+from ..addon.summary import summary_line
 from ..physics import RagdollError
 from .target import RagdollOperatorMixin
-
-
-def summary_line(report):
-    """One line a person can read: frames, time, error, fall or divergence, warnings."""
-    tracking = report["tracking"]
-    fell = f"fell at frame {report['fall_frame']}" if report["fell"] else "did not fall"
-    if report.get("diverged"):
-        fell = f"diverged at frame {report['diverged_frame']}"
-    load = report.get("load")
-    if load:
-        held = "dropped it at frame {}".format(load["drop_frame"]) if load["dropped"] else (
-            f"held it {load['held_frames']} frames")
-        fell += f", carried '{load['object']}' ({load['mass_kg']:g} kg): {held}"
-    return (f"Baked {report['frames']} frames of '{report['armature']}' in "
-            f"{report['timing_s']['total']:.2f} s: mean joint error "
-            f"{tracking['mean_joint_error_rad']:.3f} rad, root error "
-            f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {fell} "
-            f"-> action '{report['output_action']}'"
-            + "".join(f"; warning: {warning}" for warning in report["warnings"]))
 
 
 class RAGDOLL_OT_bake(RagdollOperatorMixin, bpy.types.Operator):

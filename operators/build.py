@@ -4,7 +4,7 @@ import bpy
 
 from ..addon import live
 from ..addon.physics_rig import ensure_physics_rig
-from ..addon.session import RagdollSession, scene_fps
+from ..addon.session import RagdollSession
 from .target import RagdollOperatorMixin
 
 
@@ -16,7 +16,7 @@ class RAGDOLL_OT_create(RagdollOperatorMixin, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def run(self, context, source):
-        session = RagdollSession(source, scene_fps(context.scene))
+        session = RagdollSession(source, context.scene)
         ensure_physics_rig(source)
         live.forget(source.name)
         layout = session.layout

@@ -3,26 +3,12 @@
 import bpy
 
 from ..addon.bone_roles import role_summary
+from ..addon.load.panel import VIEW3D_PT_active_ragdoll_load
+from ..addon.panel_base import RagdollPanelMixin, RagdollSubpanelMixin, draw_settings
 from ..addon.physics_rig import ragdoll_sources
+from ..addon.world.panel import VIEW3D_PT_active_ragdoll_world, VIEW3D_PT_ragdoll_collider
 from ..operators.target import active_source
 from ..physics.config import SETTINGS
-
-
-class RagdollPanelMixin:
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Ragdoll"
-
-
-class RagdollSubpanelMixin(RagdollPanelMixin):
-    """A closed-by-default subpanel of the main panel, shown while an armature is active."""
-
-    bl_parent_id = "VIEW3D_PT_active_ragdoll"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        return active_source(context) is not None
 
 
 class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
@@ -69,72 +55,12 @@ class VIEW3D_PT_active_ragdoll_settings(RagdollSubpanelMixin, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         settings = active_source(context).active_ragdoll
-        for setting in SETTINGS:
-            layout.prop(settings, setting.name)
+        draw_settings(layout, settings, SETTINGS)
         layout.prop(settings, "use_frame_range")
         if settings.use_frame_range:
             row = layout.row(align=True)
             row.prop(settings, "frame_start")
             row.prop(settings, "frame_end")
-
-
-class VIEW3D_PT_active_ragdoll_load(RagdollSubpanelMixin, bpy.types.Panel):
-    bl_label = "Load"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        source = active_source(context)
-        settings = source.active_ragdoll.load
-        layout.operator("ragdoll.add_load", icon="ADD").armature = source.name
-        layout.prop(settings, "object")
-        column = layout.column()
-        column.active = settings.object is not None
-        column.prop(settings, "mass_kg")
-        column.prop(settings, "grab")
-        column.prop(settings, "break_force_n")
-        column.prop(settings, "grab_distance_m")
-        column.prop(settings, "use_box")
-        column.prop(settings, "posture")
-
-
-class VIEW3D_PT_active_ragdoll_world(RagdollSubpanelMixin, bpy.types.Panel):
-    bl_label = "World"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        source = active_source(context)
-        world, ball = source.active_ragdoll.world, source.active_ragdoll.ball
-        column = layout.column(heading="Balance")
-        for name in ("balance_threshold_ns", "limp_fraction", "limp_time_s", "recovery_s",
-                     "stay_down", "drag_coefficient"):
-            column.prop(world, name)
-        column = layout.column(heading="Feet")
-        column.prop(world, "foot_placement")
-        sub = column.column()
-        sub.active = world.foot_placement
-        sub.prop(world, "foot_offset_m")
-        sub.prop(world, "max_step_m")
-        layout.operator("ragdoll.throw", icon="SPHERE").armature = source.name
-        column = layout.column(heading="Ball")
-        column.prop(ball, "enabled")
-        sub = column.column()
-        sub.active = ball.enabled
-        for name in ("mass_kg", "radius_m", "speed_ms", "launch_frame", "target_bone",
-                     "distance_m"):
-            sub.prop(ball, name)
-
-
-class VIEW3D_PT_ragdoll_collider(RagdollPanelMixin, bpy.types.Panel):
-    bl_label = "Ragdoll Collider"
-
-    @classmethod
-    def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == "MESH"
-
-    def draw(self, context):
-        self.layout.prop(context.active_object, "ragdoll_collider")
 
 
 class VIEW3D_PT_active_ragdoll_bone(RagdollPanelMixin, bpy.types.Panel):

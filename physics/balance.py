@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from .errors import RagdollError
+from .settings import Setting, by_name
 
 RAGDOLL_GROUP = 1
 # A hit of at least this impulse below the threshold makes the character stagger: the root
@@ -28,23 +29,39 @@ STAGGER_RECOVERY_S = 0.7
 # leaning on another or resting against an animated collider, not a blow.
 HIT_SPEED_MS = 0.5
 
+BALANCE_SETTINGS = (
+    Setting("balance_threshold_ns", 20.0, 0.0, 1e5, "N*s", "Balance Threshold",
+            "Impulse of a hit by something other than the ground or the load above which the "
+            "character goes limp and falls",
+            source="the two-walkers sample: a walker's thigh hits with ~40 N*s, which fells "
+                   "a character at 20 (sample_scenes/world_scenes.py)", soft_maximum=500.0),
+    Setting("limp_fraction", 0.05, 0.0, 1.0, "fraction", "Limp Strength",
+            "Fraction of the joint strengths kept while limp (the root pin drops to 0)",
+            source="project default: limp enough to fall, stiff enough not to fold"),
+    Setting("limp_time_s", 1.0, 0.0, 100.0, "s", "Limp Time",
+            "How long the character stays limp after a hit before it recovers",
+            source="project default: about the time a fall takes", soft_maximum=10.0),
+    Setting("recovery_s", 2.0, 0.0, 100.0, "s", "Recovery Time",
+            "Time over which the strengths come back after being limp",
+            source="project default", soft_maximum=10.0),
+)
+BALANCE_SETTINGS_BY_NAME = by_name(BALANCE_SETTINGS)
+STAY_DOWN = False
+
 
 @dataclass(frozen=True)
 class BalanceSettings:
     """Weak-balance settings: impulse threshold (N*s), limp strength fraction, times (s)."""
 
-    threshold_ns: float = 20.0
-    limp_fraction: float = 0.05
-    limp_time_s: float = 1.0
-    recovery_s: float = 2.0
-    stay_down: bool = False
+    balance_threshold_ns: float = BALANCE_SETTINGS_BY_NAME["balance_threshold_ns"].default
+    limp_fraction: float = BALANCE_SETTINGS_BY_NAME["limp_fraction"].default
+    limp_time_s: float = BALANCE_SETTINGS_BY_NAME["limp_time_s"].default
+    recovery_s: float = BALANCE_SETTINGS_BY_NAME["recovery_s"].default
+    stay_down: bool = STAY_DOWN
 
     def __post_init__(self):
-        for name in ("threshold_ns", "limp_fraction", "limp_time_s", "recovery_s"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise RagdollError(f"Balance setting '{name}' is {value!r}: it must be a "
-                                   "number >= 0")
+        for setting in BALANCE_SETTINGS:
+            setting.check(getattr(self, setting.name))
 
 
 class WeakBalance:
@@ -113,7 +130,7 @@ class WeakBalance:
         for body, impulse in self._frame_impulse.items():
             if self._speed.get(body, 0.0) < HIT_SPEED_MS:
                 continue
-            broke = impulse > self.settings.threshold_ns
+            broke = impulse > self.settings.balance_threshold_ns
             self.impacts.append({"frame": int(frame), "body": model.body(body).name[len(prefix):],
                                  "impulse_ns": round(float(impulse), 3),
                                  "by": model.body(self._hit_by[body]).name,

@@ -1,49 +1,44 @@
 """Ragdoll settings: one table of names, defaults, ranges and units, and their validation.
 
-The Blender property group, the panel and the command line's ``--set`` all read ``SETTINGS``,
-so a setting is declared once. Gains are per kilogram of body the joint moves, so that one
-number gives a hand and a hip the same responsiveness (PuppetMaster and the thesis scale
-muscle strength by segment mass the same way).
+The Blender property group, the panel and the command line's ``--set`` all read ``SETTINGS``
+(see physics.settings), so a setting is declared once. Gains are per kilogram of body the
+joint moves, so that one number gives a hand and a hip the same responsiveness (PuppetMaster
+and the thesis scale muscle strength by segment mass the same way).
 """
 
 import math
 from dataclasses import dataclass, field, replace
 
 from .errors import RagdollError
+from .settings import Setting, by_name
 
-
-@dataclass(frozen=True)
-class Setting:
-    """One user-facing setting: its default, allowed range, unit and meaning."""
-
-    name: str
-    default: float
-    minimum: float
-    maximum: float
-    unit: str
-    label: str
-    description: str
-
-
+WALK_TUNED = "tuned on the sample walk (sample_scenes/walk.blend)"
 # Defaults were tuned on the sample walk (sample_scenes/walk.blend) so it tracks with a mean
 # joint error well under 0.05 rad while a push still visibly displaces it.
 SETTINGS = (
     Setting("total_mass_kg", 70.0, 1.0, 1000.0, "kg", "Total Mass",
-            "Mass of the whole character, split over bones by anthropometric fractions"),
+            "Mass of the whole character, split over bones by anthropometric fractions",
+            source="an adult's mass; split by de Leva's segment fractions "
+                   "(physics/anthropometry.py)"),
     Setting("kp", 800.0, 0.0, 1e5, "N*m/rad/kg", "Stiffness (kp)",
-            "Joint spring toward the animated pose, per kg of body the joint moves"),
+            "Joint spring toward the animated pose, per kg of body the joint moves",
+            source=WALK_TUNED),
     Setting("kd", 12.0, 0.0, 1e4, "N*m*s/rad/kg", "Damping (kd)",
-            "Joint damping of the velocity error, per kg of body the joint moves"),
+            "Joint damping of the velocity error, per kg of body the joint moves",
+            source=WALK_TUNED),
     Setting("max_torque_nm", 400.0, 0.0, 1e6, "N*m", "Max Torque",
             "Torque limit of the strongest joint (hip, knee, lower back); the other joints "
-            "get a share in proportion to human joint strength"),
+            "get a share in proportion to human joint strength",
+            source=WALK_TUNED),
     Setting("pin_strength", 1.0, 0.0, 100.0, "", "Pin Strength",
             "Strength of the force and torque that pull the root toward the animation "
-            "(1 = default, 0 = free ragdoll)"),
+            "(1 = default, 0 = free ragdoll)",
+            source=WALK_TUNED),
     Setting("physics_hz", 600.0, 60.0, 10000.0, "Hz", "Physics Rate",
-            "Requested physics steps per second; rounded so whole steps fill each frame"),
+            "Requested physics steps per second; rounded so whole steps fill each frame",
+            source=WALK_TUNED),
 )
-SETTINGS_BY_NAME = {setting.name: setting for setting in SETTINGS}
+SETTINGS_BY_NAME = by_name(SETTINGS)
 
 # Root pin at pin_strength 1: a critically damped spring of this natural frequency on the
 # whole body mass (linear) and the whole body's inertia about the root (angular). Clamped at
@@ -117,22 +112,11 @@ def check_setting(name, value):
     if setting is None:
         known = ", ".join(s.name for s in SETTINGS)
         raise RagdollError(f"Unknown setting '{name}'; known settings: {known}")
-    if not _is_number(value):
-        raise RagdollError(f"Setting '{name}' is {value!r}: it must be a finite number")
-    if not setting.minimum <= value <= setting.maximum:
-        unit = f" {setting.unit}" if setting.unit else ""
-        raise RagdollError(
-            f"Setting '{name}' is {value:g}{unit}: it must be between "
-            f"{setting.minimum:g} and {setting.maximum:g}")
-    return float(value)
+    return setting.check(value)
 
 
 def parse_setting(name, text):
     """Parse a ``KEY=VALUE`` value from the command line into a checked float."""
     if name not in SETTINGS_BY_NAME:
         check_setting(name, 0.0)
-    try:
-        value = float(text)
-    except ValueError:
-        raise RagdollError(f"Setting '{name}' got '{text}': it must be a number") from None
-    return check_setting(name, value)
+    return SETTINGS_BY_NAME[name].parse(text)

@@ -13,6 +13,7 @@ import numpy as np
 
 from .environment import ENVIRONMENT_GROUP
 from .segments import bone_side
+from .settings import Setting, by_name
 
 
 LOOK_AHEAD_M = 0.25
@@ -22,13 +23,26 @@ STEP_CLEARANCE_M = 0.04
 FRESH_SEARCH_M = 3.0
 
 
+FOOT_SETTINGS = (
+    Setting("foot_offset_m", 0.0, -1.0, 1.0, "m", "Foot Offset",
+            "Extra height of the placed feet above the surface",
+            source="none: the feet stand on the surface", soft_maximum=0.1),
+    Setting("max_step_m", 0.3, 0.0, 10.0, "m", "Max Step Height",
+            "Surfaces higher than this above the animation's floor are not stepped on",
+            source="a high stair riser (building codes allow up to ~0.2 m) with margin",
+            soft_maximum=1.0),
+)
+FOOT_SETTINGS_BY_NAME = by_name(FOOT_SETTINGS)
+FOOT_PLACEMENT_ENABLED = True
+
+
 @dataclass(frozen=True)
 class FootPlacementSettings:
     """Foot placement on/off, extra height above the surface (m), highest step (m)."""
 
-    enabled: bool = True
-    offset_m: float = 0.0
-    max_step_m: float = 0.3
+    enabled: bool = FOOT_PLACEMENT_ENABLED
+    foot_offset_m: float = FOOT_SETTINGS_BY_NAME["foot_offset_m"].default
+    max_step_m: float = FOOT_SETTINGS_BY_NAME["max_step_m"].default
 
 
 def _rotation_between(a, b):
@@ -144,7 +158,7 @@ class FootPlacer:
                 best = last
             elif best > under_ankle + STEP_CLEARANCE_M:
                 best += STEP_CLEARANCE_M
-            heights.append(best + self.settings.offset_m)
+            heights.append(best + self.settings.foot_offset_m)
             normals.append(best_normal)
         body_shift = min(heights)
         frames[:, 2, 3] += body_shift

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from .errors import RagdollError
+from .settings import Setting, by_name
 from .transforms import quat_from_matrix, rigid_inverse
 
 LOAD_BODY = "load"
@@ -33,6 +34,7 @@ LOAD_GEOM = "load_geom"
 # pair, which is what the holding force counts.
 DEFAULT_BREAK_FORCE_N = 1200.0
 GRAB_DISTANCE_M = 0.04
+LOAD_MASS_KG = 10.0
 WELD_SOLREF = [0.01, 1.0]
 # How fast (share of the load's weight per second) the weight comes onto the hands once the
 # load leaves what it rests on, and goes off them when it is set down: 0.25 s from floor to
@@ -44,6 +46,26 @@ CARRY_RATE_PER_S = 4.0
 # limits, full wrist gains shook a 15 kg box at 6-12 Hz with a mean holding force of 700 N
 # (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N).
 HELD_HAND_GAIN = 0.25
+
+LOAD_SETTINGS = (
+    Setting("load_mass_kg", LOAD_MASS_KG, 0.0, 1e4, "kg", "Mass",
+            "Mass of the load; 0 carries nothing",
+            source="the lift-and-carry sample's box (sample_scenes/lift_carry.py)",
+            soft_maximum=100.0),
+    Setting("load_break_force_n", DEFAULT_BREAK_FORCE_N, 0.0, 1e6, "N", "Break Force",
+            "Force the hands hold the load with (its mass times its acceleration against "
+            "gravity) above which the hold breaks and the load drops",
+            source="grip strength, Mathiowetz et al. 1985, at a fraction for a flat-handed "
+                   "hold (physics/load.py)", soft_maximum=5000.0),
+    Setting("load_grab_distance_m", GRAB_DISTANCE_M, 0.0, 1.0, "m", "Reach",
+            "How close both hands must come to the load to grab it",
+            source="project default: a hand's thickness; the lift sample's hands reach the "
+                   "box within it", soft_maximum=0.2),
+)
+LOAD_SETTINGS_BY_NAME = by_name(LOAD_SETTINGS)
+# Defaults of the load's switches: grab off until keyed on; simulated as a box.
+GRAB = False
+USE_BOX = True
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,6 +27,7 @@ from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
 from .load import LOAD_BODY, add_load
 from .projectile import add_projectile
+from .settings import Setting
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
@@ -37,6 +38,13 @@ FOOT_ROLES = ("foot", "toe")
 # raises the time constant to twice the timestep at low physics rates.
 CONTACT_SOLREF = [0.004, 1.0]
 AIR_DENSITY_KG_M3 = 1.2
+DRAG_SETTINGS = (
+    Setting("drag_coefficient", 0.0, 0.0, 1e5, "", "Air Drag",
+            "Air drag on the bodies: 0 off, 1 still air (1.2 kg/m^3), higher values act like "
+            "a strong head wind",
+            source="off: still air pushes a walker with under 1 N, and MuJoCo's drag model "
+                   "doubles the cost of a step", soft_maximum=5000.0),
+)
 # Joint-limit time constant (s) and damping ratio. MuJoCo's default 0.02 s lets a limb run far
 # past its cone (an elbow driven by 60 N*m: 26 degrees); with 4 ms a servo driving a joint
 # 30 degrees past its cone at full strength is stopped within 4 degrees of it

@@ -16,6 +16,7 @@ import numpy as np
 from .transforms import quat_from_matrix, quat_multiply
 
 POSTURE_METHODS = ("whole_body", "hip_offset", "none")
+DEFAULT_POSTURE = "whole_body"
 MAX_LEAN_RAD = 0.7
 # Whole-body method: share of the load's centre-of-mass shift undone by moving the pelvis
 # back (the rest by leaning the trunk). Moving the hips is what people mostly do; leaning
@@ -87,7 +88,7 @@ class Posture:
         method: one of POSTURE_METHODS.
     """
 
-    def __init__(self, simulation, hold, method="whole_body"):
+    def __init__(self, simulation, hold, method=DEFAULT_POSTURE):
         if method not in POSTURE_METHODS:
             raise ValueError(f"posture method must be one of {POSTURE_METHODS}")
         self.simulation, self.hold, self.method = simulation, hold, method

@@ -7,9 +7,27 @@ import numpy as np
 
 from .config import GRAVITY_MS2
 from .errors import RagdollError
+from .settings import Setting, by_name
 
 PROJECTILE_GROUP = 3
 PARKED_Z_M = -50.0
+BALL_SAMPLE = "the ball-hit sample (sample_scenes/world_scenes.py): a hand-thrown ball"
+BALL_SETTINGS = (
+    Setting("ball_mass_kg", 0.5, 0.0, 1000.0, "kg", "Mass", "Mass of the ball",
+            source=BALL_SAMPLE, soft_maximum=50.0, above_minimum=True),
+    Setting("ball_radius_m", 0.1, 0.0, 10.0, "m", "Radius", "Radius of the ball",
+            source=BALL_SAMPLE, soft_maximum=1.0, above_minimum=True),
+    Setting("ball_speed_ms", 8.0, 0.0, 1e6, "m/s", "Speed", "Launch speed",
+            source=BALL_SAMPLE, soft_maximum=100.0, above_minimum=True),
+    Setting("ball_launch_frame", 48, -1e6, 1e6, "frame", "Launch Frame",
+            "Frame at which the ball is thrown", source=BALL_SAMPLE + " at 2 s of 24 fps",
+            soft_maximum=1000, integer=True),
+    Setting("ball_distance_m", 2.0, 0.0, 1000.0, "m", "Distance",
+            "How far in front of the target bone the ball starts",
+            source=BALL_SAMPLE, soft_maximum=20.0, above_minimum=True),
+)
+BALL_SETTINGS_BY_NAME = by_name(BALL_SETTINGS)
+BALL_TARGET_BONE = "chest"
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,17 +51,11 @@ class ProjectileSpec:
     distance_m: float
 
     def __post_init__(self):
-        for field, value in (("mass_kg", self.mass_kg), ("radius_m", self.radius_m),
-                             ("speed_ms", self.speed_ms), ("distance_m", self.distance_m)):
-            check_ball_value(f"Ball '{self.name}' {field}", value)
-
-
-def check_ball_value(label, value):
-    """``value`` as a float; RagdollError naming ``label`` unless it is a finite number
-    above 0 (a ball's mass, radius, speed and distance)."""
-    if not (np.isfinite(value) and value > 0):
-        raise RagdollError(f"{label} is {value!r}: it must be a number above 0")
-    return float(value)
+        for field in ("mass_kg", "radius_m", "speed_ms", "distance_m"):
+            try:
+                BALL_SETTINGS_BY_NAME[f"ball_{field}"].check(getattr(self, field))
+            except RagdollError as error:
+                raise RagdollError(f"Ball '{self.name}': {error}") from None
 
 
 def add_projectile(spec, projectile, index, prefix="", slot=None):

@@ -20,7 +20,7 @@ analytic two-bone IK, so that a ragdoll tracking it can do it for real:
   pose relative to a *virtual carried box* (axis aligned, lifted along a path that clears
   the knees and brought in front of the belly), so a box welded to the hands at the grab
   frame is carried without the hands pulling it apart or squeezing it.
-* ``object.active_ragdoll.load``: ``object`` = the box, ``mass_kg`` = 10, and ``grab``
+* ``object.active_ragdoll.load``: ``object`` = the box, ``load_mass_kg`` = 10, and ``grab``
   keyed (CONSTANT) in the same action as the bones: off, then on from the grab frame.
 
 Phases (24 fps, frame = 1 + t * fps): stand, walk 1.2 m at ~0.8 m/s (short steps), stop
@@ -618,7 +618,7 @@ def build_lift_carry_scene(fps=24, params=None):
 
     load = obj.active_ragdoll.load
     load.object = box
-    load.mass_kg = LOAD_MASS_KG
+    load.load_mass_kg = LOAD_MASS_KG
     load.grab = False
     # The deep squat (hips at half height) saturates the default 400 N*m: the pinned ragdoll
     # then stops ~15 cm above the box. Measured: 1000 N*m is not enough, 1500 N*m lifts it.

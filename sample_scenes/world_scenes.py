@@ -80,8 +80,8 @@ TERRAIN_SINES = (
     (5.3, 2.6, 4.1, 0.20),
 )
 
-BALL = dict(enabled=True, mass_kg=0.5, radius_m=0.1, speed_ms=8.0, launch_frame=48,
-            target_bone="chest", distance_m=2.0)
+BALL = dict(enabled=True, ball_mass_kg=0.5, ball_radius_m=0.1, ball_speed_ms=8.0,
+            ball_launch_frame=48, target_bone="chest", ball_distance_m=2.0)
 
 
 # --------------------------------------------------------------------------------------

@@ -12,9 +12,9 @@ import pytest
 from active_ragdoll.addon import live
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.compat import new_fcurve
-from active_ragdoll.addon.properties import config_from_object
+from active_ragdoll.addon.settings_io import config_from_object
 from active_ragdoll.addon.report_json import strict_json
-from active_ragdoll.operators.bake import summary_line
+from active_ragdoll.addon.summary import summary_line
 from active_ragdoll.physics import RagdollConfig, RagdollError
 from active_ragdoll.physics.config import SETTINGS
 from active_ragdoll.physics.tracking import TrackingLog
@@ -259,7 +259,7 @@ def test_root_leaving_the_animation_is_reported(axis, diverged):
 def test_ball_faster_than_its_radius_per_step_is_warned(empty_scene, speed_ms, warned):
     source = arm_raiser(empty_scene)
     ball = source.active_ragdoll.ball
-    ball.enabled, ball.speed_ms, ball.launch_frame = True, speed_ms, 3
+    ball.enabled, ball.ball_speed_ms, ball.ball_launch_frame = True, speed_ms, 3
     report = bake(source, empty_scene, 1, 6)
     said = [w for w in report["warnings"] if "per physics step" in w]
     assert bool(said) == warned

@@ -40,7 +40,7 @@ def test_pose_round_trips_through_mujoco(empty_scene, transform):
         pose_bone.rotation_quaternion = axis_angle(axis, rng.uniform(-40, 40))
     obj.pose.bones["hips"].location = (0.1, -0.2, 0.05)
     bpy.context.view_layer.update()
-    session = RagdollSession(obj, 24.0)
+    session = RagdollSession(obj, bpy.context.scene, fps=24.0)
     pose, target, _ = session.read_target(obj, bpy.context.evaluated_depsgraph_get())
     session.simulation.reset(1, target)
     basis = session.bridge.compose_basis(pose[None], session.layout.bones,

@@ -145,11 +145,11 @@ def test_ball_settings_from_the_command_line(tmp_path):
     report_path = tmp_path / "report.json"
     result = run_cli("bake", ball_hit, "--out", str(tmp_path / "hit.blend"), "--report",
                      str(report_path), "--set", "ball_mass_kg=10", "--set", "ball_speed_ms=10",
-                     "--set", "balance_threshold=20")
+                     "--set", "balance_threshold_ns=20")
     assert result.returncode == 0, result.stderr
     report = json.loads(report_path.read_text())
     assert report["impacts"][0]["broke_balance"] and report["fell"]
     refused = run_cli("bake", ball_hit, "--out", str(tmp_path / "no.blend"),
-                      "--set", "balance_threshold=-1")
-    assert refused.returncode == 2 and "balance_threshold" in refused.stderr
+                      "--set", "balance_threshold_ns=-1")
+    assert refused.returncode == 2 and "balance_threshold_ns" in refused.stderr
     assert not (tmp_path / "no.blend").exists()

@@ -15,8 +15,7 @@ import pytest
 
 from conftest import REPO, WALK_BLEND
 
-from active_ragdoll.addon.commands import LOAD_SETTINGS
-from active_ragdoll.physics.config import SETTINGS
+from active_ragdoll.physics.setting_tables import ALL_SETTINGS
 
 BAKE_RANGE = ("--start", "1", "--end", "10")
 TEMPORARY = re.compile(r"\.[^/]+\.[a-z0-9_]{8}\.tmp(\.\w+)?@?")
@@ -233,10 +232,11 @@ def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk,
 
 
 @pytest.mark.parametrize("setting, message", [
-    ("ball_speed_ms=0", "Setting 'ball_speed_ms' is 0.0: it must be a number above 0"),
-    ("ball_radius_m=-1", "it must be a number above 0"),
-    ("load_mass_kg=-1", "Setting 'load_mass_kg' is -1: it must be a finite number >= 0"),
-    ("balance_threshold=x", "it must be a number"),
+    ("ball_speed_ms=0", "Setting 'ball_speed_ms' is 0 m/s: it must be above 0"),
+    ("ball_radius_m=-1", "it must be above 0"),
+    ("load_mass_kg=-1", "Setting 'load_mass_kg' is -1 kg: it must be between 0 and 10000"),
+    ("ball_launch_frame=2.5", "it must be a whole number"),
+    ("balance_threshold_ns=x", "it must be a number"),
     ("kp=-4", "between"),
     ("kd=inf", "finite"),
 ])
@@ -253,7 +253,7 @@ def test_the_unknown_setting_message_lists_every_key():
     assert result.returncode == 2
     [line] = error_lines(result.stderr)
     listed = line.split("known settings: ")[1].split(" (see --help)")[0].split(", ")
-    assert listed == [setting.name for setting in SETTINGS] + list(LOAD_SETTINGS)
+    assert listed == [setting.name for setting in ALL_SETTINGS]
     assert {"kp", "physics_hz", "ball_speed_ms", "load_mass_kg", "drag_coefficient"} <= set(listed)
 
 

@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from active_ragdoll.addon.session import build_sessions, scene_fps
-from active_ragdoll.operators.export import export_mjcf
+from active_ragdoll.addon.session import build_sessions
+from active_ragdoll.addon.export import export_mjcf
 from active_ragdoll.physics import RagdollConfig
 from active_ragdoll.physics.anthropometry import JOINT_CONE_DEG
 from active_ragdoll.physics import target_from_world
@@ -38,7 +38,7 @@ def _anatomical_cones(layout):
 
 def test_sample_humanoid_joints_get_their_anatomical_cones_in_radians(walk_scene):
     source = bpy.data.objects["Humanoid"]
-    ragdoll = build_sessions([source], scene_fps(walk_scene))[0].ragdoll
+    ragdoll = build_sessions([source], walk_scene)[0].ragdoll
     compiled = _compiled_cones(ragdoll)
     np.testing.assert_allclose(compiled, _anatomical_cones(ragdoll.layout), rtol=1e-9)
     roles = ragdoll.layout.roles[1:]
@@ -49,7 +49,7 @@ def test_sample_humanoid_joints_get_their_anatomical_cones_in_radians(walk_scene
 def test_rigify_rig_joints_get_their_anatomical_cones_in_radians(rigify):
     bpy.ops.object.armature_human_metarig_add()
     metarig = bpy.context.active_object
-    ragdoll = build_sessions([metarig], scene_fps(rigify))[0].ragdoll
+    ragdoll = build_sessions([metarig], rigify)[0].ragdoll
     assert ragdoll.layout.humanoid
     compiled = _compiled_cones(ragdoll)
     np.testing.assert_allclose(compiled, _anatomical_cones(ragdoll.layout), rtol=1e-9)
@@ -58,7 +58,7 @@ def test_rigify_rig_joints_get_their_anatomical_cones_in_radians(rigify):
 
 def test_exported_mjcf_carries_the_same_ranges(walk_scene, tmp_path):
     source = bpy.data.objects["Humanoid"]
-    ragdoll = build_sessions([source], scene_fps(walk_scene))[0].ragdoll
+    ragdoll = build_sessions([source], walk_scene)[0].ragdoll
     path = export_mjcf([source], walk_scene, str(tmp_path / "walk.xml"))
     loaded = mujoco.MjModel.from_xml_path(path)
     for name in ragdoll.layout.names[1:]:

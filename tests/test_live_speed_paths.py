@@ -51,7 +51,7 @@ RIGS = [(False, (0, 0, 0), (0, 0, 0), (1, 1, 1)),
 def test_one_frame_target_and_channels_match_the_general_paths(empty_scene, short_bones,
                                                                 rotation, location, scale):
     obj = _posed(_short_bones_table() if short_bones else None, rotation, location, scale)
-    session = RagdollSession(obj, 24.0)
+    session = RagdollSession(obj, bpy.context.scene, fps=24.0)
     frames = session.live_frames()
     if short_bones:
         assert frames._levels and len(frames._general), "copied bones and unsimulated parents"

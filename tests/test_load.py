@@ -93,7 +93,7 @@ def _carry_scene(scene, mass=10.0):
     box.name = "Box"
     box.scale = (abs(hands[0].x - hands[1].x) - 2 * hand_radius + 0.01, 0.2, 0.2)
     settings = obj.active_ragdoll.load
-    settings.object, settings.mass_kg = box, mass
+    settings.object, settings.load_mass_kg = box, mass
     settings.grab = False
     obj.keyframe_insert("active_ragdoll.load.grab", frame=1)
     settings.grab = True
@@ -145,9 +145,9 @@ def _action_keys(rig):
 def test_bad_load_is_refused(empty_scene, problem):
     obj, box = _carry_scene(empty_scene)
     if problem == "negative":
-        obj.active_ragdoll.load.mass_kg = -3.0
+        obj.active_ragdoll.load.load_mass_kg = -3.0
     elif problem == "nan":
-        obj.active_ragdoll.load.mass_kg = float("nan")
+        obj.active_ragdoll.load.load_mass_kg = float("nan")
     elif problem == "parented":
         box.parent = obj
     else:
@@ -164,8 +164,8 @@ def test_add_load_operator_sets_the_load(empty_scene):
     obj = make_armature()
     bpy.ops.mesh.primitive_cube_add(size=0.3, location=(0, -0.6, 0.15))
     box = bpy.context.active_object
-    assert bpy.ops.ragdoll.add_load(armature=obj.name, load=box.name, mass_kg=5.0) == {"FINISHED"}
-    assert obj.active_ragdoll.load.object == box and obj.active_ragdoll.load.mass_kg == 5.0
+    assert bpy.ops.ragdoll.add_load(armature=obj.name, load=box.name, load_mass_kg=5.0) == {"FINISHED"}
+    assert obj.active_ragdoll.load.object == box and obj.active_ragdoll.load.load_mass_kg == 5.0
     with pytest.raises(RuntimeError, match="must be a mesh"):
         bpy.ops.ragdoll.add_load(armature=obj.name, load=obj.name)
 
@@ -180,7 +180,7 @@ def test_live_load_mass_change_needs_no_rebuild(empty_scene):
         empty_scene.frame_set(frame)
     session = live._sessions[obj.name]
     assert session.simulation.hold.held
-    obj.active_ragdoll.load.mass_kg = 25.0
+    obj.active_ragdoll.load.load_mass_kg = 25.0
     empty_scene.frame_set(6)
     assert live._sessions[obj.name] is session
     load_body = session.simulation.hold.body

@@ -50,7 +50,7 @@ def _limb_table(pattern, roles=("clavicle", "upper_arm", "forearm", "hand", "thi
 
 def _assert_roles(obj, expected):
     """Every bone of ``expected`` ({bone: (role, side)}) got that role and side."""
-    layout = RagdollSession(obj, 24.0).layout
+    layout = RagdollSession(obj, bpy.context.scene, fps=24.0).layout
     names = layout.skeleton.names
     got = {bone: layout.bone_roles.role_of(names, bone)[:2] for bone in expected}
     wrong = {bone: role for bone, role in got.items() if role != expected[bone]}
@@ -70,7 +70,7 @@ def _assert_bake(obj, scene, fps):
     assert report["total_mass_kg"] == pytest.approx(TOTAL_MASS_KG)
     assert report["humanoid"]
     assert all(state["available"] for state in report["features"].values())
-    layout = RagdollSession(obj, fps).layout
+    layout = RagdollSession(obj, bpy.context.scene, fps=fps).layout
     for role, side in (("thigh", "L"), ("thigh", "R"), ("shin", "L"), ("pelvis", "")):
         mass = sum(m for m, r, s in zip(layout.masses_kg, layout.roles, layout.sides)
                    if r == role and s == side)
@@ -275,7 +275,7 @@ def test_tail_builds_tracks_and_reports_humanoid_features_unavailable(empty_scen
         assert not report["features"][feature]["available"]
         assert "not available" in report["features"][feature]["reason"]
         assert "humanoid" in report["features"][feature]["reason"]
-    layout = RagdollSession(obj, 24.0).layout
+    layout = RagdollSession(obj, bpy.context.scene, fps=24.0).layout
     assert set(layout.roles) == {"generic"}
     assert np.allclose(layout.cone_rad, math.radians(90.0))
     summary = role_summary(obj)
@@ -356,7 +356,7 @@ def test_role_override_property_saves_with_the_blend(empty_scene, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=path)
     obj = bpy.data.objects["Humanoid"]
     assert obj.pose.bones["toe.L"].active_ragdoll.role == "none"
-    assert "toe.L" not in RagdollSession(obj, 24.0).layout.names
+    assert "toe.L" not in RagdollSession(obj, bpy.context.scene, fps=24.0).layout.names
 
 
 def test_makehuman_names_with_split_limbs():

@@ -77,7 +77,7 @@ def scene_facts():
         grab_interp={kp.interpolation for fc in grab_fcurves for kp in fc.keyframe_points},
         n_grab_fcurves=len(grab_fcurves),
         load_object=obj.active_ragdoll.load.object,
-        load_mass=obj.active_ragdoll.load.mass_kg,
+        load_mass=obj.active_ragdoll.load.load_mass_kg,
         box=box,
     )
     if box is not None:

@@ -20,7 +20,7 @@ def lift_scene():
 
 def _bake(scene, mass_kg, posture="whole_body"):
     source = bpy.data.objects["Humanoid"]
-    source.active_ragdoll.load.mass_kg = mass_kg
+    source.active_ragdoll.load.load_mass_kg = mass_kg
     source.active_ragdoll.load.posture = posture
     return bake(source, scene)
 

@@ -39,7 +39,7 @@ def test_walk_moves_forward_in_the_baked_action(walk_report, walk_scene):
 
 def test_walk_without_control_collapses(walk_scene):
     source = bpy.data.objects["Humanoid"]
-    from active_ragdoll.addon.properties import config_from_object
+    from active_ragdoll.addon.settings_io import config_from_object
 
     config = config_from_object(source).with_values(kp=0.0, kd=0.0, pin_strength=0.0)
     report = bake(source, walk_scene, walk_scene.frame_start, walk_scene.frame_start + 48,

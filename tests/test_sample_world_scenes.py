@@ -189,12 +189,12 @@ def test_ball_hit():
     arm = bpy.data.objects["Humanoid"]
     ball = arm.active_ragdoll.ball
     assert ball.enabled
-    assert ball.mass_kg == pytest.approx(0.5)
-    assert ball.radius_m == pytest.approx(0.1)
-    assert ball.speed_ms == pytest.approx(8.0)
-    assert ball.launch_frame == 48
+    assert ball.ball_mass_kg == pytest.approx(0.5)
+    assert ball.ball_radius_m == pytest.approx(0.1)
+    assert ball.ball_speed_ms == pytest.approx(8.0)
+    assert ball.ball_launch_frame == 48
     assert ball.target_bone == "chest" and ball.target_bone in arm.data.bones
-    assert ball.distance_m == pytest.approx(2.0)
+    assert ball.ball_distance_m == pytest.approx(2.0)
     assert bpy.data.objects["Ground"].ragdoll_collider
     scene = bpy.context.scene
-    assert scene.frame_start <= ball.launch_frame <= scene.frame_end
+    assert scene.frame_start <= ball.ball_launch_frame <= scene.frame_end

@@ -63,8 +63,8 @@ def test_stay_down_keeps_it_limp():
 
 
 def test_negative_threshold_is_refused():
-    with pytest.raises(RagdollError, match="threshold_ns"):
-        BalanceSettings(threshold_ns=-1.0)
+    with pytest.raises(RagdollError, match="balance_threshold_ns"):
+        BalanceSettings(balance_threshold_ns=-1.0)
 
 
 def _bake_scene(name, **ball):
@@ -86,7 +86,7 @@ def test_ball_hit_sample_is_keyed_and_reported():
 
 def test_ball_inside_the_body_is_refused():
     with pytest.raises(RagdollError, match="inside the character"):
-        _bake_scene("ball_hit", distance_m=0.05)
+        _bake_scene("ball_hit", ball_distance_m=0.05)
 
 
 def test_stairs_sample_is_climbed():

@@ -3,10 +3,11 @@
 import bpy
 import numpy as np
 
-from ..physics import RagdollError
-from ..physics.load import LoadSpec
-from .armature_io import orthonormal_frames
-from .physics_rig import SOURCE_KEY, find_physics_rig
+from ...physics import RagdollError
+from ...physics.load import LOAD_SETTINGS, LoadSpec
+from ..armature_io import orthonormal_frames
+from ..physics_rig import SOURCE_KEY, find_physics_rig
+from ..settings_io import read_settings
 
 LOAD_SUFFIX = "_physics"
 GRAB_PATH = "active_ragdoll.load.grab"
@@ -44,8 +45,8 @@ def read_load(source, warnings):
     Appends to ``warnings`` what the user should know (a keyed grab with no load, 0 kg).
 
     Raises:
-        RagdollError: a load that is not a mesh, is part of the rig, has a negative or
-            non-finite mass, or has no volume.
+        RagdollError: a load that is not a mesh, is part of the rig, has no volume, or a
+            load setting out of range.
     """
     settings = source.active_ragdoll.load
     obj = settings.object
@@ -60,9 +61,8 @@ def read_load(source, warnings):
     if _is_part_of_rig(obj, source):
         raise RagdollError(f"Load '{obj.name}' is part of the rig '{source.name}' (parented to "
                            "it): unparent it or choose another object")
-    mass = float(settings.mass_kg)
-    if not np.isfinite(mass) or mass < 0:
-        raise RagdollError(f"Load '{obj.name}' has mass {mass!r} kg: it must be a number >= 0")
+    values = read_settings(source, LOAD_SETTINGS)
+    mass = values["load_mass_kg"]
     if mass == 0:
         warnings.append(f"Load '{obj.name}' weighs 0 kg: it is ignored")
         return None
@@ -80,8 +80,8 @@ def read_load(source, warnings):
     pose[:3, 3] = matrix[:3, :3] @ (centre / scale) + matrix[:3, 3]
     shape = ({"half_extents_m": 0.5 * np.ptp(local, axis=0)} if settings.use_box
              else {"hull_vertices_m": local - centre})
-    return LoadSpec(obj.name, mass, pose, break_force_n=float(settings.break_force_n),
-                    grab_distance_m=float(settings.grab_distance_m), **shape)
+    return LoadSpec(obj.name, mass, pose, break_force_n=values["load_break_force_n"],
+                    grab_distance_m=values["load_grab_distance_m"], **shape)
 
 
 def load_copy(source, load):
@@ -113,7 +113,7 @@ def key_load_copy(source, load, body_poses, frames):
     Args:
         body_poses: (F, 4, 4) world pose of the load body at each frame.
     """
-    from .action_writer import write_object_action
+    from ..action_writer import write_object_action
 
     copy = load_copy(source, load)
     return write_object_action(copy, frames, load_matrices(load, body_poses),

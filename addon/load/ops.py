@@ -2,8 +2,11 @@
 
 import bpy
 
-from ..physics import RagdollError
-from .target import RagdollOperatorMixin
+from ...operators.target import RagdollOperatorMixin
+from ...physics import RagdollError
+from ...physics.load import LOAD_SETTINGS_BY_NAME
+
+MASS = LOAD_SETTINGS_BY_NAME["load_mass_kg"]
 
 
 class RAGDOLL_OT_add_load(RagdollOperatorMixin, bpy.types.Operator):
@@ -14,8 +17,8 @@ class RAGDOLL_OT_add_load(RagdollOperatorMixin, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     load: bpy.props.StringProperty(name="Load", description="Name of the mesh object to carry")
-    mass_kg: bpy.props.FloatProperty(name="Mass", default=10.0, min=0.0, unit="MASS",
-                                     description="Mass of the load (kg)")
+    load_mass_kg: bpy.props.FloatProperty(name=MASS.label, default=MASS.default, min=MASS.minimum,
+                                          unit="MASS", description=MASS.description)
 
     def run(self, context, source):
         if self.load:
@@ -32,7 +35,7 @@ class RAGDOLL_OT_add_load(RagdollOperatorMixin, bpy.types.Operator):
             raise RagdollError(f"'{obj.name}' is a {obj.type.lower()}: a load must be a mesh")
         settings = source.active_ragdoll.load
         settings.object = obj
-        settings.mass_kg = self.mass_kg
-        self.report({"INFO"}, f"'{source.name}' carries '{obj.name}' ({self.mass_kg:g} kg): key "
-                              "its Grab switch on at the frame the hands reach it")
+        settings.load_mass_kg = self.load_mass_kg
+        self.report({"INFO"}, f"'{source.name}' carries '{obj.name}' ({self.load_mass_kg:g} "
+                              "kg): key its Grab switch on at the frame the hands reach it")
         return {"FINISHED"}

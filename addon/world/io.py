@@ -1,17 +1,16 @@
-"""Read the ragdoll's world from Blender: colliders, a thrown ball, balance and foot settings."""
+"""Read the ragdoll's world from Blender: colliders, balance, drag and foot settings."""
 
-import bpy
 import numpy as np
 
-from ..physics import RagdollError
-from ..physics.balance import BalanceSettings
-from ..physics.environment import HULL_VERTEX_LIMIT, ColliderSpec, check_collider_mesh
-from ..physics.foot_placement import FootPlacementSettings
-from ..physics.projectile import ProjectileSpec
-from .armature_io import orthonormal_frames
-from .physics_rig import SOURCE_KEY
+from ...physics import RagdollError
+from ...physics.balance import BALANCE_SETTINGS, BalanceSettings
+from ...physics.environment import HULL_VERTEX_LIMIT, ColliderSpec, check_collider_mesh
+from ...physics.foot_placement import FOOT_SETTINGS, FootPlacementSettings
+from ...physics.model_builder import DRAG_SETTINGS
+from ..armature_io import orthonormal_frames
+from ..physics_rig import SOURCE_KEY
+from ..settings_io import read_settings
 
-BALL_SUFFIX = "_ball"
 # A flat mesh this large in both directions is a floor: an (infinite) MuJoCo plane.
 FLOOR_SIZE_M = 10.0
 HEIGHTFIELD_MIN_VERTICES = 64
@@ -117,62 +116,18 @@ def read_colliders(scene, sources, warnings):
     return specs, animated
 
 
-def read_ball(source, layout):
-    """ProjectileSpec of the armature's ball settings, or None when no ball is thrown."""
-    ball = source.active_ragdoll.ball
-    if not ball.enabled:
-        return None
-    if ball.target_bone not in layout.names:
-        simulated = ", ".join(layout.names[:8])
-        raise RagdollError(f"The ball's target bone '{ball.target_bone}' is not a simulated "
-                           f"bone of '{source.name}' (simulated: {simulated}, ...)")
-    return ProjectileSpec(f"{source.name}{BALL_SUFFIX}", float(ball.mass_kg),
-                          float(ball.radius_m), float(ball.speed_ms), int(ball.launch_frame),
-                          layout.names.index(ball.target_bone), float(ball.distance_m))
-
-
 def balance_settings(source):
     """BalanceSettings of the armature (validated)."""
-    world = source.active_ragdoll.world
-    return BalanceSettings(float(world.balance_threshold_ns), float(world.limp_fraction),
-                           float(world.limp_time_s), float(world.recovery_s),
-                           bool(world.stay_down))
+    return BalanceSettings(**read_settings(source, BALANCE_SETTINGS),
+                           stay_down=bool(source.active_ragdoll.world.stay_down))
 
 
 def foot_settings(source):
     """FootPlacementSettings of the armature."""
-    world = source.active_ragdoll.world
-    return FootPlacementSettings(bool(world.foot_placement), float(world.foot_offset_m),
-                                 float(world.max_step_m))
+    return FootPlacementSettings(bool(source.active_ragdoll.world.foot_placement),
+                                 **read_settings(source, FOOT_SETTINGS))
 
 
-def ball_object(source, radius_m):
-    """``<armature>_ball``: a sphere mesh that shows the thrown ball (created when missing)."""
-    name = f"{source.name}{BALL_SUFFIX}"
-    obj = bpy.data.objects.get(name)
-    if obj is None:
-        mesh = bpy.data.meshes.new(name)
-        segments, rings = 16, 8
-        vertices = [(0.0, 0.0, radius_m), (0.0, 0.0, -radius_m)]
-        for ring in range(1, rings):
-            phi = np.pi * ring / rings
-            for segment in range(segments):
-                theta = 2 * np.pi * segment / segments
-                vertices.append((radius_m * np.sin(phi) * np.cos(theta),
-                                 radius_m * np.sin(phi) * np.sin(theta), radius_m * np.cos(phi)))
-        faces = []
-        for segment in range(segments):
-            nxt = (segment + 1) % segments
-            faces.append((0, 2 + segment, 2 + nxt))
-            faces.append((1, 2 + (rings - 2) * segments + nxt, 2 + (rings - 2) * segments + segment))
-            for ring in range(rings - 2):
-                a, b = 2 + ring * segments, 2 + (ring + 1) * segments
-                faces.append((a + segment, b + segment, b + nxt, a + nxt))
-        mesh.from_pydata(vertices, [], faces)
-        obj = bpy.data.objects.new(name, mesh)
-        obj[SOURCE_KEY] = source.name
-        obj["active_ragdoll_projectile"] = True
-        for collection in source.users_collection or (bpy.context.scene.collection,):
-            collection.objects.link(obj)
-    obj.rotation_mode = "QUATERNION"
-    return obj
+def drag_coefficient(source):
+    """The armature's air drag multiplier (validated)."""
+    return read_settings(source, DRAG_SETTINGS)["drag_coefficient"]

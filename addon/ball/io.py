@@ -1,0 +1,59 @@
+"""Read the thrown ball from Blender, and the sphere mesh that shows it."""
+
+import bpy
+import numpy as np
+
+from ...physics import RagdollError
+from ...physics.projectile import BALL_SETTINGS, ProjectileSpec
+from ..physics_rig import SOURCE_KEY
+from ..settings_io import read_settings
+
+BALL_SUFFIX = "_ball"
+
+
+def read_ball(source, layout):
+    """ProjectileSpec of the armature's ball settings, or None when no ball is thrown."""
+    ball = source.active_ragdoll.ball
+    if not ball.enabled:
+        return None
+    if ball.target_bone not in layout.names:
+        simulated = ", ".join(layout.names[:8])
+        raise RagdollError(f"The ball's target bone '{ball.target_bone}' is not a simulated "
+                           f"bone of '{source.name}' (simulated: {simulated}, ...)")
+    values = read_settings(source, BALL_SETTINGS)
+    return ProjectileSpec(f"{source.name}{BALL_SUFFIX}", values["ball_mass_kg"],
+                          values["ball_radius_m"], values["ball_speed_ms"],
+                          values["ball_launch_frame"], layout.names.index(ball.target_bone),
+                          values["ball_distance_m"])
+
+
+def ball_object(source, radius_m):
+    """``<armature>_ball``: a sphere mesh that shows the thrown ball (created when missing)."""
+    name = f"{source.name}{BALL_SUFFIX}"
+    obj = bpy.data.objects.get(name)
+    if obj is None:
+        mesh = bpy.data.meshes.new(name)
+        segments, rings = 16, 8
+        vertices = [(0.0, 0.0, radius_m), (0.0, 0.0, -radius_m)]
+        for ring in range(1, rings):
+            phi = np.pi * ring / rings
+            for segment in range(segments):
+                theta = 2 * np.pi * segment / segments
+                vertices.append((radius_m * np.sin(phi) * np.cos(theta),
+                                 radius_m * np.sin(phi) * np.sin(theta), radius_m * np.cos(phi)))
+        faces = []
+        for segment in range(segments):
+            nxt = (segment + 1) % segments
+            faces.append((0, 2 + segment, 2 + nxt))
+            faces.append((1, 2 + (rings - 2) * segments + nxt, 2 + (rings - 2) * segments + segment))
+            for ring in range(rings - 2):
+                a, b = 2 + ring * segments, 2 + (ring + 1) * segments
+                faces.append((a + segment, b + segment, b + nxt, a + nxt))
+        mesh.from_pydata(vertices, [], faces)
+        obj = bpy.data.objects.new(name, mesh)
+        obj[SOURCE_KEY] = source.name
+        obj["active_ragdoll_projectile"] = True
+        for collection in source.users_collection or (bpy.context.scene.collection,):
+            collection.objects.link(obj)
+    obj.rotation_mode = "QUATERNION"
+    return obj

@@ -1,0 +1,20 @@
+"""The one-line summary of a bake's report (the operators' message, the CLI's output)."""
+
+
+def summary_line(report):
+    """One line a person can read: frames, time, error, fall or divergence, warnings."""
+    tracking = report["tracking"]
+    fell = f"fell at frame {report['fall_frame']}" if report["fell"] else "did not fall"
+    if report.get("diverged"):
+        fell = f"diverged at frame {report['diverged_frame']}"
+    load = report.get("load")
+    if load:
+        held = "dropped it at frame {}".format(load["drop_frame"]) if load["dropped"] else (
+            f"held it {load['held_frames']} frames")
+        fell += f", carried '{load['object']}' ({load['mass_kg']:g} kg): {held}"
+    return (f"Baked {report['frames']} frames of '{report['armature']}' in "
+            f"{report['timing_s']['total']:.2f} s: mean joint error "
+            f"{tracking['mean_joint_error_rad']:.3f} rad, root error "
+            f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {fell} "
+            f"-> action '{report['output_action']}'"
+            + "".join(f"; warning: {warning}" for warning in report["warnings"]))
