@@ -6,7 +6,7 @@ import pytest
 
 from active_ragdoll.addon.armature_io import ArmatureBridge, basis_channels
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.addon.session import RagdollSession
+from active_ragdoll.addon.session import RagdollSession, build_sessions
 from active_ragdoll.physics import RagdollError
 from blender_rigs import action_keys, axis_angle, key_action, make_armature
 from humanoid_data import HUMANOID_BONES
@@ -187,3 +187,20 @@ def test_bridge_orders_parents_first(empty_scene):
     bridge = ArmatureBridge(obj)
     assert all(parent < index for index, parent in enumerate(bridge.parents))
     assert set(bridge.names) == {b.name for b in obj.data.bones}
+
+
+def test_sessions_read_the_colliders_of_the_scene_they_are_given(walk_scene):
+    source = bpy.data.objects["Humanoid"]
+    other = bpy.data.scenes.new("Other")
+    other.collection.objects.link(source)
+    corners = [(x, y, z) for x in (-0.3, 0.3) for y in (-0.3, 0.3) for z in (0.0, 0.5)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh = bpy.data.meshes.new("Crate")
+    mesh.from_pydata(corners, [], faces)
+    crate = bpy.data.objects.new("Crate", mesh)
+    crate.location = (3.0, 0.0, 0.0)
+    crate.ragdoll_collider = True
+    other.collection.objects.link(crate)
+    assert bpy.context.scene is not other
+    assert "Crate" in [c.name for c in build_sessions([source], other)[0].colliders]
+    assert "Crate" not in [c.name for c in build_sessions([source], walk_scene)[0].colliders]

@@ -183,3 +183,17 @@ def test_huge_collider_mesh_collides_as_its_hull_and_says_so(empty_scene):
     empty_scene.frame_start, empty_scene.frame_end = 1, 6
     report = bake(obj, empty_scene)
     assert any("Sphere" in w and "convex hull" in w for w in report["warnings"])
+
+
+def test_throw_operator_stores_the_ball_under_its_setting_names(walk_scene):
+    source = bpy.data.objects["Humanoid"]
+    walk_scene.frame_set(30)
+    assert bpy.ops.ragdoll.throw(armature=source.name, ball_speed_ms=12.0,
+                                 target_bone="chest") == {"FINISHED"}
+    ball = source.active_ragdoll.ball
+    assert ball.enabled and ball.ball_speed_ms == 12.0 and ball.ball_launch_frame == 30
+    assert ball.ball_mass_kg == pytest.approx(0.5)
+    source.active_ragdoll.ball.enabled = False
+    with pytest.raises(RuntimeError, match="ball_speed_ms"):
+        bpy.ops.ragdoll.throw(armature=source.name, ball_speed_ms=0.0)
+    assert not source.active_ragdoll.ball.enabled, "a refused throw changes nothing"

@@ -33,10 +33,11 @@ class RAGDOLL_OT_throw(RagdollOperatorMixin, bpy.types.Operator):
         if bone not in source.data.bones:
             raise RagdollError(f"Armature '{source.name}' has no bone '{bone}' to aim at")
         ball = source.active_ragdoll.ball
-        for setting in SETTINGS:
-            write_setting(source, setting.name, getattr(self, setting.name))
-        write_setting(source, LAUNCH.name, context.scene.frame_current
-                      if self.ball_launch_frame < 0 else self.ball_launch_frame)
+        values = {setting.name: setting.check(getattr(self, setting.name)) for setting in SETTINGS}
+        values[LAUNCH.name] = LAUNCH.check(context.scene.frame_current if self.ball_launch_frame < 0
+                                           else self.ball_launch_frame)
+        for name, value in values.items():
+            write_setting(source, name, value)
         ball.target_bone, ball.enabled = bone, True
         self.report({"INFO"}, f"A {ball.ball_mass_kg:g} kg ball at {ball.ball_speed_ms:g} m/s "
                               f"will hit '{bone}' at frame {ball.ball_launch_frame}: bake to "
