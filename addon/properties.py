@@ -1,12 +1,13 @@
 """Ragdoll settings stored on armature objects and pose bones (saved with the .blend)."""
 
 import bpy
+from bpy.app.handlers import persistent
 
 from ..physics.config import SETTINGS
 from ..physics.recognition import OVERRIDE_ROLES
 from .ball.property_group import RagdollBallSettings
 from .load.property_group import RagdollLoadSettings
-from .settings_io import AUTO_ROLE, setting_properties
+from .settings_io import AUTO_ROLE, rename_old_settings, setting_properties
 from .world.property_group import (RagdollWorldSettings, register_collider_toggle,
                                    unregister_collider_toggle)
 
@@ -75,15 +76,26 @@ CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings, Ragdo
            RagdollBoneSettings)
 
 
+@persistent
+def _rename_old_settings(*_args):
+    """load_post handler: a file saved before settings had one name keeps its values."""
+    rename_old_settings(bpy.data.objects)
+
+
 def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Object.active_ragdoll = bpy.props.PointerProperty(type=RagdollSettings)
     bpy.types.PoseBone.active_ragdoll = bpy.props.PointerProperty(type=RagdollBoneSettings)
     register_collider_toggle()
+    bpy.app.handlers.load_post.append(_rename_old_settings)
+    if isinstance(bpy.data, bpy.types.BlendData):
+        rename_old_settings(bpy.data.objects)
 
 
 def unregister():
+    while _rename_old_settings in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_rename_old_settings)
     unregister_collider_toggle()
     del bpy.types.PoseBone.active_ragdoll
     del bpy.types.Object.active_ragdoll

@@ -18,6 +18,14 @@ _BLENDER_UNITS = {"kg": ("MASS", "NONE"), "m": ("LENGTH", "NONE"), "m/s": ("VELO
 GROUP_OF_FEATURE = {"ragdoll": "", "load": "load", "ball": "ball", "balance": "world",
                     "drag": "world", "feet": "world"}
 AUTO_ROLE = "AUTO"
+# Settings a file saved under their group's old names, before each setting had one name:
+# {group: {old name: name}}.
+OLD_NAMES = {
+    "load": {"mass_kg": "load_mass_kg", "break_force_n": "load_break_force_n",
+             "grab_distance_m": "load_grab_distance_m"},
+    "ball": {"mass_kg": "ball_mass_kg", "radius_m": "ball_radius_m", "speed_ms": "ball_speed_ms",
+             "launch_frame": "ball_launch_frame", "distance_m": "ball_distance_m"},
+}
 
 
 def setting_property(setting):
@@ -67,6 +75,23 @@ def write_setting(obj, name, value):
     """Store setting ``name`` on armature ``obj`` (checked first)."""
     value = ALL_SETTINGS_BY_NAME[name].check(value)
     setattr(settings_group(obj, name), name, value)
+
+
+def rename_old_settings(objects):
+    """Move values a file saved under old names (OLD_NAMES) onto the settings' names, on the
+    local armatures of ``objects``; returns how many were moved."""
+    moved = 0
+    for obj in objects:
+        if obj.type != "ARMATURE" or obj.library is not None:
+            continue
+        for group_name, names in OLD_NAMES.items():
+            group = getattr(obj.active_ragdoll, group_name)
+            for old, new in names.items():
+                if old in group.keys():
+                    setattr(group, new, group[old])
+                    del group[old]
+                    moved += 1
+    return moved
 
 
 def config_from_object(obj):

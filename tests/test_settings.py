@@ -85,3 +85,16 @@ def test_set_refuses_an_old_name_and_lists_the_known_ones(capsys):
     assert commands.run(["bake", WALK_BLEND, "--set", "balance_threshold=20"]) == 2
     error = capsys.readouterr().err
     assert "Unknown setting 'balance_threshold'" in error and "balance_threshold_ns" in error
+
+
+def test_a_file_saved_under_the_old_names_keeps_its_values(walk_scene, tmp_path):
+    source = bpy.data.objects["Humanoid"]
+    # What a file saved before the rename holds: ID properties under the group's old names.
+    source.active_ragdoll.load["mass_kg"] = 7.5
+    source.active_ragdoll.ball["speed_ms"] = 11.0
+    path = str(tmp_path / "old.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    settings = bpy.data.objects["Humanoid"].active_ragdoll
+    assert settings.load.load_mass_kg == 7.5 and "mass_kg" not in settings.load.keys()
+    assert settings.ball.ball_speed_ms == 11.0 and "speed_ms" not in settings.ball.keys()
