@@ -7,6 +7,7 @@ import bpy
 import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
+from ..physics.features import BalanceFeature, BallFeature, LoadFeature
 from ..physics.foot_placement import FootPlacer
 from .armature_io import ArmatureBridge, LiveFrames
 from .load_io import read_load
@@ -90,18 +91,20 @@ class RagdollSession:
         self._load_signature = load_signature(source)
 
     def character(self):
-        """The physics.CharacterSpec of this armature."""
-        return CharacterSpec(self.layout, self.config, self.load,
-                             (self.ball,) if self.ball else (), self.prefix)
+        """The physics.CharacterSpec of this armature, with its features (physics.features):
+        the load, the ball, the weak balance, in the order they run."""
+        features = [LoadFeature(self.load, self.posture_method)] if self.load is not None else []
+        features += [BallFeature(self.ball, 0)] if self.ball else []
+        features += [BalanceFeature(self.balance)] if self.balance is not None else []
+        self.features = tuple(features)
+        return CharacterSpec(self.layout, self.config, self.features, self.prefix)
 
     def _attach(self, ragdoll, simulation, colliders, animated_colliders, collider_poses):
         """Take this armature's part of a built world."""
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
         self.collider_poses = collider_poses
-        if self.load is not None:
-            simulation.attach_load(self.load, self.posture_method)
-        simulation.attach_world(self.balance, [self.ball] if self.ball else [])
+        simulation.attach(self.features)
         uneven = [c for c in colliders if not c.is_floor()]
         self.feet = FootPlacer(ragdoll, self.foot_settings) if uneven else None
 

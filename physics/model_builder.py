@@ -25,8 +25,7 @@ import numpy as np
 from .config import GRAVITY_MS2
 from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
-from .load import LOAD_BODY, add_load
-from .projectile import add_projectile
+from .features import BallFeature, BuildContext, LoadFeature
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
@@ -69,7 +68,6 @@ class RagdollModel:
             moves, about the joint, in the rest pose.
         foot_geoms: geom ids of the foot and toe capsules (empty for non-humanoids).
         mocap_bodies: {collider name: mocap id} of animated colliders.
-        projectile_bodies: body names of the thrown balls, in ProjectileSpec order.
         prefix: name prefix of this character's bodies, joints, actuators, load and balls
             ('' when it is alone in its model).
         root_qpos_adr: qpos address of the root's free joint (position, then quaternion).
@@ -96,7 +94,6 @@ class RagdollModel:
     joint_inertia_kgm2: np.ndarray
     foot_geoms: np.ndarray
     mocap_bodies: dict
-    projectile_bodies: tuple
     prefix: str
     root_qpos_adr: int
     root_dof_adr: int
@@ -124,15 +121,14 @@ class CharacterSpec:
         layout: physics.layout.BodyLayout.
         config: physics.config.RagdollConfig (physics rate and pinned bones are used here;
             gains are applied by Simulation.apply_gains and can change without a rebuild).
-        load: optional physics.load.LoadSpec: a free body its hands can grab.
-        projectiles: physics.projectile.ProjectileSpec thrown at it.
+        features: its physics.features.Feature objects (a load, balls, the weak balance),
+            which add their parts to the world's spec and are attached to its Simulation.
         prefix: name prefix of its elements; must differ between characters of one world.
     """
 
     layout: object
     config: object
-    load: object = None
-    projectiles: tuple = ()
+    features: tuple = ()
     prefix: str = ""
 
 
@@ -163,10 +159,16 @@ def substeps_per_frame(physics_hz, fps):
 def build_model(layout, config, fps, load=None, colliders=(), projectiles=(), drag=0.0):
     """Compile the MuJoCo model of one character alone in its world; see build_world.
 
+    ``load`` (physics.load.LoadSpec) and ``projectiles`` (ProjectileSpec) are built into it
+    as a LoadFeature and BallFeatures; their control is attached to its Simulation with
+    Simulation.attach_load and attach_world.
+
     Returns:
         Its RagdollModel (names carry no prefix).
     """
-    character = CharacterSpec(layout, config, load, tuple(projectiles))
+    features = ([LoadFeature(load)] if load is not None else []) + [
+        BallFeature(projectile, index) for index, projectile in enumerate(projectiles)]
+    character = CharacterSpec(layout, config, tuple(features))
     return build_world([character], fps, colliders, drag).characters[0]
 
 
@@ -202,33 +204,20 @@ def build_world(characters, fps, colliders=(), drag=0.0):
         _add_actuators(spec, names, pinned[-1], character.prefix)
     mocap = add_colliders(spec, colliders)
     _exclude_rest_contacts(spec, characters)
-    projectile_bodies = []
-    ball_count = 0
+    context = BuildContext()
     for character in characters:
-        prefix, layout = character.prefix, character.layout
-        if character.load is not None:
-            hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
-            add_load(spec, character.load, hands, prefix)
-            for name, role in zip(layout.names, layout.roles):
-                if role in ("hand", "forearm"):
-                    spec.add_exclude(bodyname1=prefix + name, bodyname2=prefix + LOAD_BODY)
-        bodies = []
-        for index, projectile in enumerate(character.projectiles):
-            bodies.append(add_projectile(spec, projectile, index, prefix, ball_count))
-            ball_count += 1
-        projectile_bodies.append(tuple(bodies))
+        for feature in character.features:
+            feature.add_to_spec(spec, character.layout, character.prefix, context)
     model = spec.compile()
     inertia = _rest_inertia(model)
     mocap_ids = {name: model.body(body).mocapid[0] for name, body in mocap.items()}
     ragdolls = tuple(
-        _locate_character(spec, model, inertia, character, pins, substeps, frame_dt, mocap_ids,
-                          balls)
-        for character, pins, balls in zip(characters, pinned, projectile_bodies))
+        _locate_character(spec, model, inertia, character, pins, substeps, frame_dt, mocap_ids)
+        for character, pins in zip(characters, pinned))
     return WorldModel(spec, model, ragdolls, substeps, frame_dt)
 
 
-def _locate_character(spec, model, inertia, character, pinned, substeps, frame_dt, mocap,
-                      balls):
+def _locate_character(spec, model, inertia, character, pinned, substeps, frame_dt, mocap):
     """RagdollModel of one character: where its parts are in the compiled ``model``."""
     layout, prefix = character.layout, character.prefix
     names = [prefix + name for name in layout.names]
@@ -263,7 +252,6 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
                                      for a in (j.dofadr[0] for j in joints)]),
         foot_geoms=np.array(feet, dtype=int),
         mocap_bodies=mocap,
-        projectile_bodies=balls,
         prefix=prefix,
         root_qpos_adr=int(root.qposadr[0]),
         root_dof_adr=int(root.dofadr[0]),

@@ -6,10 +6,8 @@ import numpy as np
 
 from . import config as cfg
 from . import segments
-from .balance import WeakBalance
-from .load import HELD_HAND_GAIN, Hold
-from .posture import Posture
-from .projectile import Thrower
+from .features import BalanceFeature, BallFeature, FrameInputs, LoadFeature
+from .load import HELD_HAND_GAIN
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
                          quat_log, quat_multiply, rigid, rigid_inverse)
 from .world import World
@@ -111,10 +109,7 @@ class Simulation:
         self._pin_ctrl = self.model.actuator_ctrladr[ragdoll.pin_actuators]
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
-        self.hold = None
-        self.posture = None
-        self.balance = None
-        self.throwers = []
+        self.features = []
         self._reach_m = None
         self.apply_gains(config)
 
@@ -242,9 +237,8 @@ class Simulation:
                                     np.asarray(impulse_ns, dtype=float)))
 
     def attach_load(self, load, posture_method="whole_body"):
-        """Carry ``load`` (a LoadSpec already built into the model); see physics.load/posture."""
-        self.hold = Hold(self, load)
-        self.posture = Posture(self, self.hold, posture_method)
+        """Carry ``load`` (a LoadSpec already built into the model); see physics.features."""
+        self.attach([LoadFeature(load, posture_method)])
 
     def set_load_mass(self, mass_kg):
         """Change the load's mass (and inertia in proportion) without rebuilding the model."""
@@ -267,25 +261,23 @@ class Simulation:
         self.world.step_frame([target], [next_target], [grab])
 
     def before_frame(self, target, next_target, grab):
-        """Update the hold, posture and balls before a frame; World.step_frame's part.
+        """Run the features' hooks before a frame; World.step_frame's part.
 
         Returns:
-            (target, next target) with the posture correction, and the balance's contact
-            watcher to call after every physics step (None when nothing can hit).
+            (target, next target) as the features changed them, and what to call after every
+            physics step of the frame (None when no feature watches the steps).
         """
-        if self.hold is not None:
-            was_held = self.hold.held
-            self.hold.update(self.frame, grab)
-            if self.hold.held != was_held:
-                self.apply_gains(self.config, keep_base=True)
-            self.posture.update()
-            target, next_target = self.posture.apply(target), self.posture.apply(next_target)
-        for thrower in self.throwers:
-            thrower.before_frame(self.frame + 1, self._facing_xy())
-        watch = self.balance is not None and self.balance.watching and (
-            any(thrower.launched for thrower in self.throwers) or bool(self.ragdoll.mocap_bodies)
-            or self.near_another())
-        return target, next_target, self.balance.after_substep if watch else None
+        inputs = FrameInputs(grab=bool(grab))
+        for feature in self.features:
+            target, next_target = feature.before_frame(self, target, next_target, inputs)
+        watchers = [watcher for watcher in (feature.substep_watcher(self)
+                                            for feature in self.features) if watcher]
+        if len(watchers) > 1:
+            def after_substep():
+                for watcher in watchers:
+                    watcher()
+            return target, next_target, after_substep
+        return target, next_target, watchers[0] if watchers else None
 
     def others(self):
         """The other characters' Simulations in this world."""
@@ -310,25 +302,53 @@ class Simulation:
                    < self.reach_m + other.reach_m for other in self.others())
 
     def after_frame(self):
-        """Let the weak balance see the frame's hits; World.step_frame's part."""
-        if self.balance is not None:
-            self.balance.after_frame(self.frame, self.ragdoll.frame_dt_s)
+        """Let the features see the frame just stepped; World.step_frame's part."""
+        for feature in self.features:
+            feature.after_frame(self)
+
+    def attach(self, features):
+        """Hook ``features`` (physics.features.Feature, already in the model) to this ragdoll,
+        in order; attach after every character's Simulation of the world exists."""
+        for feature in features:
+            self.features.append(feature)
+            feature.attach(self)
 
     def attach_world(self, balance=None, projectiles=()):
-        """Weak root balance (physics.balance.BalanceSettings) and thrown balls (ProjectileSpec).
+        """Thrown balls (ProjectileSpec, already in the model, in order) and the weak root
+        balance (physics.balance.BalanceSettings, or None): see physics.features."""
+        self.attach([BallFeature(projectile, index) for index, projectile in
+                     enumerate(projectiles)] + ([BalanceFeature(balance)] if balance else []))
 
-        The balls must already be in the model (build_model(projectiles=...)), in order.
-        What can hit: the balls, animated colliders and the other characters of the world
-        (attach after every character's Simulation exists).
-        """
-        self.throwers = [Thrower(self, projectile, index)
-                         for index, projectile in enumerate(projectiles)]
-        hitters = [thrower.geom for thrower in self.throwers]
-        hitters += [g for g in range(self.model.ngeom)
-                    if self.model.body_mocapid[self.model.geom_bodyid[g]] >= 0]
-        hitters += [int(g) for other in self.others() for g in other.ragdoll.geoms]
-        if balance is not None:
-            self.balance = WeakBalance(self, balance, hitters)
+    @property
+    def interactive(self):
+        """Whether a feature needs the ragdoll stepped one frame at a time."""
+        return any(feature.interactive for feature in self.features)
+
+    def _feature(self, kind):
+        return next((feature for feature in self.features if isinstance(feature, kind)), None)
+
+    @property
+    def hold(self):
+        """The load's physics.load.Hold, or None without a load."""
+        feature = self._feature(LoadFeature)
+        return feature.hold if feature else None
+
+    @property
+    def posture(self):
+        """The load's physics.posture.Posture, or None without a load."""
+        feature = self._feature(LoadFeature)
+        return feature.posture if feature else None
+
+    @property
+    def balance(self):
+        """The physics.balance.WeakBalance, or None without one."""
+        feature = self._feature(BalanceFeature)
+        return feature.balance if feature else None
+
+    @property
+    def throwers(self):
+        """The physics.projectile.Thrower of each thrown ball, in order."""
+        return [feature.thrower for feature in self.features if isinstance(feature, BallFeature)]
 
     def set_mocap_pose(self, collider_name, pose):
         """Place an animated collider (its mocap body) at a rigid world pose (4, 4)."""
@@ -336,7 +356,7 @@ class Simulation:
         self.data.mocap_pos[mocap] = pose[:3, 3]
         self.data.mocap_quat[mocap] = quat_from_matrix(pose[:3, :3])
 
-    def _facing_xy(self):
+    def facing_xy(self):
         """Horizontal direction (2,) the character faces: from its right hip to its left, turned."""
         layout, data = self.ragdoll.layout, self.data
         thighs = {segments.bone_side(name): body for body, (name, role)

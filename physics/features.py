@@ -1,0 +1,277 @@
+"""Features of a character: one object each, hooked into the model and its Simulation.
+
+In the style of dm_control's entities, a feature (a load it can grab and carry, a ball
+thrown at it, the weak balance that lets it fall) is one object that
+
+- adds itself to the MjSpec before the model is compiled (``add_to_spec``);
+- finds its parts in the compiled model (``attach``);
+- says whether a bake must step frame by frame for it (``interactive``);
+- changes the targets and the state before each animation frame (``before_frame``);
+- may watch every physics step of the frame (``substep_watcher``);
+- looks at the frame once it is stepped (``after_frame``);
+- records what it needs frame by frame and reports it (``recorder``).
+
+Every hook has a default that does nothing, so a feature implements only what it needs. A
+Simulation runs its features in order (load, balls, balance: the balance watches for the
+balls that were launched this frame). How to add one: docs/DESIGN.md, "How to add a prop".
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .balance import WeakBalance
+from .load import LOAD_BODY, Hold, add_load
+from .posture import Posture
+from .projectile import Thrower, add_projectile
+from .transforms import rigid
+
+
+@dataclass
+class FrameInputs:
+    """What the animation asks of the features at one frame, besides the target pose.
+
+    Attributes:
+        grab: the load's grab switch.
+    """
+
+    grab: bool = False
+
+
+class BuildContext:
+    """What the features of every character share while one world is built.
+
+    Attributes:
+        balls: how many balls the world has so far (each is parked in its own place).
+    """
+
+    def __init__(self):
+        self.balls = 0
+
+
+class Feature:
+    """A feature of one character; see the module docstring for the hooks."""
+
+    interactive = False
+
+    def add_to_spec(self, spec, layout, prefix, context):
+        """Add bodies, geoms, equalities or options to the world's MjSpec (before compile).
+
+        Args:
+            spec: the world's mujoco.MjSpec, with every character's bodies already in it.
+            layout: the character's physics.layout.BodyLayout.
+            prefix: the character's name prefix.
+            context: the world's BuildContext.
+        """
+
+    def attach(self, simulation):
+        """Find this feature's parts in the compiled model of ``simulation``."""
+
+    def before_frame(self, simulation, target, next_target, inputs):
+        """Act before the next frame is stepped; returns (target, next_target), changed or not.
+
+        Args:
+            simulation: the character's Simulation (its state is the frame just done).
+            target, next_target: one-frame TargetPoses the frame tracks from and to.
+            inputs: this frame's FrameInputs.
+        """
+        return target, next_target
+
+    def substep_watcher(self, simulation):
+        """A callable to run after every physics step of the coming frame, or None."""
+        return None
+
+    def after_frame(self, simulation):
+        """Look at the frame that was just stepped."""
+
+    def recorder(self, simulation, frames):
+        """A Recorder of this feature over ``frames`` (F,), or None when it records nothing."""
+        return None
+
+
+class Recorder:
+    """Records one feature frame by frame during a bake and reports it."""
+
+    name = ""
+
+    def record(self, index, world):
+        """Record the state at frame ``index``; ``world`` is the character's (F, n, 4, 4)
+        animated bone world frames, for measures against the animation."""
+
+    def report(self, grabs):
+        """The report's part of this feature (JSON-ready, raw arrays allowed for the keys).
+
+        Args:
+            grabs: (F,) the animation's grab switch at each frame.
+        """
+        return {}
+
+
+class LoadFeature(Feature):
+    """A load the hands grab and carry, and the posture that keeps body and load balanced.
+
+    Args:
+        load: physics.load.LoadSpec.
+        posture_method: one of physics.posture.POSTURE_METHODS.
+    """
+
+    interactive = True
+
+    def __init__(self, load, posture_method="whole_body"):
+        self.load, self.posture_method = load, posture_method
+        self.hold = self.posture = None
+
+    def add_to_spec(self, spec, layout, prefix, context):
+        hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
+        add_load(spec, self.load, hands, prefix)
+        for name, role in zip(layout.names, layout.roles):
+            if role in ("hand", "forearm"):
+                spec.add_exclude(bodyname1=prefix + name, bodyname2=prefix + LOAD_BODY)
+
+    def attach(self, simulation):
+        self.hold = Hold(simulation, self.load)
+        self.posture = Posture(simulation, self.hold, self.posture_method)
+
+    def before_frame(self, simulation, target, next_target, inputs):
+        was_held = self.hold.held
+        self.hold.update(simulation.frame, inputs.grab)
+        if self.hold.held != was_held:
+            simulation.apply_gains(simulation.config, keep_base=True)
+        self.posture.update()
+        return self.posture.apply(target), self.posture.apply(next_target)
+
+    def recorder(self, simulation, frames):
+        return LoadRecorder(self, simulation, frames)
+
+
+class LoadRecorder(Recorder):
+    """The load's pose, whether it is held, and the posture's measures, frame by frame."""
+
+    name = "load"
+
+    def __init__(self, feature, simulation, frames):
+        self.feature, self.simulation, self.frames = feature, simulation, frames
+        count = len(frames)
+        self.load_pose = np.empty((count, 4, 4))
+        self.held = np.zeros(count, dtype=bool)
+        self.lean = np.zeros(count)
+        self.support = np.zeros(count)
+        posture = feature.posture
+        self.trunk_body = posture.chest if posture.chest is not None else posture.spine
+        layout = simulation.ragdoll.layout
+        self.trunk_bone = layout.bones[self.trunk_body] if self.trunk_body is not None else None
+
+    def record(self, index, world):
+        simulation, hold, posture = self.simulation, self.feature.hold, self.feature.posture
+        self.load_pose[index] = simulation.load_pose()
+        self.held[index] = hold.held
+        if index and hold.held and self.trunk_bone is not None:
+            self.support[index] = posture.support_distance_m()
+            if posture.direction is not None:
+                simulated_up = simulation.body_world()[self.trunk_body, :3, 1]
+                animated_up = world[index, self.trunk_bone, :3, 1]
+                self.lean[index] = float(np.dot(animated_up - simulated_up, posture.direction))
+
+    def report(self, grabs):
+        hold, posture, held = self.feature.hold, self.feature.posture, self.held
+        drops = [event for event in hold.events if event[0] == "dropped"]
+        grab_frames = self.frames[grabs]
+        lean, support = self.lean[held], self.support[held]
+        return {
+            "object": hold.load.name,
+            "mass_kg": float(hold.load.mass_kg),
+            "posture": posture.method,
+            "grab_frames": ([int(grab_frames[0]), int(grab_frames[-1])]
+                            if len(grab_frames) else None),
+            "held_frames": int(held.sum()),
+            "dropped": bool(drops),
+            "drop_frame": int(drops[0][1]) if drops else None,
+            "events": [{"event": kind, "frame": int(frame), "force_n": round(float(force), 1)}
+                       for kind, frame, force in hold.events],
+            "mean_trunk_lean_rad": float(lean.mean()) if held.any() else 0.0,
+            "com_support_distance_m": {
+                "mean": float(support.mean()) if held.any() else 0.0,
+                "max": float(support.max()) if held.any() else 0.0},
+            "com_in_support_fraction": float(np.mean(support == 0.0)) if held.any() else 0.0,
+            "load_pose": self.load_pose,
+        }
+
+
+class BallFeature(Feature):
+    """A ball thrown at the character: parked until its launch frame, then thrown.
+
+    Args:
+        projectile: physics.projectile.ProjectileSpec.
+        index: its index among the character's balls.
+    """
+
+    interactive = True
+
+    def __init__(self, projectile, index=0):
+        self.projectile, self.index = projectile, index
+        self.thrower = None
+
+    def add_to_spec(self, spec, layout, prefix, context):
+        add_projectile(spec, self.projectile, self.index, prefix, context.balls)
+        context.balls += 1
+
+    def attach(self, simulation):
+        self.thrower = Thrower(simulation, self.projectile, self.index)
+
+    def before_frame(self, simulation, target, next_target, inputs):
+        self.thrower.before_frame(simulation.frame + 1, simulation.facing_xy())
+        return target, next_target
+
+    def recorder(self, simulation, frames):
+        return BallRecorder(self, simulation, frames)
+
+
+class BallRecorder(Recorder):
+    """The ball's world pose, frame by frame."""
+
+    name = "ball"
+
+    def __init__(self, feature, simulation, frames):
+        self.feature, self.simulation = feature, simulation
+        self.ball_pose = np.empty((len(frames), 4, 4))
+
+    def record(self, index, world):
+        data, body = self.simulation.data, self.feature.thrower.body
+        self.ball_pose[index] = rigid(data.xmat[body].reshape(3, 3), data.xpos[body])
+
+    def report(self, grabs):
+        return {"ball_pose": self.ball_pose}
+
+
+class BalanceFeature(Feature):
+    """The weak root balance: hits above a threshold make the character limp and fall.
+
+    Args:
+        settings: physics.balance.BalanceSettings.
+
+    What can hit: the character's own balls, animated colliders and the other characters
+    of the world; attach it after the balls and after every character's Simulation exists.
+    """
+
+    def __init__(self, settings):
+        self.settings = settings
+        self.balance = None
+
+    def attach(self, simulation):
+        model = simulation.model
+        hitters = [feature.thrower.geom for feature in simulation.features
+                   if isinstance(feature, BallFeature)]
+        hitters += [g for g in range(model.ngeom)
+                    if model.body_mocapid[model.geom_bodyid[g]] >= 0]
+        hitters += [int(g) for other in simulation.others() for g in other.ragdoll.geoms]
+        self.balance = WeakBalance(simulation, self.settings, hitters)
+
+    def substep_watcher(self, simulation):
+        launched = any(feature.thrower.launched for feature in simulation.features
+                       if isinstance(feature, BallFeature))
+        watch = self.balance.watching and (
+            launched or bool(simulation.ragdoll.mocap_bodies) or simulation.near_another())
+        return self.balance.after_substep if watch else None
+
+    def after_frame(self, simulation):
+        self.balance.after_frame(simulation.frame, simulation.ragdoll.frame_dt_s)
