@@ -99,11 +99,10 @@ class RagdollSession:
         self.features = tuple(features)
         return CharacterSpec(self.layout, self.config, self.features, self.prefix)
 
-    def _attach(self, ragdoll, simulation, colliders, animated_colliders, collider_poses):
+    def _attach(self, ragdoll, simulation, colliders, animated_colliders):
         """Take this armature's part of a built world."""
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
-        self.collider_poses = collider_poses
         simulation.attach(self.features)
         uneven = [c for c in colliders if not c.is_floor()]
         self.feet = FootPlacer(ragdoll, self.foot_settings) if uneven else None
@@ -207,7 +206,6 @@ def _build_world(sessions, scene, sources):
             warnings.append(f"The armatures ask for different air drag: they share one world, "
                             f"which uses the strongest, {drag:g}")
     simulations = simulate_world(world, [session.config for session in sessions])
-    collider_poses = {}
     for session, ragdoll, simulation in zip(sessions, world.characters, simulations):
         session.warnings += warnings
-        session._attach(ragdoll, simulation, colliders, animated, collider_poses)
+        session._attach(ragdoll, simulation, colliders, animated)

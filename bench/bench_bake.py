@@ -39,7 +39,8 @@ from mujoco import rollout  # noqa: E402
 
 import active_ragdoll  # noqa: E402
 from active_ragdoll.addon import live  # noqa: E402
-from active_ragdoll.addon.bake import _read_targets, bake, bake_together  # noqa: E402
+from active_ragdoll.addon.bake import bake, bake_together  # noqa: E402
+from active_ragdoll.addon.frame_reader import FrameReader  # noqa: E402
 from active_ragdoll.addon.session import RagdollSession, scene_fps  # noqa: E402
 from sample_scenes.build import add_humanoid_copy, build_walk_scene  # noqa: E402
 
@@ -145,7 +146,9 @@ def pure_stepping_s(source, scene, frames):
     """
     session = RagdollSession(source, scene_fps(scene))
     frame_numbers = np.arange(scene.frame_start, scene.frame_start + frames)
-    targets = _read_targets([session], [source], scene, frame_numbers, lambda *_: None)[0].targets
+    reader = FrameReader([session], [source], scene, frame_numbers)
+    reader.read(0, len(frame_numbers))
+    targets = reader.characters()[0].targets
     simulation = session.simulation
     simulation.reset(scene.frame_start, targets[0])
     controls = simulation.control_rows(targets[:-1], targets[1:]).reshape(-1, simulation.model.nu)

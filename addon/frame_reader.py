@@ -1,0 +1,85 @@
+"""Blender's side of a bake's run: the frame source that evaluates the armatures."""
+
+import bpy
+import numpy as np
+
+from ..physics import TargetPose, target_from_world
+from ..physics.bake_run import CharacterFrames
+from .armature_io import orthonormal_frames
+from .source_checks import require_finite
+
+
+class FrameReader:
+    """The frame source of a bake (physics.bake_run): every armature, frame by frame.
+
+    One ``frame_set`` per frame serves every armature and the animated colliders, evaluated
+    into arrays for the whole range. The bone world frames and targets worked out for a part
+    of the range are kept, so they are never worked out twice. Sampled transforms that are not
+    finite are refused (source_checks.require_finite) before they reach the physics.
+
+    Args:
+        sessions: the armatures' addon.session.RagdollSession, in world order.
+        sources: the armature objects, in the same order.
+        scene: the scene whose frames are set.
+        frames: (F,) frame numbers.
+    """
+
+    def __init__(self, sessions, sources, scene, frames):
+        count = len(frames)
+        self.sessions, self.sources, self.scene, self.frames = sessions, sources, scene, frames
+        self.poses = [np.empty((count, len(session.bridge.names), 4, 4)) for session in sessions]
+        self.object_matrices = np.empty((len(sessions), count, 4, 4))
+        self.grabs = np.zeros((len(sessions), count), dtype=bool)
+        self._load_settings = [source.active_ragdoll.load for source in sources]
+        self._animated = sessions[0].animated_colliders
+        self._collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in self._animated}
+        self._depsgraph = bpy.context.evaluated_depsgraph_get()
+        self._world = [np.empty_like(poses) for poses in self.poses]
+        self._targets = []
+        for session in sessions:
+            bodies = len(session.layout.bones)
+            self._targets.append(TargetPose(np.empty((count, bodies - 1, 4)),
+                                            np.empty((count, 3)), np.empty((count, 4)),
+                                            np.empty((count, bodies, 3))))
+        self._done = np.zeros((len(sessions), count), dtype=bool)
+
+    def read(self, start, stop):
+        """Evaluate the frames of indices ``start`` to ``stop`` (exclusive)."""
+        for index in range(start, stop):
+            self.scene.frame_set(int(self.frames[index]))
+            for character, (session, source) in enumerate(zip(self.sessions, self.sources)):
+                evaluated = source.evaluated_get(self._depsgraph)
+                self.poses[character][index] = session.bridge.pose_matrices(evaluated)
+                self.object_matrices[character, index] = evaluated.matrix_world
+                self.grabs[character, index] = self._load_settings[character].grab
+            for obj in self._animated:
+                self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
+
+    def targets(self, character, start, stop):
+        """Many-frame TargetPose of one armature, frame indices ``start`` to ``stop`` - 1 (read)."""
+        session = self.sessions[character]
+        world = session.bridge.world_frames(self.object_matrices[character, start:stop, None],
+                                            self.poses[character][start:stop])
+        require_finite(session.source_name, session.bridge.names, self.frames[start:stop],
+                       world)
+        target = target_from_world(session.ragdoll, world)
+        self._world[character][start:stop] = world
+        kept = self._targets[character]
+        for name in ("joint_quat", "root_pos", "root_quat", "com_pos"):
+            getattr(kept, name)[start:stop] = getattr(target, name)
+        self._done[character, start:stop] = True
+        return target
+
+    def characters(self):
+        """One CharacterFrames per session (all frames read)."""
+        result = []
+        for character in range(len(self.sessions)):
+            if not self._done[character].all():
+                self.targets(character, 0, len(self.frames))
+            result.append(CharacterFrames(self.poses[character], self._targets[character],
+                                          self._world[character], self.grabs[character]))
+        return result
+
+    def collider_poses(self):
+        """{animated collider name: (F, 4, 4) rigid world poses} (all frames read)."""
+        return {name: orthonormal_frames(m) for name, m in self._collider_matrices.items()}

@@ -1,0 +1,76 @@
+"""physics.bake_run without Blender: a run asks a frame source for every frame and steps them.
+
+The frame source here is plain numpy (the test humanoid swinging its arms), so these tests
+also show that the bake engine needs nothing from Blender.
+"""
+
+import numpy as np
+
+from active_ragdoll.physics import RagdollConfig, Simulation, TargetPose, build_model
+from active_ragdoll.physics.bake_run import CharacterFrames, RunCharacter, run_bake
+from active_ragdoll.physics.balance import BalanceSettings
+from active_ragdoll.physics.projectile import ProjectileSpec
+from physics_helpers import arm_swing_targets, body_index, standing_simulation
+
+FRAMES = 60
+
+
+class ListSource:
+    """A frame source over precomputed targets; remembers which frames it was asked for."""
+
+    def __init__(self, targets):
+        self.targets_list = targets
+        self.read_calls = []
+
+    def read(self, start, stop):
+        self.read_calls.append((start, stop))
+
+    def targets(self, character, start, stop):
+        return TargetPose.stack(self.targets_list[start:stop])
+
+    def characters(self):
+        count = len(self.targets_list)
+        return [CharacterFrames(poses=np.zeros((count, 0, 4, 4)),
+                                targets=TargetPose.stack(self.targets_list),
+                                world=np.zeros((count, 0, 4, 4)),
+                                grabs=np.zeros(count, dtype=bool))]
+
+    def collider_poses(self):
+        return {}
+
+
+def _frames_read(calls):
+    return [frame for start, stop in calls for frame in range(start, stop)]
+
+
+def test_a_run_reads_every_frame_once_in_order_and_tracks_it():
+    targets = arm_swing_targets(FRAMES, amplitude_deg=40.0)
+    simulation, _ = standing_simulation()
+    source = ListSource(targets)
+    run = run_bake([RunCharacter(simulation)], np.arange(1, FRAMES + 1), source)
+    assert run.strategy == "chunked"
+    assert _frames_read(source.read_calls) == list(range(FRAMES))
+    summary = run.records[0].log.summary(TargetPose.stack(targets))
+    assert not summary["fell"]
+    assert summary["tracking"]["mean_joint_error_rad"] < 0.05
+    arm = body_index(simulation, "upper_arm.L") - 1
+    swing = run.records[0].log.joint_error_rad(TargetPose.stack(targets))[:, arm]
+    assert swing.max() < 0.2, "the arm follows a 40 degree swing"
+
+
+def test_a_feature_that_acts_on_the_state_makes_the_run_step_frame_by_frame():
+    simulation, target = standing_simulation()
+    chest = body_index(simulation, "chest")
+    ball = ProjectileSpec("Ball", 2.0, 0.1, 6.0, 12, chest, 2.0)
+    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, 24, projectiles=[ball])
+    simulation = Simulation(ragdoll, RagdollConfig())
+    simulation.attach_world(BalanceSettings(), [ball])
+    assert simulation.interactive
+    source = ListSource([target] * FRAMES)
+    run = run_bake([RunCharacter(simulation)], np.arange(1, FRAMES + 1), source)
+    assert run.strategy == "interactive"
+    assert _frames_read(source.read_calls) == list(range(FRAMES))
+    pose = run.records[0].feature_reports()["ball"]["ball_pose"]
+    assert pose.shape == (FRAMES, 4, 4)
+    assert pose[5, 2, 3] < -1.0 < pose[12, 2, 3], "parked below the floor, then thrown"
+    assert simulation.balance.impacts, "the ball hit the character"
