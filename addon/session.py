@@ -8,6 +8,7 @@ import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
 from ..physics.config import SETTINGS
+from ..physics.features import BalanceFeature, BallFeature, LoadFeature
 from ..physics.foot_placement import FootPlacer
 from ..physics.load import LOAD_SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
@@ -97,18 +98,19 @@ class RagdollSession:
                          **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
 
     def character(self):
-        """The physics.CharacterSpec of this armature."""
-        return CharacterSpec(self.layout, self.config, self.load,
-                             (self.ball,) if self.ball else (), self.prefix)
+        """The physics.CharacterSpec of this armature, with its features (physics.features):
+        the load, the ball, the weak balance, in the order they run."""
+        features = [LoadFeature(self.load, self.posture_method)] if self.load is not None else []
+        features += [BallFeature(self.ball, 0)] if self.ball else []
+        features += [BalanceFeature(self.balance)] if self.balance is not None else []
+        self.features = tuple(features)
+        return CharacterSpec(self.layout, self.config, self.features, self.prefix)
 
-    def _attach(self, ragdoll, simulation, colliders, animated_colliders, collider_poses):
+    def _attach(self, ragdoll, simulation, colliders, animated_colliders):
         """Take this armature's part of a built world."""
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
-        self.collider_poses = collider_poses
-        if self.load is not None:
-            simulation.attach_load(self.load, self.posture_method)
-        simulation.attach_world(self.balance, [self.ball] if self.ball else [])
+        simulation.attach(self.features)
         uneven = [c for c in colliders if not c.is_floor()]
         self.feet = FootPlacer(ragdoll, self.foot_settings) if uneven else None
 
@@ -215,7 +217,6 @@ def _build_world(sessions, scene, sources):
             warnings.append(f"The armatures ask for different air drag: they share one world, "
                             f"which uses the strongest, {drag:g}")
     simulations = simulate_world(world, [session.config for session in sessions])
-    collider_poses = {}
     for session, ragdoll, simulation in zip(sessions, world.characters, simulations):
         session.warnings += warnings
-        session._attach(ragdoll, simulation, colliders, animated, collider_poses)
+        session._attach(ragdoll, simulation, colliders, animated)
