@@ -6,6 +6,7 @@ compares against them. Record again only in a commit that means to change the ph
 say so in its message.
 """
 
+import atexit
 import hashlib
 import json
 import os
@@ -83,4 +84,9 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # Exit without the C++ static destructors: Blender 4.5's bpy deadlocks in them while an
+    # operator or handler is still registered (see tools/test_matrix.py).
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    os._exit(code)
