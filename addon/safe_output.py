@@ -23,7 +23,9 @@ except ImportError:  # Windows: outputs are not locked.
 from ..physics import RagdollError
 
 # Below this many free bytes in the output's folder a failed write is reported as disk full.
-DISK_FULL_BYTES = 64 * 1024
+# Blender 5.3 removes what a failed save wrote and says only "Failed to write blendfile",
+# leaving ~100 KB free on a disk that could not take a 300 KB file: 1 MiB catches that.
+DISK_FULL_BYTES = 1024 * 1024
 
 
 def same_file(a, b):
