@@ -65,6 +65,8 @@ class RagdollSettings(bpy.types.PropertyGroup):
         load=bpy.props.PointerProperty(type=RagdollLoadSettings),
         world=bpy.props.PointerProperty(type=RagdollWorldSettings),
         ball=bpy.props.PointerProperty(type=RagdollBallSettings),
+        show_all_bones=bpy.props.BoolProperty(name="Show Rig Bones", description="List controls"),
+        bone_role_index=bpy.props.IntProperty(name="Bone Roles Row", options={"SKIP_SAVE"}),
     )
 
 
