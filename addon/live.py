@@ -54,6 +54,17 @@ def forget(name=None):
         _sessions.pop(name, None)
 
 
+def live_session(name):
+    """The live RagdollSession of armature ``name``: built on its first live frame, kept while
+    it fits the armature, None once live preview stops, a file loads or ``forget`` drops it."""
+    return _sessions.get(name)
+
+
+def live_session_names():
+    """Sorted names of the armatures that have a live session now."""
+    return sorted(_sessions)
+
+
 def sessions_for(sources, scene):
     """The live sessions of ``sources``, one world: reused (with new gains applied) while each
     still fits its armature and they are the world's characters, else rebuilt together."""

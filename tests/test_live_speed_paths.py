@@ -54,7 +54,10 @@ def test_one_frame_target_and_channels_match_the_general_paths(empty_scene, shor
     session = RagdollSession(obj, 24.0)
     frames = session.live_frames()
     if short_bones:
-        assert frames._levels and len(frames._general), "copied bones and unsimulated parents"
+        simulated = set(session.layout.bones)
+        assert session.bridge.copying_levels(session.layout.bones), "bones copy the target"
+        assert any(parent >= 0 and parent not in simulated
+                   for parent in session.bridge.parents), "some parents are not simulated"
     depsgraph = bpy.context.evaluated_depsgraph_get()
     pose, target, _ = session.read_target(obj, depsgraph)
     matrix = np.array(obj.evaluated_get(depsgraph).matrix_world)
@@ -79,19 +82,19 @@ def test_one_frame_target_and_channels_match_the_general_paths(empty_scene, shor
 
 def test_live_rebuilds_when_the_rest_pose_or_scale_changes(empty_scene):
     obj = live_humanoid(empty_scene)
-    session = live._sessions[obj.name]
+    session = live.live_session(obj.name)
     empty_scene.frame_set(2)
-    assert live._sessions[obj.name] is session, "nothing changed: the session is kept"
+    assert live.live_session(obj.name) is session, "nothing changed: the session is kept"
     bpy.context.view_layer.objects.active = obj
     bpy.ops.object.mode_set(mode="EDIT")
     obj.data.edit_bones["forearm.L"].tail.z -= 0.05
     bpy.ops.object.mode_set(mode="OBJECT")
     empty_scene.frame_set(3)
-    rebuilt = live._sessions[obj.name]
+    rebuilt = live.live_session(obj.name)
     assert rebuilt is not session, "a rest pose change rebuilds the model"
     obj.scale = (1.5, 1.5, 1.5)
     empty_scene.frame_set(4)
-    assert live._sessions[obj.name] is not rebuilt, "an object scale change rebuilds it too"
+    assert live.live_session(obj.name) is not rebuilt, "an object scale change rebuilds it too"
 
 
 def test_quaternion_helpers():

@@ -178,11 +178,11 @@ def test_live_load_mass_change_needs_no_rebuild(empty_scene):
     bpy.ops.ragdoll.live(armature=obj.name)
     for frame in range(2, 6):
         empty_scene.frame_set(frame)
-    session = live._sessions[obj.name]
+    session = live.live_session(obj.name)
     assert session.simulation.hold.held
     obj.active_ragdoll.load.mass_kg = 25.0
     empty_scene.frame_set(6)
-    assert live._sessions[obj.name] is session
+    assert live.live_session(obj.name) is session
     load_body = session.simulation.hold.body
     assert session.simulation.model.body_mass[load_body] == pytest.approx(25.0)
     copy = bpy.data.objects["Box_physics"]

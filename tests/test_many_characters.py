@@ -128,20 +128,20 @@ def test_live_armatures_share_one_world_and_collide():
     walker, bystander = bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]
     scene.frame_set(1)
     live.start(bystander, scene)
-    alone = live._sessions["Bystander"].simulation
+    alone = live.live_session("Bystander").simulation
     assert len(alone.world.simulations) == 1
     live.start(walker, scene)
-    sessions = live._sessions["Humanoid"], live._sessions["Bystander"]
+    sessions = live.live_session("Humanoid"), live.live_session("Bystander")
     assert sessions[0].simulation.world is sessions[1].simulation.world
     start = sessions[1].simulation.body_world()[0, :3, 3].copy()
     moved = 0.0
     for frame in range(2, 80):
         scene.frame_set(frame)
         moved = max(moved, float(np.linalg.norm(
-            live._sessions["Bystander"].simulation.body_world()[0, :3, 3] - start)))
-    assert live._sessions["Humanoid"].simulation.frame == 79, "it stepped, never reset"
+            live.live_session("Bystander").simulation.body_world()[0, :3, 3] - start)))
+    assert live.live_session("Humanoid").simulation.frame == 79, "it stepped, never reset"
     assert moved > 0.2, "the walker pushes the bystander in live preview too"
     bystander.active_ragdoll.live = False
     scene.frame_set(80)
-    assert len(live._sessions["Humanoid"].simulation.world.simulations) == 1
+    assert len(live.live_session("Humanoid").simulation.world.simulations) == 1
     walker.active_ragdoll.live = False

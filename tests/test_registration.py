@@ -53,7 +53,7 @@ def _live_humanoid(scene):
 
 def test_live_preview_steps_forward_and_resets_on_jump(empty_scene):
     obj, rig = _live_humanoid(empty_scene)
-    session = live._sessions[obj.name]
+    session = live.live_session(obj.name)
     for frame in range(2, 13):
         empty_scene.frame_set(frame)
     assert session.simulation.frame == 12
@@ -73,24 +73,25 @@ def test_live_preview_steps_forward_and_resets_on_jump(empty_scene):
 
 def test_live_gain_change_applies_without_rebuild(empty_scene):
     obj, _ = _live_humanoid(empty_scene)
-    session = live._sessions[obj.name]
+    session = live.live_session(obj.name)
     obj.active_ragdoll.kp = 100.0
     empty_scene.frame_set(2)
-    assert live._sessions[obj.name] is session
+    assert live.live_session(obj.name) is session
     assert session.config.kp == 100.0
     obj.active_ragdoll.total_mass_kg = 90.0
     empty_scene.frame_set(3)
-    assert live._sessions[obj.name] is not session, "a mass change rebuilds the model"
+    assert live.live_session(obj.name) is not session, "a mass change rebuilds the model"
 
 
 def test_live_preview_off_and_file_load_forget_sessions(empty_scene):
     obj, _ = _live_humanoid(empty_scene)
     assert bpy.ops.ragdoll.live(armature=obj.name) == {"FINISHED"}
-    assert not obj.active_ragdoll.live and obj.name not in live._sessions
+    assert not obj.active_ragdoll.live and obj.name not in live.live_session_names()
     bpy.ops.ragdoll.live(armature=obj.name)
+    assert live.live_session_names() == [obj.name]
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     live.on_load()
-    assert not live._sessions
+    assert not live.live_session_names()
 
 
 def test_bake_is_not_disturbed_by_live_preview(empty_scene):

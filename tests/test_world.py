@@ -137,10 +137,10 @@ def test_live_preview_climbs_the_stairs_too():
     bpy.ops.ragdoll.live(armature=source.name)
     for frame in range(2, 120):
         scene.frame_set(frame)
-    root = live._sessions[source.name].simulation.data.qpos[2]
+    root = live.live_session(source.name).simulation.data.qpos[2]
     assert root > 0.95 + 0.3, "the live ragdoll has gone up the steps"
     scene.frame_set(150)
-    jumped = live._sessions[source.name].simulation.data.qpos[2]
+    jumped = live.live_session(source.name).simulation.data.qpos[2]
     assert jumped > 0.95 + 0.6, "after a jump it is reset onto the steps it is over"
 
 
