@@ -7,7 +7,7 @@ DEMO := out/demo
 # Keep Blender (the bpy module) from writing into ~/.config.
 export BLENDER_USER_RESOURCES := $(CURDIR)/$(VENV)/blender-user
 
-.PHONY: setup demo test test-matrix dist bench scenes clean
+.PHONY: setup demo test test-all test-matrix dist bench scenes clean
 
 setup: $(STAMP)
 
@@ -45,10 +45,15 @@ demo: setup
 	  $(DEMO)/walk_sheet.png $(DEMO)/walk_plot.png $(DEMO)/lift_*kg.json \
 	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png $(DEMO)/two_walkers_sheet.png
 
+# The suite without the long scenarios (pytest's `slow` marker); test-all runs every test.
 test: setup
+	$(PY) -m pytest -m "not slow"
+
+test-all: setup
 	$(PY) -m pytest
 
-# The whole suite on Blender 4.5 LTS, 5.0 and the newest 5.x, each in its own venv under .venvs/.
+# The whole suite, slow tests included, on Blender 4.5 LTS, 5.0 and the newest 5.x, each in its
+# own venv under .venvs/.
 test-matrix: setup
 	$(PYTHON) tools/test_matrix.py
 

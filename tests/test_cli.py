@@ -77,6 +77,7 @@ def test_unwritable_output_is_refused_before_baking(tmp_path):
     assert "does not exist" in result.stderr
 
 
+@pytest.mark.slow
 def test_overlapping_armatures_are_refused_unless_one_is_named(tmp_path):
     scene = tmp_path / "two.blend"
     code = f"""
@@ -99,6 +100,7 @@ bpy.ops.wm.save_as_mainfile(filepath={str(scene)!r})
     assert twice.returncode == 2 and "more than once" in twice.stderr
 
 
+@pytest.mark.slow
 def test_every_armature_bakes_together_and_plots(tmp_path):
     two = os.path.join(REPO, "sample_scenes", "two_walkers.blend")
     report_path, plot_path = tmp_path / "two.json", tmp_path / "two.png"
@@ -127,6 +129,7 @@ def test_every_armature_bakes_together_and_plots(tmp_path):
     assert "with 'Bystander'" in rendered.stdout
 
 
+@pytest.mark.slow
 def test_render_contact_sheet(tmp_path):
     baked, sheet = tmp_path / "baked.blend", tmp_path / "sheet.png"
     assert run_cli("bake", WALK_BLEND, "--end", "40", "--out", str(baked)).returncode == 0
@@ -140,6 +143,7 @@ def test_render_contact_sheet(tmp_path):
     assert outside.returncode == 2 and "outside" in outside.stderr
 
 
+@pytest.mark.slow
 def test_ball_settings_from_the_command_line(tmp_path):
     ball_hit = os.path.join(REPO, "sample_scenes", "ball_hit.blend")
     report_path = tmp_path / "report.json"

@@ -82,9 +82,10 @@ def same_path_cases(tmp_path, scene):
     }
 
 
-@pytest.mark.parametrize("case", ["bake --out", "bake --report", "bake --report is --out",
-                                  "bake symlink", "bake hard link", "bake relative",
-                                  "export-mjcf", "render", "plot"])
+@pytest.mark.parametrize("case", ["bake --out", "bake symlink", *(
+    pytest.param(case, marks=pytest.mark.slow) for case in (
+        "bake --report", "bake --report is --out", "bake hard link", "bake relative",
+        "export-mjcf", "render", "plot"))])
 def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path, scene, case):
     (tmp_path / "sub").mkdir()
     args, kept, named = same_path_cases(tmp_path, scene)[case]
@@ -111,6 +112,7 @@ def test_a_scene_named_like_a_temporary_file_survives_its_bake(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["foo.blend", "foo.part.blend"]
 
 
+@pytest.mark.slow
 def test_two_bakes_to_one_out_leave_one_runs_consistent_pair(tmp_path):
     blend, report_path = tmp_path / "out.blend", tmp_path / "out.json"
     runs = {kp: popen("bake", WALK_BLEND, *BAKE_RANGE, "--out", str(blend), "--report",
@@ -147,6 +149,7 @@ def _signal_during_save(tmp_path, signum):
     return run.returncode, stderr, sorted(os.listdir(tmp_path))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum, status, message", [
     (signal.SIGINT, 130, "error: interrupted"), (signal.SIGTERM, 143, "error: terminated")])
 def test_sigint_and_sigterm_during_the_save_exit_cleanly_and_leave_nothing(
@@ -159,6 +162,7 @@ def test_sigint_and_sigterm_during_the_save_exit_cleanly_and_leave_nothing(
     assert_consistent_pair(tmp_path / "out.blend", tmp_path / "out.json")
 
 
+@pytest.mark.slow
 def test_sigkill_during_the_save_leaves_only_hidden_temporaries_then_a_bake_clears_them(
         tmp_path):
     code, _, names = _signal_during_save(tmp_path, signal.SIGKILL)
@@ -174,6 +178,7 @@ def test_sigkill_during_the_save_leaves_only_hidden_temporaries_then_a_bake_clea
     assert sorted(os.listdir(tmp_path)) == ["out.blend", "out.json"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("moment", ["importing", "loading", "simulating"])
 def test_ctrl_c_at_any_moment_exits_130_with_one_line(tmp_path, moment):
     run = popen("bake", os.path.join(REPO, "sample_scenes", "lift_carry.blend"),
@@ -215,6 +220,7 @@ def _fill(disk, free_bytes):
     (disk / "filler").write_bytes(b"\0" * (total - pages * 4096))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("failing", ["blend", "report"])
 def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk, failing):
     measured = tmp_path / "measured.blend"
@@ -257,6 +263,7 @@ def test_the_unknown_setting_message_lists_every_key():
     assert {"kp", "physics_hz", "ball_speed_ms", "load_mass_kg", "drag_coefficient"} <= set(listed)
 
 
+@pytest.mark.slow
 def test_an_unexpected_error_is_one_line_and_debug_shows_its_traceback(tmp_path):
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100_000)

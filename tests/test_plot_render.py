@@ -14,6 +14,9 @@ from active_ragdoll.addon.contact_sheet import PROJECTILE_KEY
 from conftest import REPO
 from test_load import _carry_scene
 
+# Slow (make test-all): three CLI bakes, then a CLI process per plot and render.
+pytestmark = pytest.mark.slow
+
 MASSES_KG = (0, 5, 30)
 # matplotlib's first three curve colours (tab10): one per report.
 CURVE_COLOURS = ((0x1f, 0x77, 0xb4), (0xff, 0x7f, 0x0e), (0x2c, 0xa0, 0x2c))

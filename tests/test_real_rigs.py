@@ -138,6 +138,7 @@ def test_rigify_metarig_from_nla_strip(rigify):
                       ) > 20.0, "the NLA strip's march lifts the left knee at frame 8"
 
 
+@pytest.mark.slow
 def test_generated_rigify_rig_simulates_deform_bones(rigify):
     bpy.ops.object.armature_human_metarig_add()
     bpy.ops.pose.rigify_generate()

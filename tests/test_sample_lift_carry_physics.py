@@ -9,6 +9,9 @@ import pytest
 from active_ragdoll.addon.bake import bake
 from conftest import REPO
 
+# Slow (make test-all): seven bakes of the whole lift-and-carry sample.
+pytestmark = pytest.mark.slow
+
 LIFT_BLEND = os.path.join(REPO, "sample_scenes", "lift_carry.blend")
 
 

@@ -1,4 +1,4 @@
-"""Run the whole test suite on every supported Blender: ``make test-matrix``.
+"""Run the whole test suite, slow tests included, on every supported Blender: ``make test-matrix``.
 
     python tools/test_matrix.py [--only 4.5] [pytest args ...]
 
