@@ -210,16 +210,14 @@ def _read_and_simulate(simulations, frames, source, progress):
         targets = [source.targets(c, start, stop + 1) for c in range(len(simulations))]
         if not start:
             world.reset(int(frames[0]), [target[0] for target in targets])
-            record_all()
+            record_logs()
         return world.control_rows([t[:-1] for t in targets], [t[1:] for t in targets])
 
-    def record_all(_index=None):
-        for record in records:
-            record.log.record()
+    record_logs = _log_recorder(records)
 
     def step(rows):
         begun = time.perf_counter()
-        world.step_many(rows, record_all)
+        world.step_many(rows, record_logs)
         stepping_s[0] += time.perf_counter() - begun
 
     started = time.perf_counter()
@@ -245,6 +243,15 @@ def _read_and_simulate(simulations, frames, source, progress):
     for record, character in zip(records, characters):
         record.character = character
     return RunResult(characters, records, reading_s, stepping_s[0], "chunked")
+
+
+def _log_recorder(records):
+    """A callable(frame index=None) that records every character's TrackingLog: what the
+    chunked paths record (their characters have no feature that records)."""
+    def record_logs(_index=None):
+        for record in records:
+            record.log.record()
+    return record_logs
 
 
 def _simulate_interactive(simulations, frames, characters, collider_poses, progress):
@@ -276,16 +283,13 @@ def _simulate(simulations, frames, characters, progress, chunk_rows=256):
     records = [CharacterRecord(simulation, frames, character)
                for simulation, character in zip(simulations, characters)]
     world.reset(int(frames[0]), [character.targets[0] for character in characters])
-
-    def record_all(_index=None):
-        for record in records:
-            record.log.record()
-    record_all()
+    record_logs = _log_recorder(records)
+    record_logs()
     for start, stop in chunk_bounds(len(frames), len(simulations), chunk_rows, chunk_rows):
         rows = world.control_rows([character.targets[start:stop] for character in characters],
                                   [character.targets[start + 1:stop + 1]
                                    for character in characters])
-        world.step_many(rows, record_all)
+        world.step_many(rows, record_logs)
         progress(0.3 + 0.65 * stop / len(frames), f"simulating frame {frames[stop]}")
     return records
 
