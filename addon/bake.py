@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from ..physics import RagdollError
-from ..physics.bake_run import RunCharacter, physics_report, run_bake
+from ..physics.bake_run import physics_report, run_bake
 from . import live
 from .action_writer import write_bone_action, write_object_action
 from .armature_io import basis_channels, require_armature
@@ -103,8 +103,8 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:
-            run = run_bake([RunCharacter(session.simulation, session.feet)
-                            for session in sessions], frames, reader, progress)
+            run = run_bake([session.simulation for session in sessions], frames, reader,
+                           progress)
         finally:
             scene.frame_set(original_frame)
     for session, source, character in zip(sessions, sources, run.characters):
@@ -151,7 +151,7 @@ def _setting_warnings(session):
 def _key_character(session, source, record):
     """Key one armature's physics rig, load copy and ball; returns its report (no timing)."""
     frames, log, targets = record.frames, record.log, record.character.targets
-    measures, physics_warnings = physics_report(record, session.config, session.feet)
+    measures, physics_warnings = physics_report(record, session.config)
     measures["settings"] = dict(session.settings)
     rig = ensure_physics_rig(source)
     basis = session.bridge.compose_basis(record.character.poses, session.layout.bones,

@@ -8,8 +8,8 @@ import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
 from ..physics.config import SETTINGS
-from ..physics.features import BalanceFeature, BallFeature, LoadFeature
-from ..physics.foot_placement import FootPlacer
+from ..physics.features import (BalanceFeature, BallFeature, DragFeature,
+                                FootPlacementFeature, LoadFeature)
 from ..physics.load import LOAD_SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
 from .ball.io import read_ball
@@ -97,12 +97,16 @@ class RagdollSession:
         self.settings = {**all_settings(source),
                          **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
 
-    def character(self):
+    def character(self, colliders=()):
         """The physics.CharacterSpec of this armature, with its features (physics.features):
-        the load, the ball, the weak balance, in the order they run."""
+        the load, the ball, the weak balance, in the order they run, then air drag, and foot
+        placement where the scene's ``colliders`` (ColliderSpec) are not all flat floors."""
         features = [LoadFeature(self.load, self.posture_method)] if self.load is not None else []
         features += [BallFeature(self.ball, 0)] if self.ball else []
         features += [BalanceFeature(self.balance)] if self.balance is not None else []
+        features += [DragFeature(self.drag)] if self.drag > 0 else []
+        if any(not collider.is_floor() for collider in colliders):
+            features.append(FootPlacementFeature(self.foot_settings))
         self.features = tuple(features)
         return CharacterSpec(self.layout, self.config, self.features, self.prefix)
 
@@ -111,8 +115,8 @@ class RagdollSession:
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
         simulation.attach(self.features)
-        uneven = [c for c in colliders if not c.is_floor()]
-        self.feet = FootPlacer(ragdoll, self.foot_settings) if uneven else None
+        self.feet = next((feature.placer for feature in self.features
+                          if isinstance(feature, FootPlacementFeature)), None)
 
     def matches(self, source, fps, config):
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
@@ -206,8 +210,8 @@ def _build_world(sessions, scene, sources):
     warnings = []
     colliders, animated = read_colliders(scene, sources, warnings)
     drag = max(session.drag for session in sessions)
-    world = build_world([session.character() for session in sessions], sessions[0].fps,
-                        colliders, drag)
+    world = build_world([session.character(colliders) for session in sessions],
+                        sessions[0].fps, colliders)
     if len(sessions) > 1:
         rates = {session.config.physics_hz for session in sessions}
         if len(rates) > 1:

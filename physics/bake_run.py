@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SETTINGS
+from .features import FootPlacementFeature
 from .recognition import role_report
 from .simulation import target_from_world
 from .tracking import MAX_ROOT_SPEED_MS, TrackingLog
@@ -60,19 +61,6 @@ class CharacterFrames:
     targets: object
     world: np.ndarray
     grabs: np.ndarray
-
-
-@dataclass(eq=False)
-class RunCharacter:
-    """One character of a run.
-
-    Attributes:
-        simulation: its physics.simulation.Simulation (with its features attached).
-        feet: its physics.foot_placement.FootPlacer, or None without foot placement.
-    """
-
-    simulation: object
-    feet: object = None
 
 
 class CharacterRecord:
@@ -122,11 +110,14 @@ class RunResult:
     strategy: str
 
 
-def run_bake(characters, frames, source, progress=None):
-    """Step ``characters`` (RunCharacter, one world) through ``frames``, read from ``source``.
+def run_bake(simulations, frames, source, progress=None):
+    """Step ``simulations`` (one world) through ``frames``, read from ``source``.
+
+    Features that adapt targets (foot placement) change every frame's targets first.
 
     Args:
-        characters: RunCharacter of each character; their Simulations share one World.
+        simulations: each character's physics.simulation.Simulation, features attached;
+            they share one World.
         frames: (F,) frame numbers.
         source: the frame source (see the module docstring).
         progress: optional callable(fraction 0..1, text).
@@ -138,11 +129,11 @@ def run_bake(characters, frames, source, progress=None):
         RagdollError: when the simulation becomes unstable, or the source refuses a frame.
     """
     progress = progress or (lambda fraction, text: None)
-    simulations = [character.simulation for character in characters]
     interactive = bool(simulations[0].ragdoll.mocap_bodies) or any(
         simulation.interactive for simulation in simulations)
-    adapted = any(character.feet is not None for character in characters)
-    if not (interactive or adapted or len(characters) > 1):
+    adapted = any(feature.adapts_targets for simulation in simulations
+                  for feature in simulation.features)
+    if not (interactive or adapted or len(simulations) > 1):
         return _read_and_simulate(simulations, frames, source, progress)
     started = time.perf_counter()
     for start in range(0, len(frames), READ_BATCH_FRAMES):
@@ -151,10 +142,12 @@ def run_bake(characters, frames, source, progress=None):
     read = source.characters()
     reading_s = time.perf_counter() - started
     started = time.perf_counter()
-    for character, frames_of in zip(characters, read):
-        if character.feet is not None:
-            frames_of.world, _ = character.feet.place(frames_of.world)
-            frames_of.targets = target_from_world(character.simulation.ragdoll, frames_of.world)
+    for simulation, frames_of in zip(simulations, read):
+        adapters = [feature for feature in simulation.features if feature.adapts_targets]
+        for feature in adapters:
+            frames_of.world = feature.adapt_targets(simulation, frames_of.world)
+        if adapters:
+            frames_of.targets = target_from_world(simulation.ragdoll, frames_of.world)
     interactive = interactive or _may_touch(simulations, read)
     if interactive:
         records = _simulate_interactive(simulations, frames, read, source.collider_poses(),
@@ -294,14 +287,13 @@ def _simulate(simulations, frames, characters, progress, chunk_rows=256):
     return records
 
 
-def physics_report(record, config, feet=None):
+def physics_report(record, config):
     """The physics part of one character's bake report (JSON-ready but for the raw load and
     ball poses under ``load`` / ``ball``, which the keys need), and its warnings.
 
     Args:
         record: the character's CharacterRecord of a finished run.
         config: the physics.config.RagdollConfig it ran with.
-        feet: its physics.foot_placement.FootPlacer, or None.
 
     Returns:
         (report dict, list of warnings).
@@ -310,6 +302,8 @@ def physics_report(record, config, feet=None):
     targets = record.character.targets
     layout, ragdoll = simulation.ragdoll.layout, simulation.ragdoll
     measures = log.summary(targets)
+    feet = next((feature.placer for feature in simulation.features
+                 if isinstance(feature, FootPlacementFeature)), None)
     warnings = []
     limit = measures["divergence_limit_m"]
     if measures["diverged"]:

@@ -63,6 +63,8 @@ MIN_DAMPING_RATIO = 0.3
 # Bones shorter than this are not simulated (they copy the target).
 MIN_BONE_LENGTH_M = 0.02
 GRAVITY_MS2 = 9.81
+# Density of still air at sea level and 20 C (kg/m^3): drag_coefficient 1.
+AIR_DENSITY_KG_M3 = 1.2
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,8 @@ thrown at it, the weak balance that lets it fall) is one object that
 - adds itself to the MjSpec before the model is compiled (``add_to_spec``);
 - finds its parts in the compiled model (``attach``);
 - says whether a bake must step frame by frame for it (``interactive``);
+- changes the whole range's animated targets before the run (``adapt_targets``: foot
+  placement);
 - changes the targets and the state before each animation frame (``before_frame``);
 - may watch every physics step of the frame (``substep_watcher``);
 - looks at the frame once it is stepped (``after_frame``);
@@ -13,7 +15,7 @@ thrown at it, the weak balance that lets it fall) is one object that
 
 Every hook has a default that does nothing, so a feature implements only what it needs. A
 Simulation runs its features in order (load, balls, balance: the balance watches for the
-balls that were launched this frame). How to add one: docs/DESIGN.md, "How to add a prop".
+balls that were launched this frame); foot placement and air drag are features too. How to add one: docs/DESIGN.md, "How to add a prop".
 """
 
 from dataclasses import dataclass
@@ -21,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .balance import WeakBalance
+from .config import AIR_DENSITY_KG_M3
+from .foot_placement import FootPlacer
 from .load import LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
@@ -53,6 +57,7 @@ class Feature:
     """A feature of one character; see the module docstring for the hooks."""
 
     interactive = False
+    adapts_targets = False
 
     def add_to_spec(self, spec, layout, prefix, context):
         """Add bodies, geoms, equalities or options to the world's MjSpec (before compile).
@@ -66,6 +71,11 @@ class Feature:
 
     def attach(self, simulation):
         """Find this feature's parts in the compiled model of ``simulation``."""
+
+    def adapt_targets(self, simulation, world):
+        """Change the animated bone world frames (F, n, 4, 4) of the whole range before the
+        run (only when ``adapts_targets``); returns them, changed."""
+        return world
 
     def before_frame(self, simulation, target, next_target, inputs):
         """Act before the next frame is stepped; returns (target, next_target), changed or not.
@@ -275,3 +285,41 @@ class BalanceFeature(Feature):
 
     def after_frame(self, simulation):
         self.balance.after_frame(simulation.frame, simulation.ragdoll.frame_dt_s)
+
+
+class FootPlacementFeature(Feature):
+    """Feet placed on stairs and uneven ground: ray casts and two-bone leg IK on the targets.
+
+    Args:
+        settings: physics.foot_placement.FootPlacementSettings.
+
+    Attributes:
+        placer: its physics.foot_placement.FootPlacer (after attach); live preview places
+            one frame at a time with it.
+    """
+
+    adapts_targets = True
+
+    def __init__(self, settings):
+        self.settings = settings
+        self.placer = None
+
+    def attach(self, simulation):
+        self.placer = FootPlacer(simulation.ragdoll, self.settings)
+
+    def adapt_targets(self, simulation, world):
+        return self.placer.place(world)[0]
+
+
+class DragFeature(Feature):
+    """Air drag on the character's bodies (MuJoCo's fluid model, one density per world).
+
+    Args:
+        coefficient: 0 none, 1 still air; a world shared by characters uses the strongest.
+    """
+
+    def __init__(self, coefficient):
+        self.coefficient = float(coefficient)
+
+    def add_to_spec(self, spec, layout, prefix, context):
+        spec.option.density = max(spec.option.density, AIR_DENSITY_KG_M3 * self.coefficient)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .config import GRAVITY_MS2
+from .config import AIR_DENSITY_KG_M3, GRAVITY_MS2
 from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
 from .features import BallFeature, BuildContext, LoadFeature
@@ -36,7 +36,6 @@ FOOT_ROLES = ("foot", "toe")
 # lets a standing character sink ~2 cm into the floor; 4 ms keeps it to a few mm. MuJoCo
 # raises the time constant to twice the timestep at low physics rates.
 CONTACT_SOLREF = [0.004, 1.0]
-AIR_DENSITY_KG_M3 = 1.2
 DRAG_SETTINGS = (
     Setting("drag_coefficient", 0.0, 0.0, 1e5, "", "Air Drag",
             "Air drag on the bodies: 0 off, 1 still air (1.2 kg/m^3), higher values act like "

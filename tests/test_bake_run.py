@@ -7,7 +7,7 @@ also show that the bake engine needs nothing from Blender.
 import numpy as np
 
 from active_ragdoll.physics import RagdollConfig, Simulation, TargetPose, build_model
-from active_ragdoll.physics.bake_run import CharacterFrames, RunCharacter, run_bake
+from active_ragdoll.physics.bake_run import CharacterFrames, run_bake
 from active_ragdoll.physics.balance import BalanceSettings
 from active_ragdoll.physics.projectile import ProjectileSpec
 from physics_helpers import arm_swing_targets, body_index, standing_simulation
@@ -47,7 +47,7 @@ def test_a_run_reads_every_frame_once_in_order_and_tracks_it():
     targets = arm_swing_targets(FRAMES, amplitude_deg=40.0)
     simulation, _ = standing_simulation()
     source = ListSource(targets)
-    run = run_bake([RunCharacter(simulation)], np.arange(1, FRAMES + 1), source)
+    run = run_bake([simulation], np.arange(1, FRAMES + 1), source)
     assert run.strategy == "chunked"
     assert _frames_read(source.read_calls) == list(range(FRAMES))
     summary = run.records[0].log.summary(TargetPose.stack(targets))
@@ -67,10 +67,24 @@ def test_a_feature_that_acts_on_the_state_makes_the_run_step_frame_by_frame():
     simulation.attach_world(BalanceSettings(), [ball])
     assert simulation.interactive
     source = ListSource([target] * FRAMES)
-    run = run_bake([RunCharacter(simulation)], np.arange(1, FRAMES + 1), source)
+    run = run_bake([simulation], np.arange(1, FRAMES + 1), source)
     assert run.strategy == "interactive"
     assert _frames_read(source.read_calls) == list(range(FRAMES))
     pose = run.records[0].feature_reports()["ball"]["ball_pose"]
     assert pose.shape == (FRAMES, 4, 4)
     assert pose[5, 2, 3] < -1.0 < pose[12, 2, 3], "parked below the floor, then thrown"
     assert simulation.balance.impacts, "the ball hit the character"
+
+
+def test_air_drag_is_a_feature_and_a_shared_world_takes_the_strongest():
+    from active_ragdoll.physics import CharacterSpec, build_world
+    from active_ragdoll.physics.config import AIR_DENSITY_KG_M3
+    from active_ragdoll.physics.features import DragFeature
+
+    simulation, _ = standing_simulation()
+    layout, config = simulation.ragdoll.layout, simulation.config
+    still = build_world([CharacterSpec(layout, config, prefix="A/")], 24)
+    assert still.model.opt.density == 0.0
+    windy = build_world([CharacterSpec(layout, config, (DragFeature(1.0),), "A/"),
+                         CharacterSpec(layout, config, (DragFeature(3.0),), "B/")], 24)
+    assert windy.model.opt.density == 3.0 * AIR_DENSITY_KG_M3
