@@ -1,7 +1,7 @@
 """What every sidebar panel shares (3D Viewport > Sidebar > Ragdoll), and drawing a settings
 table's rows."""
 
-from ..operators.target import active_source
+from .operator_base import active_source
 
 
 class RagdollPanelMixin:

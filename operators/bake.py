@@ -7,7 +7,7 @@ from ..addon.physics_rig import ragdoll_sources, source_of
 from ..addon.report_json import strict_json
 from ..addon.summary import summary_line
 from ..physics import RagdollError
-from .target import RagdollOperatorMixin
+from ..addon.operator_base import RagdollOperatorMixin
 
 
 class RAGDOLL_OT_bake(RagdollOperatorMixin, bpy.types.Operator):

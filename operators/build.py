@@ -5,7 +5,7 @@ import bpy
 from ..addon import live
 from ..addon.physics_rig import ensure_physics_rig
 from ..addon.session import RagdollSession
-from .target import RagdollOperatorMixin
+from ..addon.operator_base import RagdollOperatorMixin
 
 
 class RAGDOLL_OT_create(RagdollOperatorMixin, bpy.types.Operator):

@@ -4,7 +4,7 @@ import bpy
 from bpy_extras.io_utils import ExportHelper
 
 from ..addon.export import export_mjcf
-from .target import RagdollOperatorMixin
+from ..addon.operator_base import RagdollOperatorMixin
 
 
 class RAGDOLL_OT_export_mjcf(RagdollOperatorMixin, bpy.types.Operator, ExportHelper):

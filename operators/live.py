@@ -3,7 +3,7 @@
 import bpy
 
 from ..addon import live
-from .target import RagdollOperatorMixin
+from ..addon.operator_base import RagdollOperatorMixin
 
 
 class RAGDOLL_OT_live(RagdollOperatorMixin, bpy.types.Operator):

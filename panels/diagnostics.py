@@ -5,7 +5,7 @@ import json
 import bpy
 
 from ..addon.diagnostics import worst_bones
-from ..operators.target import active_source
+from ..addon.operator_base import active_source
 from .sidebar import RagdollSubpanelMixin
 
 

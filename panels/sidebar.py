@@ -7,7 +7,7 @@ from ..addon.load.panel import VIEW3D_PT_active_ragdoll_load
 from ..addon.panel_base import RagdollPanelMixin, RagdollSubpanelMixin, draw_settings
 from ..addon.physics_rig import ragdoll_sources
 from ..addon.world.panel import VIEW3D_PT_active_ragdoll_world, VIEW3D_PT_ragdoll_collider
-from ..operators.target import active_source
+from ..addon.operator_base import active_source
 from ..physics.config import SETTINGS
 
 

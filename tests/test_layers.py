@@ -69,6 +69,15 @@ def test_the_command_line_imports_no_operator():
     assert not {m for m in _graph()["addon.commands"] if m.startswith("operators")}
 
 
+def test_imports_point_down_from_operators_and_panels_to_addon_to_physics():
+    """addon/ never imports operators/ or panels/; physics/ imports neither of the others."""
+    upward = {(module, imported) for module, imports in _graph().items() for imported in imports
+              if (module.startswith("addon.") and imported.startswith(("operators", "panels")))
+              or (module.startswith("physics.")
+                  and imported.startswith(("addon", "operators", "panels")))}
+    assert not upward, sorted(upward)
+
+
 def test_physics_never_imports_blender():
     for module, path in _modules().items():
         if module.startswith("physics"):

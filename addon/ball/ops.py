@@ -2,7 +2,7 @@
 
 import bpy
 
-from ...operators.target import RagdollOperatorMixin
+from ..operator_base import RagdollOperatorMixin
 from ...physics import RagdollError
 from ...physics.projectile import BALL_SETTINGS, BALL_SETTINGS_BY_NAME, BALL_TARGET_BONE
 from ..settings_io import setting_properties, write_setting

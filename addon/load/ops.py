@@ -2,7 +2,7 @@
 
 import bpy
 
-from ...operators.target import RagdollOperatorMixin
+from ..operator_base import RagdollOperatorMixin
 from ...physics import RagdollError
 from ...physics.load import LOAD_SETTINGS_BY_NAME
 

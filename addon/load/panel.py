@@ -2,7 +2,7 @@
 
 import bpy
 
-from ...operators.target import active_source
+from ..operator_base import active_source
 from ...physics.load import LOAD_SETTINGS
 from ..panel_base import RagdollSubpanelMixin, draw_settings
 

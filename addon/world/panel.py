@@ -2,7 +2,7 @@
 
 import bpy
 
-from ...operators.target import active_source
+from ..operator_base import active_source
 from ...physics.balance import BALANCE_SETTINGS
 from ...physics.foot_placement import FOOT_SETTINGS
 from ...physics.model_builder import DRAG_SETTINGS

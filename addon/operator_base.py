@@ -2,7 +2,7 @@
 
 import bpy
 
-from ..addon.physics_rig import source_of
+from .physics_rig import source_of
 from ..physics import RagdollError
 
 
