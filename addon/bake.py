@@ -176,6 +176,7 @@ def _key_character(session, source, record):
         "physics_rig": rig.name,
         "fps": float(session.fps),
         "output_action": action.name,
+        "neutral_pose": session.neutral.label,
         "warnings": list(session.warnings) + physics_warnings,
         "diagnostics": diagnostics,
     }

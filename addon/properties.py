@@ -67,6 +67,13 @@ class RagdollSettings(bpy.types.PropertyGroup):
         ball=bpy.props.PointerProperty(type=RagdollBallSettings),
         show_all_bones=bpy.props.BoolProperty(name="Show Rig Bones", description="List controls"),
         bone_role_index=bpy.props.IntProperty(name="Bone Roles Row", options={"SKIP_SAVE"}),
+        use_neutral_frame=bpy.props.BoolProperty(
+            name="Neutral Frame", description="Build the ragdoll in this frame's pose instead "
+            "of the rest pose (or of the most upright frame when the rest pose does not stand)",
+            default=False),
+        neutral_frame=bpy.props.IntProperty(
+            name="Frame", description="Frame whose pose is the standing neutral pose",
+            default=1),
     )
 
 

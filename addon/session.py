@@ -11,6 +11,7 @@ from ..physics.features import BalanceFeature, BallFeature, LoadFeature
 from ..physics.foot_placement import FootPlacer
 from .armature_io import ArmatureBridge, LiveFrames
 from .load_io import read_load
+from .neutral_io import neutral_pose, neutral_warning
 from .world_io import balance_settings, foot_settings, read_ball, read_colliders
 from .properties import config_from_object, role_overrides
 
@@ -38,6 +39,12 @@ def rest_signature(source):
     bones.foreach_get("matrix_local", rest[:-3])
     rest[-3:] = source.matrix_world.to_scale()
     return rest
+
+
+def neutral_signature(source):
+    """The artist's neutral-frame setting: (use a picked frame, that frame)."""
+    settings = source.active_ragdoll
+    return bool(settings.use_neutral_frame), int(settings.neutral_frame)
 
 
 class RagdollSession:
@@ -72,10 +79,13 @@ class RagdollSession:
         self.fps = fps
         self.prefix = prefix
         self.bridge = ArmatureBridge(source)
-        self.skeleton = self.bridge.skeleton(source)
+        overrides = role_overrides(source)
+        self.neutral = neutral_pose(source, self.bridge, overrides)
+        self.skeleton = self.neutral.skeleton
         self.layout = plan_bodies(self.skeleton, self.config.total_mass_kg,
-                                  role_overrides=role_overrides(source))
-        self.warnings = []
+                                  role_overrides=overrides)
+        warning = neutral_warning(source, self.neutral)
+        self.warnings = [warning] if warning else []
         self.load = read_load(source, self.warnings)
         self.ball = read_ball(source, self.layout)
         self.drag = float(source.active_ragdoll.world.drag_coefficient)
@@ -89,6 +99,7 @@ class RagdollSession:
         self.live_rig = None
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
+        self._neutral_signature = neutral_signature(source)
 
     def character(self):
         """The physics.CharacterSpec of this armature, with its features (physics.features):
@@ -111,13 +122,14 @@ class RagdollSession:
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
-        scale, mass, physics rate and pinned bones may not. Cheap enough for every frame.
+        scale, mass, physics rate, pinned bones and the neutral frame setting may not. Cheap enough for every frame.
         """
         return (self.fps == fps
                 and (config == self.config
                      or self.config.structure_key() == config.structure_key())
                 and rest_signature(source).tobytes() == self._rest_signature.tobytes()
-                and load_signature(source) == self._load_signature)
+                and load_signature(source) == self._load_signature
+                and neutral_signature(source) == self._neutral_signature)
 
     def update_load_settings(self, source):
         """Apply load mass, break force, reach and posture method changes without a rebuild."""

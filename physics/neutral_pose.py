@@ -1,0 +1,103 @@
+"""Choose the neutral (standing) pose a ragdoll is built in: the rest pose or a frame.
+
+Recognition, capsules, masses, joint frames and joint ranges all come from the skeleton in
+its neutral pose. The rest pose is used when it is a standing humanoid in any orientation
+(lying on its back stands as well as upright: only the bones' directions relative to each
+other count). Otherwise the most upright frame of the animation is used, so a motion-capture
+rig whose rest pose is a tangle (every bone along its parent's X axis, legs forward) gets the
+roles and joint ranges of the same skeleton standing.
+"""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .recognition import recognise
+
+# A pose stands when the legs' and trunk's bones point along the body's axis this well on
+# average (cosine; 0.8 is about 37 degrees).
+STANDING_MIN_SCORE = 0.8
+LEG_ROLES = ("thigh", "shin")
+TRUNK_ROLES = ("spine", "chest", "neck")
+
+
+@dataclass(frozen=True, eq=False)
+class NeutralPose:
+    """The pose a ragdoll is built in.
+
+    Attributes:
+        skeleton: physics.Skeleton with ``rest_world`` set to the neutral pose.
+        label: 'rest', or the frame number (int) whose pose is used.
+        stands: whether that pose is a standing humanoid (False: the generic ragdoll or a
+            humanoid that could not be stood up; the report warns).
+        score: standing_score of the pose (-inf when not a humanoid).
+    """
+
+    skeleton: object
+    label: object
+    stands: bool
+    score: float
+
+
+def standing_score(skeleton, bone_roles):
+    """How upright a recognised humanoid stands, from -1 to 1 (-inf when not a humanoid).
+
+    The body's axis is the trunk bones' mean direction minus the leg bones' (unit vectors
+    head to tail); the score is the mean cosine of each thigh and shin with minus that axis
+    and of each spine, chest and neck bone with it. Independent of the pose's orientation.
+
+    Args:
+        skeleton: physics.Skeleton (its ``rest_world`` is the pose scored).
+        bone_roles: recognition.BoneRoles of that pose.
+    """
+    if not bone_roles.humanoid:
+        return -np.inf
+    roles = np.array(bone_roles.roles)
+    direction = skeleton.rest_world[:, :3, 1]
+    legs = direction[np.isin(roles, LEG_ROLES)]
+    trunk = direction[np.isin(roles, TRUNK_ROLES)]
+    if not len(legs) or not len(trunk):
+        return -np.inf
+    axis = trunk.mean(axis=0) - legs.mean(axis=0)
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        return -np.inf
+    axis /= norm
+    return float(np.mean(np.concatenate([-(legs @ axis), trunk @ axis])))
+
+
+def pose_skeleton(skeleton, world):
+    """``skeleton`` with ``rest_world`` replaced by the rigid frames ``world`` (n, 4, 4)."""
+    return replace(skeleton, rest_world=np.asarray(world, dtype=float))
+
+
+def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
+    """The neutral pose of a skeleton: its rest pose if it stands, else its most upright frame.
+
+    Args:
+        rest: physics.Skeleton in its rest pose.
+        frame_poses: callable(frames or None) returning [(frame number, (n, 4, 4) rigid
+            world frames)]: the poses of those frames, or of the animation's candidate frames
+            for None; called only when the rest pose does not stand or ``frame`` is given.
+        role_overrides: the artist's {bone name: role} (see recognition.recognise).
+        frame: a frame number the artist picked as the neutral pose, or None for automatic.
+
+    Returns:
+        NeutralPose. Without any standing humanoid pose it is the best humanoid pose found,
+        else the rest pose, with ``stands`` False.
+    """
+    def scored(label, skeleton):
+        score = standing_score(skeleton, recognise(skeleton, role_overrides))
+        return NeutralPose(skeleton, label, score >= STANDING_MIN_SCORE, score)
+
+    if frame is not None:
+        (number, world), = frame_poses([int(frame)])
+        return scored(int(number), pose_skeleton(rest, world))
+    best = scored("rest", rest)
+    if best.stands:
+        return best
+    for number, world in frame_poses(None):
+        candidate = scored(int(number), pose_skeleton(rest, world))
+        if candidate.score > best.score:
+            best = candidate
+    return best
