@@ -1,11 +1,13 @@
-"""Detected bone roles of an armature for the panel, cached per rest pose and overrides."""
+"""Detected bone roles of an armature for the panel (in its neutral pose), cached per rest
+pose, overrides and neutral-frame setting."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..physics import RagdollError, plan_bodies
 from ..physics.recognition import feature_availability
 from ..physics.segments import UNSIMULATED_ROLES
 from .armature_io import ArmatureBridge
+from .neutral_io import neutral_pose, neutral_warning
 from .properties import role_overrides
 from .session import rest_signature
 
@@ -23,6 +25,8 @@ class RoleSummary:
         features: physics.recognition.feature_availability of the ragdoll.
         hidden: names of rig control/mechanism bones (listed only on request).
         error: the RagdollError message when the armature cannot be ragdolled, else ''.
+        neutral: 'rest' or the frame whose pose the ragdoll is built in.
+        neutral_warning: why that pose is not a standing humanoid, else ''.
     """
 
     labels: dict
@@ -31,24 +35,27 @@ class RoleSummary:
     features: dict
     hidden: frozenset
     error: str = ""
+    neutral: object = "rest"
+    neutral_warning: str = ""
 
 
 def role_summary(obj):
     """RoleSummary of armature ``obj`` (recomputed only when bones or overrides change)."""
     overrides = role_overrides(obj)
+    settings = obj.active_ragdoll
     key = (rest_signature(obj).tobytes(), tuple(sorted(overrides.items())),
-           float(obj.active_ragdoll.total_mass_kg))
+           float(settings.total_mass_kg), settings.use_neutral_frame, settings.neutral_frame)
     cached = _cache.get(obj.name)
     if cached is not None and cached[0] == key:
         return cached[1]
     try:
-        skeleton = ArmatureBridge(obj).skeleton(obj)
-        layout = plan_bodies(skeleton, obj.active_ragdoll.total_mass_kg,
-                             role_overrides=overrides)
+        neutral = neutral_pose(obj, ArmatureBridge(obj), overrides)
+        layout = plan_bodies(neutral.skeleton, settings.total_mass_kg, role_overrides=overrides)
     except RagdollError as error:
         summary = RoleSummary({}, False, 0, {}, frozenset(), str(error))
     else:
-        summary = _summarise(skeleton.names, layout)
+        summary = replace(_summarise(neutral.skeleton.names, layout), neutral=neutral.label,
+                          neutral_warning=neutral_warning(obj, neutral))
     _cache[obj.name] = (key, summary)
     return summary
 

@@ -192,6 +192,14 @@ class VIEW3D_PT_active_ragdoll_roles(RagdollSubpanelMixin, bpy.types.Panel):
             return
         kind = "Humanoid" if summary.humanoid else "Generic (not a humanoid)"
         layout.label(text=f"{kind}: {summary.bodies} bodies", icon="ARMATURE_DATA")
+        neutral = "rest pose" if summary.neutral == "rest" else f"frame {summary.neutral}"
+        layout.label(text=f"Neutral pose: {neutral}",
+                     icon="ERROR" if summary.neutral_warning else "POSE_HLT")
+        for line in _wrap(summary.neutral_warning, 42):
+            layout.label(text=line)
+        row = layout.row(align=True)
+        row.prop(source.active_ragdoll, "use_neutral_frame")
+        row.prop(source.active_ragdoll, "neutral_frame")
         for feature, state in summary.features.items():
             name = feature.replace("_", " ").capitalize()
             if state["available"]:
