@@ -9,6 +9,7 @@ body's left-right axis.
 import math
 
 import bpy
+import mathutils
 import numpy as np
 
 FPS = 30
@@ -172,13 +173,24 @@ def _to_bvh(point, units_per_m):
     return np.array([x, z, -y]) * units_per_m
 
 
+def _bvh_rotation(rotation):
+    """A rotation (3, 3) of Blender's frame in BVH's frame (x, y, z) -> (x, z, -y)."""
+    change = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return change @ np.asarray(rotation, float) @ change.T
+
+
 def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
-              root_bob_m=0.01):
+              root_bob_m=0.01, rest_turns=None):
     """Write a BVH file of ``joints`` marching in place (``march_angles``) for ``seconds``.
 
     The first joint is the root (position and rotation channels); the others rotate. Units
     are ``units_per_m`` per metre (100: centimetres, as CMU and game engines write them).
+    ``rest_turns`` ({joint: (3, 3) rotation in Blender's frame}) turns those joints' rest
+    frames: their children's offsets turn with them and the motion undoes it, so the joints'
+    world positions are the same at every frame while the rest pose is not standing.
     """
+    turns = {name: _bvh_rotation((rest_turns or {}).get(name, np.eye(3)))
+             for name, *_ in joints}
     children = {name: [] for name, *_ in joints}
     for name, parent, _, _ in joints:
         if parent:
@@ -191,17 +203,18 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
         pad = "  " * depth
         parent = next(p for n, p, _, _ in joints if n == name)
         offset = heads[name] - (heads[parent] if parent else 0.0)
+        turn = turns[parent] if parent else np.eye(3)
         kind = "ROOT" if parent is None else "JOINT"
         lines.append(f"{pad}{kind} {name}")
         lines.append(f"{pad}{{")
-        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.5f}' for v in _to_bvh(offset, units_per_m))}")
+        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.5f}' for v in turn @ _to_bvh(offset, units_per_m))}")
         channels = ("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
                     if parent is None else "3 Zrotation Xrotation Yrotation")
         lines.append(f"{pad}  CHANNELS {channels}")
         for child in children[name]:
             emit(child, depth + 1)
         if name in ends:
-            end = _to_bvh(np.array(ends[name]) - heads[name], units_per_m)
+            end = turns[name] @ _to_bvh(np.array(ends[name]) - heads[name], units_per_m)
             lines.extend([f"{pad}  End Site", f"{pad}  {{",
                           f"{pad}    OFFSET {' '.join(f'{v:.5f}' for v in end)}", f"{pad}  }}"])
         lines.append(f"{pad}}}")
@@ -224,8 +237,13 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
         bob = root_bob_m * 0.5 * (1.0 - math.cos(4.0 * math.pi * time_s / STEP_PERIOD_S))
         values = list(_to_bvh(root + (0.0, 0.0, -bob), units_per_m))
         for name in order:
-            angle = math.degrees(angles.get(keys[name], 0.0)) if keys[name] else 0.0
-            values += [0.0, angle, 0.0]
+            angle = angles.get(keys[name], 0.0) if keys[name] else 0.0
+            parent = next(p for n, p, _, _ in joints if n == name)
+            local = (turns[parent] if parent else np.eye(3)) @ _bvh_rotation(
+                mathutils.Matrix.Rotation(angle, 3, "X")) @ turns[name].T
+            # BVH's "Zrotation Xrotation Yrotation" is Rz @ Rx @ Ry: Blender's order YXZ.
+            euler = mathutils.Matrix(local.tolist()).to_euler("YXZ")
+            values += [math.degrees(euler.z), math.degrees(euler.x), math.degrees(euler.y)]
         lines.append(" ".join(f"{v:.5f}" for v in values))
     with open(path, "w") as handle:
         handle.write("\n".join(lines) + "\n")

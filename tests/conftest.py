@@ -44,6 +44,14 @@ def walk_scene():
     return bpy.context.scene
 
 
+@pytest.fixture
+def bvh_importer(empty_scene):
+    """Blender's BVH importer enabled for one test."""
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    yield empty_scene
+    addon_utils.disable("io_anim_bvh", default_set=True)
+
+
 HANDLER_LISTS = ("load_post", "load_pre", "save_pre", "save_post", "depsgraph_update_post",
                  "frame_change_post")
 

@@ -93,14 +93,6 @@ def _march_keys(obj, bone_of_key, fps, step=2):
     return key_action(obj, keys, name=f"{obj.name}_march")
 
 
-@pytest.fixture
-def bvh_importer(empty_scene):
-    """Blender's BVH importer enabled for one test."""
-    addon_utils.enable("io_anim_bvh", default_set=True)
-    yield empty_scene
-    addon_utils.disable("io_anim_bvh", default_set=True)
-
-
 def _metarig_expected():
     table = {"pelvis": ["spine"], "spine": ["spine.001", "spine.002"], "chest": ["spine.003"],
              "neck": ["spine.004", "spine.005"], "head": ["spine.006"],

@@ -1,0 +1,165 @@
+"""Any rest pose (issue 17): the ragdoll is built in a standing neutral pose, so rigs whose
+rest pose lies on its back or is a tangle of bones along their parent's X axis give the same
+roles, bodies, masses and bake as the same motion on a rig that rests standing."""
+
+import json
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake
+from active_ragdoll.addon.session import RagdollSession
+from blender_rigs import key_action, make_armature
+from bvh_rigs import FPS, cmu_skeleton, import_bvh, write_bvh
+from test_panels import _context, _labels, _select, draw_panels
+from rest_pose_rigs import (along_parent_x_rest, lying_rest, rig_with_rest, rotation,
+                            sampled_poses, world_bone_frames)
+
+FRAMES = np.arange(1, 121)
+MAX_POSITION_M = 0.01
+MAX_ANGLE_RAD = 0.02
+CASES = 3  # random cases per kind of rest pose
+
+
+def _angle(a, b):
+    """(...,) rotation angle (rad) between the rotation parts of matrices a and b (..., 4, 4)."""
+    relative = np.swapaxes(a[..., :3, :3], -1, -2) @ b[..., :3, :3]
+    return np.arccos(np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+
+
+def _baked(obj, scene):
+    """(report, (F, n, 4, 4) world frames of the physics rig's bones at FRAMES)."""
+    report = bake(obj, scene, int(FRAMES[0]), int(FRAMES[-1]))
+    _, world = world_bone_frames(bpy.data.objects[report["physics_rig"]], scene, FRAMES)
+    return report, world
+
+
+def _structure(obj):
+    """(roles and sides per bone name, body names, masses (nb,)) of the armature's ragdoll."""
+    layout = RagdollSession(obj, 24.0).layout
+    roles = layout.bone_roles
+    named = dict(zip(layout.skeleton.names, zip(roles.roles, roles.sides)))
+    return named, layout.names, np.asarray(layout.masses_kg)
+
+
+@pytest.mark.slow
+def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
+    source = walk_scene.objects["Humanoid"]
+    bridge, poses = sampled_poses(source, walk_scene, FRAMES)
+    reference, expected = _baked(source, walk_scene)
+    assert reference["neutral_pose"] == "rest"
+    roles, bodies, masses = _structure(source)
+    rng = np.random.default_rng(17)
+    variants = [("lying", lying_rest(bridge, rng.uniform(0.0, 360.0))) for _ in range(CASES)]
+    variants += [("along_x", along_parent_x_rest(bridge, rng.uniform(-180, 180, len(poses[0]))))
+                 for _ in range(CASES)]
+    for case, (kind, rest) in enumerate(variants):
+        obj = rig_with_rest(source, bridge, rest, poses, FRAMES, f"{kind}_{case}")
+        _, animated = world_bone_frames(obj, walk_scene, FRAMES)
+        assert np.abs(animated - np.array(source.matrix_world) @ poses).max() < 1e-4
+        got_roles, got_bodies, got_masses = _structure(obj)
+        assert got_roles == roles, kind
+        assert got_bodies == bodies, kind
+        np.testing.assert_allclose(got_masses, masses, rtol=1e-9)
+        report, world = _baked(obj, walk_scene)
+        assert not report["fell"], kind
+        assert report["total_mass_kg"] == pytest.approx(reference["total_mass_kg"])
+        if kind == "lying":
+            assert report["neutral_pose"] == "rest"
+        else:
+            assert isinstance(report["neutral_pose"], int), kind
+        distance = np.linalg.norm(world[..., :3, 3] - expected[..., :3, 3], axis=-1)
+        assert distance.max() < MAX_POSITION_M, (kind, distance.max())
+        assert _angle(world, expected).max() < MAX_ANGLE_RAD, kind
+        for done in (obj, bpy.data.objects[report["physics_rig"]]):
+            bpy.data.objects.remove(done)
+
+
+def test_bvh_whose_legs_rest_forward_stands_up_from_its_motion(bvh_importer, tmp_path):
+    joints, ends = cmu_skeleton()
+    forward = rotation("X", -90.0)[:3, :3]
+    legs = {name: forward for name, *_ in joints
+            if any(part in name for part in ("UpLeg", "Leg", "Foot", "Toe"))}
+    results = {}
+    for kind, turns in (("standing", None), ("legs_forward", legs)):
+        path = tmp_path / f"{kind}.bvh"
+        write_bvh(path, joints, ends, rest_turns=turns)
+        obj = import_bvh(path, 0.01)
+        obj.name = kind
+        bvh_importer.render.fps, bvh_importer.render.fps_base = FPS, 1.0
+        results[kind] = (obj, *_structure(obj), *_baked(obj, bvh_importer))
+    standing, forward_rig = results["standing"], results["legs_forward"]
+    rest_feet = [forward_rig[0].data.bones[f"{side}Foot"].head_local
+                 for side in ("Left", "Right")]
+    assert min(abs(foot.y) for foot in rest_feet) > 0.3, "the feet rest in front of the hips"
+    assert forward_rig[1] == standing[1]
+    assert forward_rig[2] == standing[2]
+    np.testing.assert_allclose(forward_rig[3], standing[3], rtol=1e-9)
+    report = forward_rig[4]
+    assert standing[4]["neutral_pose"] == "rest"
+    assert isinstance(report["neutral_pose"], int)
+    assert report["humanoid"] and not report["fell"]
+    assert report["tracking"]["mean_joint_error_rad"] < 0.08
+    heads = np.linalg.norm(forward_rig[5][..., :3, 3] - standing[5][..., :3, 3], axis=-1)
+    assert heads.max() < MAX_POSITION_M
+
+
+def _random_tree(rng, count=12):
+    """{name: (parent, head, tail)} of bones joined at random, in random directions (m)."""
+    bones = {}
+    for index in range(count):
+        parent = f"b{rng.integers(index)}" if index else None
+        head = (np.array(bones[parent][2]) if parent else np.array([0.0, 0.0, 1.0]))
+        direction = rng.normal(size=3)
+        tail = head + 0.15 * direction / np.linalg.norm(direction)
+        bones[f"b{index}"] = (parent, tuple(head), tuple(tail))
+    return bones
+
+
+def test_a_skeleton_that_cannot_stand_builds_the_generic_ragdoll_with_a_warning(empty_scene):
+    rng = np.random.default_rng(3)
+    obj = make_armature("Tree", _random_tree(rng))
+    key_action(obj, {"b1": [(1, (1, 0, 0, 0)),
+                            (24, (math.cos(0.4), math.sin(0.4), 0.0, 0.0))]})
+    empty_scene.frame_start, empty_scene.frame_end = 1, 24
+    report = bake(obj, empty_scene, 1, 24)
+    assert not report["humanoid"]
+    assert report["neutral_pose"] == "rest"
+    assert any("could not be stood up" in warning for warning in report["warnings"])
+    assert any("generic ragdoll" in warning for warning in report["warnings"])
+    assert json.loads(json.dumps(report))["neutral_pose"] == "rest"
+
+
+def test_the_artist_picks_the_neutral_frame(walk_scene):
+    source = walk_scene.objects["Humanoid"]
+    settings = source.active_ragdoll
+    settings.use_neutral_frame, settings.neutral_frame = True, 30
+    session = RagdollSession(source, 24.0)
+    assert session.neutral.label == 30
+    walk_scene.frame_set(30)
+    bridge, poses = sampled_poses(source, walk_scene, [30])
+    hand = bridge.names.index("forearm.L")
+    np.testing.assert_allclose(session.skeleton.rest_world[hand, :3, 3],
+                               (np.array(source.matrix_world) @ poses[0, hand])[:3, 3],
+                               atol=1e-5)
+    assert session.layout.humanoid and not session.warnings
+
+
+def _roles_panel_labels(obj):
+    _select(obj)
+    return _labels(draw_panels(_context())["VIEW3D_PT_active_ragdoll_roles"])
+
+
+def test_the_bone_roles_panel_names_the_neutral_pose(walk_scene):
+    source = walk_scene.objects["Humanoid"]
+    bridge, poses = sampled_poses(source, walk_scene, FRAMES[:24])
+    rest = along_parent_x_rest(bridge, np.zeros(len(bridge.names)))
+    tangle = rig_with_rest(source, bridge, rest, poses, FRAMES[:24], "Tangle")
+    assert "Neutral pose: rest pose" in _roles_panel_labels(source)
+    labels = _roles_panel_labels(tangle)
+    assert any(label.startswith("Neutral pose: frame ") for label in labels), labels
+    assert "Humanoid: 21 bodies" in labels
+    tangle.active_ragdoll.use_neutral_frame, tangle.active_ragdoll.neutral_frame = True, 12
+    assert "Neutral pose: frame 12" in _roles_panel_labels(tangle)
