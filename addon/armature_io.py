@@ -105,6 +105,9 @@ class ArmatureBridge:
         self.rest_relative_inv = np.linalg.inv(self.rest_relative)
         # Position in bone order of each bone in Blender's order (undoes ``order``).
         self.blender_order = np.argsort(self.order)
+        # (n, 3, 3) rotation of each bone's body frame in its bone frame
+        # (physics.neutral_pose.chain_frames), None while every body keeps its bone's frame.
+        self.body_offsets = None
         self._levels = {}
         # foreach_get copies straight into a buffer of Blender's own float32 (any other type
         # goes through Python floats, several times slower).
@@ -123,16 +126,20 @@ class ArmatureBridge:
         evaluated_obj.pose.bones.foreach_get("matrix", self._pose_buffer)
         return self._pose_buffer.reshape(-1, 4, 4).transpose(0, 2, 1)[self.order].astype(float)
 
-    @staticmethod
-    def world_frames(object_matrix, pose_matrices):
-        """(..., n, 4, 4) rigid world frames of bones from pose matrices and the object matrix."""
-        return orthonormal_frames(np.asarray(object_matrix) @ pose_matrices)
+    def world_frames(self, object_matrix, pose_matrices):
+        """(..., n, 4, 4) rigid world frames of the bones' bodies from pose matrices and the
+        object matrix: the bones' frames, turned by ``body_offsets``."""
+        frames = orthonormal_frames(np.asarray(object_matrix) @ pose_matrices)
+        if self.body_offsets is not None:
+            frames[..., :3, :3] = frames[..., :3, :3] @ self.body_offsets
+        return frames
 
     def compose_basis(self, target_pose, body_bones, body_world, rig_matrix):
         """matrix_basis of every bone of the physics rig, from simulated bodies and the target.
 
-        Simulated bones take their body's world transform; every other bone keeps its pose
-        relative to its parent from the animated target.
+        Simulated bones take their body's world transform (turned back from the body's frame
+        to the bone's, see ``body_offsets``); every other bone keeps its pose relative to its
+        parent from the animated target.
 
         Args:
             target_pose: (F, n, 4, 4) target pose matrices (armature space).
@@ -146,6 +153,10 @@ class ArmatureBridge:
         rig_matrix = np.asarray(rig_matrix, dtype=float)
         scale = np.linalg.norm(rig_matrix[:3, 0])
         pose = np.array(target_pose, dtype=float)
+        if self.body_offsets is not None:
+            body_world = np.array(body_world, dtype=float)
+            body_world[..., :3, :3] = (body_world[..., :3, :3]
+                                       @ np.swapaxes(self.body_offsets[body_bones], -1, -2))
         simulated = np.linalg.inv(rig_matrix) @ body_world
         simulated[..., :3, :3] *= scale
         pose[:, body_bones] = simulated
@@ -202,6 +213,8 @@ class LiveFrames:
         self._rest_rotation_t = np.swapaxes(layout.rest_local()[1:, :3, :3], -1, -2)
         self._com_local = np.asarray(ragdoll.com_local, dtype=float)[:, :, None]
         self._levels = bridge.copying_levels(bones)
+        offsets = bridge.body_offsets
+        self._offsets = None if offsets is None else offsets[bones]
         # The composed pose (bone order) has one more entry, the identity, as every root's
         # parent. Per bone in Blender's order: its index and its parent's into the composed
         # pose, and its rest frame relative to its parent's, inverted.
@@ -223,7 +236,8 @@ class LiveFrames:
     def body_frames(self, object_matrix, pose):
         """Rigid world frames of the simulated bones: rotations (nb, 3, 3), positions (nb, 3).
 
-        The frames of orthonormal_frames: +Y kept, X and Z re-orthogonalised.
+        The frames of orthonormal_frames (+Y kept, X and Z re-orthogonalised), turned by the
+        bridge's ``body_offsets``.
 
         Args:
             object_matrix: (4, 4) world matrix of the armature object.
@@ -235,8 +249,10 @@ class LiveFrames:
         x = world[:, :3, 0]
         x = x - (x * y).sum(axis=-1, keepdims=True) * y
         x = x / np.sqrt((x * x).sum(axis=-1, keepdims=True))
-        axes = np.concatenate([x, y, cross(x, y)], axis=-1).reshape(-1, 3, 3)
-        return axes.swapaxes(-1, -2), world[:, :3, 3]
+        axes = np.concatenate([x, y, cross(x, y)], axis=-1).reshape(-1, 3, 3).swapaxes(-1, -2)
+        if self._offsets is not None:
+            axes = axes @ self._offsets
+        return axes, world[:, :3, 3]
 
     def target(self, rotation, position):
         """physics.TargetPose of one frame from the simulated bones' rigid world frames
@@ -258,6 +274,8 @@ class LiveFrames:
             rig_matrix: (4, 4) world matrix of the physics rig (uniform scale).
         """
         to_rig, from_rig, linear, offset = self._rig_inverse(rig_matrix)
+        if self._offsets is not None:
+            body_rotation = body_rotation @ self._offsets.swapaxes(-1, -2)
         full, inverse = self._pose, self._inverse
         full[:-1] = pose
         full[self._simulated, :3, :3] = to_rig @ body_rotation

@@ -81,6 +81,7 @@ class RagdollSession:
         self.bridge = ArmatureBridge(source)
         overrides = role_overrides(source)
         self.neutral = neutral_pose(source, self.bridge, overrides)
+        self.bridge.body_offsets = self.neutral.offsets
         self.skeleton = self.neutral.skeleton
         self.layout = plan_bodies(self.skeleton, self.config.total_mass_kg,
                                   role_overrides=overrides)

@@ -17,6 +17,9 @@ from .recognition import recognise
 # A pose stands when the legs' and trunk's bones point along the body's axis this well on
 # average (cosine; 0.8 is about 37 degrees).
 STANDING_MIN_SCORE = 0.8
+# A bone whose tail is this close to a child's head (fraction of its length) keeps its own
+# frame; otherwise its body follows the chain from its head to a child's head.
+CHAIN_TOLERANCE = 0.1
 LEG_ROLES = ("thigh", "shin")
 TRUNK_ROLES = ("spine", "chest", "neck")
 
@@ -26,7 +29,10 @@ class NeutralPose:
     """The pose a ragdoll is built in.
 
     Attributes:
-        skeleton: physics.Skeleton with ``rest_world`` set to the neutral pose.
+        skeleton: physics.Skeleton with ``rest_world`` set to the neutral pose, in the
+            bodies' frames (chain_frames).
+        offsets: (n, 3, 3) rotation of each body's frame in its bone's frame, or None where
+            every body keeps its bone's frame.
         label: 'rest', or the frame number (int) whose pose is used.
         stands: whether that pose is a standing humanoid (False: the generic ragdoll or a
             humanoid that could not be stood up; the report warns).
@@ -34,6 +40,7 @@ class NeutralPose:
     """
 
     skeleton: object
+    offsets: object
     label: object
     stands: bool
     score: float
@@ -71,6 +78,72 @@ def pose_skeleton(skeleton, world):
     return replace(skeleton, rest_world=np.asarray(world, dtype=float))
 
 
+def _turn_onto(start, end):
+    """(3, 3) smallest rotation taking unit vector ``start`` onto unit vector ``end``."""
+    axis = np.cross(start, end)
+    sine, cosine = np.linalg.norm(axis), float(np.dot(start, end))
+    if sine < 1e-12:
+        if cosine > 0.0:
+            return np.eye(3)
+        axis = np.cross(start, np.eye(3)[np.argmin(np.abs(start))])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    axis /= sine
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                      [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + sine * cross + (1.0 - cosine) * cross @ cross
+
+
+def chain_frames(skeleton):
+    """The skeleton in its bodies' frames: each bone's +Y follows its chain.
+
+    A bone whose tail lies within CHAIN_TOLERANCE of its length from a child's head, and a
+    bone without children, keeps its frame and length. Any other bone (its local axes point
+    off the chain, as after a re-rolled or re-oriented rest) gets the frame turned, by the
+    smallest rotation, so +Y points from its head to one child's head (the child that goes on
+    most nearly in line with the parent's chain; for a root, the farthest), and that distance
+    as its length. So capsules, recognition and joint frames do not depend on the bones'
+    local axes.
+
+    Returns:
+        (physics.Skeleton, offsets (n, 3, 3) rotation of each body frame in its bone frame,
+        or None when no frame turned).
+    """
+    rest = skeleton.rest_world
+    heads = rest[:, :3, 3]
+    tails = heads + rest[:, :3, 1] * skeleton.lengths_m[:, None]
+    children = [[] for _ in range(len(heads))]
+    for bone, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            children[parent].append(bone)
+    frames, lengths = rest.copy(), skeleton.lengths_m.copy()
+    offsets = np.tile(np.eye(3), (len(heads), 1, 1))
+    turned = False
+    for bone, below in enumerate(children):
+        spans = np.linalg.norm(heads[below] - heads[bone], axis=-1) if below else np.zeros(0)
+        below = [child for child, span in zip(below, spans) if span > 1e-6]
+        if not below or (np.linalg.norm(heads[below] - tails[bone], axis=-1).min()
+                         <= CHAIN_TOLERANCE * skeleton.lengths_m[bone]):
+            continue
+        directions = heads[below] - heads[bone]
+        directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+        parent = skeleton.parents[bone]
+        incoming = heads[bone] - heads[parent] if parent >= 0 else np.zeros(3)
+        if np.linalg.norm(incoming) > 1e-6:
+            child = below[int(np.argmax(directions @ incoming))]
+        else:
+            child = below[int(np.argmax(np.linalg.norm(heads[below] - heads[bone], axis=-1)))]
+        span = heads[child] - heads[bone]
+        lengths[bone] = np.linalg.norm(span)
+        turn = _turn_onto(rest[bone, :3, 1], span / lengths[bone])
+        frames[bone, :3, :3] = turn @ rest[bone, :3, :3]
+        offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
+        turned = True
+    if not turned:
+        return skeleton, None
+    return replace(skeleton, rest_world=frames, lengths_m=lengths), offsets
+
+
 def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
     """The neutral pose of a skeleton: its rest pose if it stands, else its most upright frame.
 
@@ -87,8 +160,9 @@ def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
         else the rest pose, with ``stands`` False.
     """
     def scored(label, skeleton):
+        skeleton, offsets = chain_frames(skeleton)
         score = standing_score(skeleton, recognise(skeleton, role_overrides))
-        return NeutralPose(skeleton, label, score >= STANDING_MIN_SCORE, score)
+        return NeutralPose(skeleton, offsets, label, score >= STANDING_MIN_SCORE, score)
 
     if frame is not None:
         (number, world), = frame_poses([int(frame)])
