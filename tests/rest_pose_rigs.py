@@ -1,6 +1,6 @@
-"""The same motion on rigs whose rest pose differs (issue 17): lying on its back, or every
-bone resting along its parent's X axis, with keys that give every bone the same world
-transform as the original rig at every frame."""
+"""The same motion on rigs whose rest pose differs (issue 17): bones turned at random about
+their heads, the whole rest lying on its back, or every bone resting along its parent's X
+axis, keyed so every bone's segment moves in the world as on the original rig."""
 
 import bpy
 import mathutils
@@ -51,6 +51,26 @@ def along_parent_x_rest(bridge, rolls_deg):
         local[:3, 3] = (offset, 0.0, 0.0)
         out[bone] = out[parent] @ local
     return out
+
+
+def random_rotation(rng):
+    """(3, 3) uniformly random rotation."""
+    quat = rng.normal(size=4)
+    return np.array(mathutils.Quaternion(quat / np.linalg.norm(quat)).to_matrix())
+
+
+def rotated_rest(bridge, rng):
+    """(rest (n, 4, 4), turns (n, 4, 4)): each bone's rest frame turned about its head by a
+    random rotation, a bone without children only about its own Y axis (random roll: its
+    tail is all that says where its segment lies). Poses ``P @ turns`` move every bone's
+    segment as before."""
+    has_children = np.zeros(len(bridge.names), dtype=bool)
+    has_children[bridge.parents[bridge.parents >= 0]] = True
+    turns = np.tile(np.eye(4), (len(bridge.names), 1, 1))
+    for bone in range(len(bridge.names)):
+        turns[bone, :3, :3] = (random_rotation(rng) if has_children[bone]
+                               else rotation("Y", rng.uniform(-180.0, 180.0))[:3, :3])
+    return bridge.rest_armature @ turns, turns
 
 
 def rig_with_rest(source, bridge, rest, poses, frames, name):

@@ -28,6 +28,21 @@ def _short_bones_table():
     return table
 
 
+def _turned_bones_table():
+    """The humanoid with every bone that has children pointing its tail off the chain in a
+    random direction: its body's frame is turned from its bone's (body_offsets)."""
+    parents = {parent for parent, _, _ in HUMANOID_BONES.values() if parent}
+    rng = np.random.default_rng(5)
+    table = {}
+    for name, (parent, head, tail) in HUMANOID_BONES.items():
+        if name in parents:
+            direction = rng.normal(size=3)
+            tail = tuple(np.array(head) + np.linalg.norm(np.subtract(tail, head))
+                         * direction / np.linalg.norm(direction))
+        table[name] = (parent, head, tail)
+    return table
+
+
 def _posed(bones, rotation, location, scale):
     obj = make_armature(bones=bones, location=location, scale=scale)
     obj.rotation_euler = rotation
@@ -44,16 +59,20 @@ def _posed(bones, rotation, location, scale):
 
 RIGS = [(False, (0, 0, 0), (0, 0, 0), (1, 1, 1)),
         (False, (0.2, -0.1, 0.7), (1.0, -2.0, 0.5), (2.0, 2.0, 2.0)),
-        (True, (0.3, 0.2, -0.4), (0.5, 0.5, 0.0), (0.8, 0.8, 0.8))]
+        (True, (0.3, 0.2, -0.4), (0.5, 0.5, 0.0), (0.8, 0.8, 0.8)),
+        ("turned", (0.1, 0.0, 0.3), (0.0, 1.0, 0.0), (1, 1, 1))]
 
 
 @pytest.mark.parametrize("short_bones, rotation, location, scale", RIGS)
 def test_one_frame_target_and_channels_match_the_general_paths(empty_scene, short_bones,
                                                                 rotation, location, scale):
-    obj = _posed(_short_bones_table() if short_bones else None, rotation, location, scale)
+    tables = {False: None, True: _short_bones_table(), "turned": _turned_bones_table()}
+    obj = _posed(tables[short_bones], rotation, location, scale)
     session = RagdollSession(obj, 24.0)
     frames = session.live_frames()
-    if short_bones:
+    if short_bones is not True:  # (the short-bones rig's root also points off its chain)
+        assert (session.bridge.body_offsets is not None) == (short_bones == "turned")
+    if short_bones is True:
         simulated = set(session.layout.bones)
         assert session.bridge.copying_levels(session.layout.bones), "bones copy the target"
         assert any(parent >= 0 and parent not in simulated

@@ -1,6 +1,7 @@
-"""Any rest pose (issue 17): the ragdoll is built in a standing neutral pose, so rigs whose
-rest pose lies on its back or is a tangle of bones along their parent's X axis give the same
-roles, bodies, masses and bake as the same motion on a rig that rests standing."""
+"""Any rest pose (issue 17): the ragdoll is built in a standing neutral pose, with bodies along
+the chains, so rigs whose bones' local axes are turned at random, whose rest pose lies on its
+back or is a tangle of bones along their parent's X axis give the same roles, bodies, masses
+and bake as the same motion on a rig that rests standing."""
 
 import json
 import math
@@ -11,16 +12,18 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
+from active_ragdoll.physics.neutral_pose import chain_frames
 from blender_rigs import key_action, make_armature
 from bvh_rigs import FPS, cmu_skeleton, import_bvh, write_bvh
+from humanoid_data import HUMANOID_BONES, make_skeleton
 from test_panels import _context, _labels, _select, draw_panels
-from rest_pose_rigs import (along_parent_x_rest, lying_rest, rig_with_rest, rotation,
-                            sampled_poses, world_bone_frames)
+from rest_pose_rigs import (along_parent_x_rest, lying_rest, rig_with_rest, rotated_rest,
+                            rotation, sampled_poses, world_bone_frames)
 
 FRAMES = np.arange(1, 121)
 MAX_POSITION_M = 0.01
 MAX_ANGLE_RAD = 0.02
-CASES = 3  # random cases per kind of rest pose
+CASES = 2  # random cases per kind of rest pose
 
 
 def _angle(a, b):
@@ -44,6 +47,24 @@ def _structure(obj):
     return named, layout.names, np.asarray(layout.masses_kg)
 
 
+def test_bodies_follow_the_chain_whatever_way_the_bone_points():
+    assert chain_frames(make_skeleton())[1] is None, "a standing humanoid keeps its frames"
+    bones = dict(HUMANOID_BONES)
+    parent, head, tail = bones["shin.L"]
+    bones["shin.L"] = (parent, head, tuple(np.add(head, (0.3, 0.0, 0.2))))
+    skeleton, offsets = chain_frames(make_skeleton(bones))
+    shin, foot = skeleton.names.index("shin.L"), skeleton.names.index("foot.L")
+    span = skeleton.rest_world[foot, :3, 3] - skeleton.rest_world[shin, :3, 3]
+    assert skeleton.lengths_m[shin] == pytest.approx(np.linalg.norm(span))
+    np.testing.assert_allclose(skeleton.rest_world[shin, :3, 1], span / np.linalg.norm(span),
+                               atol=1e-12)
+    original = make_skeleton(bones).rest_world[shin, :3, :3]
+    np.testing.assert_allclose(original @ offsets[shin], skeleton.rest_world[shin, :3, :3],
+                               atol=1e-12)
+    turned = [i for i in range(len(offsets)) if not np.allclose(offsets[i], np.eye(3))]
+    assert turned == [shin]
+
+
 @pytest.mark.slow
 def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
     source = walk_scene.objects["Humanoid"]
@@ -52,21 +73,26 @@ def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
     assert reference["neutral_pose"] == "rest"
     roles, bodies, masses = _structure(source)
     rng = np.random.default_rng(17)
-    variants = [("lying", lying_rest(bridge, rng.uniform(0.0, 360.0))) for _ in range(CASES)]
-    variants += [("along_x", along_parent_x_rest(bridge, rng.uniform(-180, 180, len(poses[0]))))
+    same = np.tile(np.eye(4), (len(bridge.names), 1, 1))
+    variants = [("turned", *rotated_rest(bridge, rng)) for _ in range(CASES)]
+    variants += [("lying", lying_rest(bridge, rng.uniform(0.0, 360.0)), same)
                  for _ in range(CASES)]
-    for case, (kind, rest) in enumerate(variants):
-        obj = rig_with_rest(source, bridge, rest, poses, FRAMES, f"{kind}_{case}")
+    variants += [("along_x", along_parent_x_rest(bridge, rng.uniform(-180, 180, len(same))),
+                  same) for _ in range(CASES)]
+    for case, (kind, rest, turns) in enumerate(variants):
+        obj = rig_with_rest(source, bridge, rest, poses @ turns, FRAMES, f"{kind}_{case}")
         _, animated = world_bone_frames(obj, walk_scene, FRAMES)
-        assert np.abs(animated - np.array(source.matrix_world) @ poses).max() < 1e-4
+        segments = animated @ np.linalg.inv(turns)
+        assert np.abs(segments - np.array(source.matrix_world) @ poses).max() < 1e-4
         got_roles, got_bodies, got_masses = _structure(obj)
         assert got_roles == roles, kind
         assert got_bodies == bodies, kind
         np.testing.assert_allclose(got_masses, masses, rtol=1e-9)
         report, world = _baked(obj, walk_scene)
+        world = world @ np.linalg.inv(turns)
         assert not report["fell"], kind
         assert report["total_mass_kg"] == pytest.approx(reference["total_mass_kg"])
-        if kind == "lying":
+        if kind in ("turned", "lying"):
             assert report["neutral_pose"] == "rest"
         else:
             assert isinstance(report["neutral_pose"], int), kind
