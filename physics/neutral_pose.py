@@ -17,9 +17,13 @@ from .recognition import recognise
 # A pose stands when the legs' and trunk's bones point along the body's axis this well on
 # average (cosine; 0.8 is about 37 degrees).
 STANDING_MIN_SCORE = 0.8
-# A bone whose tail is this close to a child's head (fraction of its length) keeps its own
-# frame; otherwise its body follows the chain from its head to a child's head.
+# A bone keeps its own frame when its tail is this close to a child's head (fraction of its
+# length) or its axis points this close to one (degrees); otherwise its body follows the
+# chain from its head to a child's head. Only children at least CHAIN_MIN_SPAN of the bone's
+# length from its head end a chain (a Rigify hand's palm bones start at the wrist).
 CHAIN_TOLERANCE = 0.1
+CHAIN_MAX_ANGLE_DEG = 15.0
+CHAIN_MIN_SPAN = 0.75
 LEG_ROLES = ("thigh", "shin")
 TRUNK_ROLES = ("spine", "chest", "neck")
 
@@ -97,12 +101,13 @@ def _turn_onto(start, end):
 def chain_frames(skeleton):
     """The skeleton in its bodies' frames: each bone's +Y follows its chain.
 
-    A bone whose tail lies within CHAIN_TOLERANCE of its length from a child's head, and a
-    bone without children, keeps its frame and length. Any other bone (its local axes point
-    off the chain, as after a re-rolled or re-oriented rest) gets the frame turned, by the
-    smallest rotation, so +Y points from its head to one child's head (the child that goes on
-    most nearly in line with the parent's chain; for a root, the farthest), and that distance
-    as its length. So capsules, recognition and joint frames do not depend on the bones'
+    A bone keeps its frame and length when its tail lies within CHAIN_TOLERANCE of its
+    length from a child's head, when its axis points within CHAIN_MAX_ANGLE_DEG of one, or
+    when no child's head is CHAIN_MIN_SPAN of its length away. Any other bone (its local axes
+    point off the chain, as after a re-rolled or re-oriented rest) gets the frame turned, by
+    the smallest rotation, so +Y points from its head to one child's head (the child that
+    goes on most nearly in line with the parent's chain; for a root, the farthest), and that
+    distance as its length. So capsules, recognition and joint frames do not depend on the bones'
     local axes.
 
     Returns:
@@ -119,14 +124,19 @@ def chain_frames(skeleton):
     frames, lengths = rest.copy(), skeleton.lengths_m.copy()
     offsets = np.tile(np.eye(3), (len(heads), 1, 1))
     turned = False
+    min_cos = np.cos(np.radians(CHAIN_MAX_ANGLE_DEG))
     for bone, below in enumerate(children):
+        length = skeleton.lengths_m[bone]
         spans = np.linalg.norm(heads[below] - heads[bone], axis=-1) if below else np.zeros(0)
-        below = [child for child, span in zip(below, spans) if span > 1e-6]
-        if not below or (np.linalg.norm(heads[below] - tails[bone], axis=-1).min()
-                         <= CHAIN_TOLERANCE * skeleton.lengths_m[bone]):
+        below = [child for child, span in zip(below, spans)
+                 if span > max(CHAIN_MIN_SPAN * length, 1e-6)]
+        if not below:
             continue
         directions = heads[below] - heads[bone]
         directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+        if (np.linalg.norm(heads[below] - tails[bone], axis=-1).min() <= CHAIN_TOLERANCE * length
+                or (directions @ rest[bone, :3, 1]).max() >= min_cos):
+            continue
         parent = skeleton.parents[bone]
         incoming = heads[bone] - heads[parent] if parent >= 0 else np.zeros(3)
         if np.linalg.norm(incoming) > 1e-6:

@@ -52,6 +52,9 @@ def test_bodies_follow_the_chain_whatever_way_the_bone_points():
     bones = dict(HUMANOID_BONES)
     parent, head, tail = bones["shin.L"]
     bones["shin.L"] = (parent, head, tuple(np.add(head, (0.3, 0.0, 0.2))))
+    wrist = np.array(bones["hand.L"][1])
+    bones["palm.L"] = ("hand.L", tuple(wrist + (0.0, -0.04, 0.0)),
+                       tuple(wrist + (0.0, -0.04, -0.08)))
     skeleton, offsets = chain_frames(make_skeleton(bones))
     shin, foot = skeleton.names.index("shin.L"), skeleton.names.index("foot.L")
     span = skeleton.rest_world[foot, :3, 3] - skeleton.rest_world[shin, :3, 3]
@@ -62,7 +65,7 @@ def test_bodies_follow_the_chain_whatever_way_the_bone_points():
     np.testing.assert_allclose(original @ offsets[shin], skeleton.rest_world[shin, :3, :3],
                                atol=1e-12)
     turned = [i for i in range(len(offsets)) if not np.allclose(offsets[i], np.eye(3))]
-    assert turned == [shin]
+    assert turned == [shin], "a hand whose palm bones start at the wrist keeps its frame"
 
 
 @pytest.mark.slow
