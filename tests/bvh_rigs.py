@@ -203,11 +203,11 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
         pad = "  " * depth
         parent = next(p for n, p, _, _ in joints if n == name)
         offset = heads[name] - (heads[parent] if parent else 0.0)
-        turn = turns[parent] if parent else np.eye(3)
+        offset = (turns[parent] if parent else np.eye(3)) @ _to_bvh(offset, units_per_m)
         kind = "ROOT" if parent is None else "JOINT"
         lines.append(f"{pad}{kind} {name}")
         lines.append(f"{pad}{{")
-        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.5f}' for v in turn @ _to_bvh(offset, units_per_m))}")
+        lines.append(f"{pad}  OFFSET {' '.join(f'{v:.5f}' for v in offset)}")
         channels = ("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
                     if parent is None else "3 Zrotation Xrotation Yrotation")
         lines.append(f"{pad}  CHANNELS {channels}")
