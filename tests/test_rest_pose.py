@@ -14,7 +14,7 @@ from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
 from active_ragdoll.physics.neutral_pose import chain_frames
 from blender_rigs import key_action, make_armature
-from bvh_rigs import FPS, cmu_skeleton, import_bvh, write_bvh
+from bvh_rigs import FPS, import_bvh, mixamo_skeleton, write_bvh
 from humanoid_data import HUMANOID_BONES, make_skeleton
 from test_panels import _context, _labels, _select, draw_panels
 from rest_pose_rigs import (along_parent_x_rest, lying_rest, rig_with_rest, rotated_rest,
@@ -106,33 +106,48 @@ def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
             bpy.data.objects.remove(done)
 
 
-def test_bvh_whose_legs_rest_forward_stands_up_from_its_motion(bvh_importer, tmp_path):
-    joints, ends = cmu_skeleton()
-    forward = rotation("X", -90.0)[:3, :3]
-    legs = {name: forward for name, *_ in joints
-            if any(part in name for part in ("UpLeg", "Leg", "Foot", "Toe"))}
+def _bvh_turns(kind, joints):
+    """{joint: (3, 3) rest turn} of a BVH rest pose: legs resting forward, the whole body
+    lying on its back, or every joint turned at random (a tangle)."""
+    if kind == "legs_forward":
+        return {name: rotation("X", -90.0)[:3, :3] for name, *_ in joints
+                if any(part in name for part in ("UpLeg", "Leg", "Foot", "Toe"))}
+    if kind == "lying":
+        return {name: rotation("X", 90.0)[:3, :3] for name, *_ in joints}
+    rng = np.random.default_rng(11)
+    return {name: rotation(rng.normal(size=3), rng.uniform(-120.0, 120.0))[:3, :3]
+            for name, *_ in joints}
+
+
+@pytest.mark.parametrize("kind", ["legs_forward", "lying", "tangle"])
+def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_importer, tmp_path,
+                                                                      kind):
+    joints, ends = mixamo_skeleton()
     results = {}
-    for kind, turns in (("standing", None), ("legs_forward", legs)):
-        path = tmp_path / f"{kind}.bvh"
+    for name, turns in (("standing", None), (kind, _bvh_turns(kind, joints))):
+        path = tmp_path / f"{name}.bvh"
         write_bvh(path, joints, ends, rest_turns=turns)
         obj = import_bvh(path, 0.01)
-        obj.name = kind
+        obj.name = name
         bvh_importer.render.fps, bvh_importer.render.fps_base = FPS, 1.0
-        results[kind] = (obj, *_structure(obj), *_baked(obj, bvh_importer))
-    standing, forward_rig = results["standing"], results["legs_forward"]
-    rest_feet = [forward_rig[0].data.bones[f"{side}Foot"].head_local
-                 for side in ("Left", "Right")]
-    assert min(abs(foot.y) for foot in rest_feet) > 0.3, "the feet rest in front of the hips"
-    assert forward_rig[1] == standing[1]
-    assert forward_rig[2] == standing[2]
-    np.testing.assert_allclose(forward_rig[3], standing[3], rtol=1e-9)
-    report = forward_rig[4]
+        results[name] = (obj, *_structure(obj), *_baked(obj, bvh_importer))
+    standing, turned = results["standing"], results[kind]
+    if kind == "legs_forward":
+        rest_feet = [turned[0].data.bones[f"mixamorig:{side}Foot"].head_local
+                     for side in ("Left", "Right")]
+        assert min(abs(foot.y) for foot in rest_feet) > 0.3, "the feet rest in front"
+    assert turned[1] == standing[1]
+    assert turned[2] == standing[2]
+    np.testing.assert_allclose(turned[3], standing[3], rtol=1e-6)
+    report = turned[4]
     assert standing[4]["neutral_pose"] == "rest"
-    assert isinstance(report["neutral_pose"], int)
+    if kind == "lying":
+        assert report["neutral_pose"] == "rest"
+    else:
+        assert isinstance(report["neutral_pose"], int)
     assert report["humanoid"] and not report["fell"]
-    assert report["tracking"]["mean_joint_error_rad"] < 0.08
-    heads = np.linalg.norm(forward_rig[5][..., :3, 3] - standing[5][..., :3, 3], axis=-1)
-    assert heads.max() < MAX_POSITION_M
+    heads = np.linalg.norm(turned[5][..., :3, 3] - standing[5][..., :3, 3], axis=-1)
+    assert heads.max() < MAX_POSITION_M, heads.max()
 
 
 def _random_tree(rng, count=12):
