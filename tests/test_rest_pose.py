@@ -21,6 +21,7 @@ from rest_pose_rigs import (along_parent_x_rest, lying_rest, rig_with_rest, rota
                             rotation, sampled_poses, world_bone_frames)
 
 FRAMES = np.arange(1, 121)
+BVH_FRAMES = np.arange(1, 49)  # 1.6 s of the march: a step of each leg
 MAX_POSITION_M = 0.01
 MAX_ANGLE_RAD = 0.02
 CASES = 2  # random cases per kind of rest pose
@@ -32,10 +33,10 @@ def _angle(a, b):
     return np.arccos(np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
 
 
-def _baked(obj, scene):
-    """(report, (F, n, 4, 4) world frames of the physics rig's bones at FRAMES)."""
-    report = bake(obj, scene, int(FRAMES[0]), int(FRAMES[-1]))
-    _, world = world_bone_frames(bpy.data.objects[report["physics_rig"]], scene, FRAMES)
+def _baked(obj, scene, frames=FRAMES):
+    """(report, (F, n, 4, 4) world frames of the physics rig's bones at ``frames``)."""
+    report = bake(obj, scene, int(frames[0]), int(frames[-1]))
+    _, world = world_bone_frames(bpy.data.objects[report["physics_rig"]], scene, frames)
     return report, world
 
 
@@ -130,7 +131,7 @@ def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_import
         obj = import_bvh(path, 0.01)
         obj.name = name
         bvh_importer.render.fps, bvh_importer.render.fps_base = FPS, 1.0
-        results[name] = (obj, *_structure(obj), *_baked(obj, bvh_importer))
+        results[name] = (obj, *_structure(obj), *_baked(obj, bvh_importer, BVH_FRAMES))
     standing, turned = results["standing"], results[kind]
     if kind == "legs_forward":
         rest_feet = [turned[0].data.bones[f"mixamorig:{side}Foot"].head_local
