@@ -123,7 +123,8 @@ class RagdollSession:
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
-        scale, mass, physics rate, pinned bones and the neutral frame setting may not. Cheap enough for every frame.
+        scale, mass, physics rate, pinned bones and the neutral frame setting may not. Cheap
+        enough for every frame.
         """
         return (self.fps == fps
                 and (config == self.config
