@@ -1,0 +1,187 @@
+"""Choose the neutral (standing) pose a ragdoll is built in: the rest pose or a frame.
+
+Recognition, capsules, masses, joint frames and joint ranges all come from the skeleton in
+its neutral pose. The rest pose is used when it is a standing humanoid in any orientation
+(lying on its back stands as well as upright: only the bones' directions relative to each
+other count). Otherwise the most upright frame of the animation is used, so a motion-capture
+rig whose rest pose is a tangle (every bone along its parent's X axis, legs forward) gets the
+roles and joint ranges of the same skeleton standing.
+"""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .recognition import recognise
+
+# A pose stands when the legs' and trunk's bones point along the body's axis this well on
+# average (cosine; 0.8 is about 37 degrees).
+STANDING_MIN_SCORE = 0.8
+# A bone keeps its own frame when its tail is this close to a child's head (fraction of its
+# length) or its axis points this close to one (degrees); otherwise its body follows the
+# chain from its head to a child's head. Only children at least CHAIN_MIN_SPAN of the bone's
+# length from its head end a chain (a Rigify hand's palm bones start at the wrist).
+CHAIN_TOLERANCE = 0.1
+CHAIN_MAX_ANGLE_DEG = 15.0
+CHAIN_MIN_SPAN = 0.75
+LEG_ROLES = ("thigh", "shin")
+TRUNK_ROLES = ("spine", "chest", "neck")
+
+
+@dataclass(frozen=True, eq=False)
+class NeutralPose:
+    """The pose a ragdoll is built in.
+
+    Attributes:
+        skeleton: physics.Skeleton with ``rest_world`` set to the neutral pose, in the
+            bodies' frames (chain_frames).
+        offsets: (n, 3, 3) rotation of each body's frame in its bone's frame, or None where
+            every body keeps its bone's frame.
+        label: 'rest', or the frame number (int) whose pose is used.
+        stands: whether that pose is a standing humanoid (False: the generic ragdoll or a
+            humanoid that could not be stood up; the report warns).
+        score: standing_score of the pose (-inf when not a humanoid).
+    """
+
+    skeleton: object
+    offsets: object
+    label: object
+    stands: bool
+    score: float
+
+
+def standing_score(skeleton, bone_roles):
+    """How upright a recognised humanoid stands, from -1 to 1 (-inf when not a humanoid).
+
+    The body's axis is the trunk bones' mean direction minus the leg bones' (unit vectors
+    head to tail); the score is the mean cosine of each thigh and shin with minus that axis
+    and of each spine, chest and neck bone with it. Independent of the pose's orientation.
+
+    Args:
+        skeleton: physics.Skeleton (its ``rest_world`` is the pose scored).
+        bone_roles: recognition.BoneRoles of that pose.
+    """
+    if not bone_roles.humanoid:
+        return -np.inf
+    roles = np.array(bone_roles.roles)
+    direction = skeleton.rest_world[:, :3, 1]
+    legs = direction[np.isin(roles, LEG_ROLES)]
+    trunk = direction[np.isin(roles, TRUNK_ROLES)]
+    if not len(legs) or not len(trunk):
+        return -np.inf
+    axis = trunk.mean(axis=0) - legs.mean(axis=0)
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        return -np.inf
+    axis /= norm
+    return float(np.mean(np.concatenate([-(legs @ axis), trunk @ axis])))
+
+
+def pose_skeleton(skeleton, world):
+    """``skeleton`` with ``rest_world`` replaced by the rigid frames ``world`` (n, 4, 4)."""
+    return replace(skeleton, rest_world=np.asarray(world, dtype=float))
+
+
+def _turn_onto(start, end):
+    """(3, 3) smallest rotation taking unit vector ``start`` onto unit vector ``end``."""
+    axis = np.cross(start, end)
+    sine, cosine = np.linalg.norm(axis), float(np.dot(start, end))
+    if sine < 1e-12:
+        if cosine > 0.0:
+            return np.eye(3)
+        axis = np.cross(start, np.eye(3)[np.argmin(np.abs(start))])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    axis /= sine
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                      [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + sine * cross + (1.0 - cosine) * cross @ cross
+
+
+def chain_frames(skeleton):
+    """The skeleton in its bodies' frames: each bone's +Y follows its chain.
+
+    A bone keeps its frame and length when its tail lies within CHAIN_TOLERANCE of its
+    length from a child's head, when its axis points within CHAIN_MAX_ANGLE_DEG of one, or
+    when no child's head is CHAIN_MIN_SPAN of its length away. Any other bone (its local axes
+    point off the chain, as after a re-rolled or re-oriented rest) gets the frame turned, by
+    the smallest rotation, so +Y points from its head to one child's head (the child that
+    goes on most nearly in line with the parent's chain; for a root, the farthest), and that
+    distance as its length. So capsules, recognition and joint frames do not depend on the bones'
+    local axes.
+
+    Returns:
+        (physics.Skeleton, offsets (n, 3, 3) rotation of each body frame in its bone frame,
+        or None when no frame turned).
+    """
+    rest = skeleton.rest_world
+    heads = rest[:, :3, 3]
+    tails = heads + rest[:, :3, 1] * skeleton.lengths_m[:, None]
+    children = [[] for _ in range(len(heads))]
+    for bone, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            children[parent].append(bone)
+    frames, lengths = rest.copy(), skeleton.lengths_m.copy()
+    offsets = np.tile(np.eye(3), (len(heads), 1, 1))
+    turned = False
+    min_cos = np.cos(np.radians(CHAIN_MAX_ANGLE_DEG))
+    for bone, below in enumerate(children):
+        length = skeleton.lengths_m[bone]
+        spans = np.linalg.norm(heads[below] - heads[bone], axis=-1) if below else np.zeros(0)
+        below = [child for child, span in zip(below, spans)
+                 if span > max(CHAIN_MIN_SPAN * length, 1e-6)]
+        if not below:
+            continue
+        directions = heads[below] - heads[bone]
+        directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+        if (np.linalg.norm(heads[below] - tails[bone], axis=-1).min() <= CHAIN_TOLERANCE * length
+                or (directions @ rest[bone, :3, 1]).max() >= min_cos):
+            continue
+        parent = skeleton.parents[bone]
+        incoming = heads[bone] - heads[parent] if parent >= 0 else np.zeros(3)
+        if np.linalg.norm(incoming) > 1e-6:
+            child = below[int(np.argmax(directions @ incoming))]
+        else:
+            child = below[int(np.argmax(np.linalg.norm(heads[below] - heads[bone], axis=-1)))]
+        span = heads[child] - heads[bone]
+        lengths[bone] = np.linalg.norm(span)
+        turn = _turn_onto(rest[bone, :3, 1], span / lengths[bone])
+        frames[bone, :3, :3] = turn @ rest[bone, :3, :3]
+        offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
+        turned = True
+    if not turned:
+        return skeleton, None
+    return replace(skeleton, rest_world=frames, lengths_m=lengths), offsets
+
+
+def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
+    """The neutral pose of a skeleton: its rest pose if it stands, else its most upright frame.
+
+    Args:
+        rest: physics.Skeleton in its rest pose.
+        frame_poses: callable(frames or None) returning [(frame number, (n, 4, 4) rigid
+            world frames)]: the poses of those frames, or of the animation's candidate frames
+            for None; called only when the rest pose does not stand or ``frame`` is given.
+        role_overrides: the artist's {bone name: role} (see recognition.recognise).
+        frame: a frame number the artist picked as the neutral pose, or None for automatic.
+
+    Returns:
+        NeutralPose. Without any standing humanoid pose it is the best humanoid pose found,
+        else the rest pose, with ``stands`` False.
+    """
+    def scored(label, skeleton):
+        skeleton, offsets = chain_frames(skeleton)
+        score = standing_score(skeleton, recognise(skeleton, role_overrides))
+        return NeutralPose(skeleton, offsets, label, score >= STANDING_MIN_SCORE, score)
+
+    if frame is not None:
+        (number, world), = frame_poses([int(frame)])
+        return scored(int(number), pose_skeleton(rest, world))
+    best = scored("rest", rest)
+    if best.stands:
+        return best
+    for number, world in frame_poses(None):
+        candidate = scored(int(number), pose_skeleton(rest, world))
+        if candidate.score > best.score:
+            best = candidate
+    return best
