@@ -231,12 +231,27 @@ _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 @contextlib.contextmanager
 def _signals_held():
     """Hold SIGINT and SIGTERM back (they arrive at the end) while files are being made,
-    renamed or removed, so that an interrupt never leaves one untracked."""
-    if not hasattr(signal, "pthread_sigmask"):
+    renamed or removed, so that an interrupt never leaves one untracked.
+
+    Python runs signal handlers in the main thread whichever thread the signal reached (a
+    thread mask would not do: numpy's and Blender's threads take it), so for the duration
+    the handlers only note the signal, and it is raised again once they are put back.
+    Outside the main thread, where handlers cannot change, nothing is held.
+    """
+    pending = []
+    previous = {}
+    try:
+        for signum in _SIGNALS:
+            previous[signum] = signal.signal(signum, lambda number, frame: pending.append(number))
+    except ValueError:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in pending:
+            signal.raise_signal(signum)
