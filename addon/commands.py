@@ -18,6 +18,7 @@ from .report_json import strict_json
 from .safe_output import OutputFiles, cannot_write, find_clash
 from .settings_io import write_setting
 from .summary import summary_line
+from .variants import MAX_VARIANTS_UNASKED, SweepUsageError
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
 
@@ -58,6 +59,15 @@ def build_parser():
     bake_cmd.add_argument("--report", help="JSON report to write")
     bake_cmd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help=f"override a setting ({', '.join(SET_KEYS)})")
+    bake_cmd.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                          help="bake one variant per combination of the sweeps' values, in "
+                               "parallel processes, into one .blend (NLA strips per variant)")
+    bake_cmd.add_argument("--load-mass", metavar="KG1,KG2,...",
+                          help="shorthand for --sweep load_mass_kg=KG1,KG2,...")
+    bake_cmd.add_argument("--jobs", type=int, default=None,
+                          help="variants baked at once (default: one per core)")
+    bake_cmd.add_argument("--yes", action="store_true",
+                          help=f"bake a sweep of more than {MAX_VARIANTS_UNASKED} variants")
 
     export = commands.add_parser("export-mjcf", parents=[debug],
                                  help="write the ragdoll as MuJoCo MJCF XML")
@@ -98,7 +108,7 @@ def run(argv):
         debug = args.debug
         return {"bake": _bake, "export-mjcf": _export, "render": _render,
                 "plot": _plot}[args.command](args)
-    except UsageError as error:
+    except (UsageError, SweepUsageError) as error:
         return _fail(f"{error} (see --help)", 2)
     except RagdollError as error:
         return _fail(error, 1)
@@ -263,6 +273,10 @@ def _sha256(path):
 
 def _bake(args):
     overrides = _parse_sets(args.set)
+    if args.sweep or args.load_mass is not None:
+        from .sweep import sweep_bake
+
+        return sweep_bake(args, overrides)
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
     outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
     _check_outputs([("the scene", args.scene)], outputs)
@@ -367,8 +381,9 @@ def _plot(args):
         raise UsageError(f"--label was given {len(args.label)} times for {len(reports)} "
                          "reports (a shared-world report holds one per armature): give one "
                          "per report or none")
-    labels = args.label or [default_label(path, report, shared=len(found) > 1)
-                            for path, found in files for report in found]
+    labels = args.label or [
+        default_label(path, report, shared=len({r.get("armature") for r in found}) > 1)
+        for path, found in files for report in found]
     with OutputFiles([args.out], "plot") as outputs:
         outputs.write(args.out, lambda path: plot_reports(reports, labels, path, size))
         outputs.commit()

@@ -41,6 +41,8 @@ def read_report(path):
         raise RagdollError(f"Report '{path}' is not valid JSON (truncated?): {error}") from None
     if not isinstance(report, dict) or "version" not in report:
         raise RagdollError(f"'{path}' is not a bake report (it has no 'version')")
+    if report.get("kind") == "sweep":
+        return _sweep_reports(path, report)
     if report["version"] != REPORT_VERSION:
         raise RagdollError(f"Report '{path}' is version {report['version']!r}; this version of "
                            f"Active Ragdoll plots version {REPORT_VERSION} reports: bake again")
@@ -48,6 +50,24 @@ def read_report(path):
     if isinstance(characters, list) and characters:
         return [_checked(path, character) for character in characters]
     return [_checked(path, report)]
+
+
+def _sweep_reports(path, summary):
+    """The reports of every variant of the sweep summary ``path`` (files beside it)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    reports = []
+    try:
+        names = list(dict.fromkeys(row["report"] for row in summary["variants"]))
+    except (KeyError, TypeError):
+        raise RagdollError(f"Sweep summary '{path}' is incomplete: it lists no variant "
+                           "reports") from None
+    for name in names:
+        found = os.path.join(folder, name)
+        if not os.path.isfile(found):
+            raise RagdollError(f"Sweep summary '{path}' names the report '{name}', which is "
+                               f"missing from {folder}: keep the variant reports beside it")
+        reports += read_report(found)
+    return reports
 
 
 def _checked(path, report):
@@ -71,6 +91,8 @@ def default_label(path, report, shared=False):
     """Legend text of a report: its file name (and armature, for a shared bake) and what it
     carried."""
     name = os.path.splitext(os.path.basename(path))[0]
+    if "variant" in report:
+        name = report["variant"]["label"]
     if shared:
         name = f"{name}: {report.get('armature', '?')}"
     load = report.get("load")

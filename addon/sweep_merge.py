@@ -1,0 +1,63 @@
+"""One .blend of every variant of a sweep: each variant's baked actions as NLA strips."""
+
+import bpy
+
+from .bake import ACTION_SUFFIX
+
+
+def merge_variants(variant_files, labels):
+    """Put every variant's baked actions on their objects as NLA tracks, in the open file.
+
+    The open file must be the first variant's bake; an object another variant keyed (a load
+    copy) is brought in from that variant's file. Each action is renamed ``<action> <label>``
+    and gets a track of that name: the first variant's tracks play, the others are muted.
+    Returns {action name: {variant index: renamed action}}.
+    """
+    per_owner = {}
+    renamed = {}
+    for index, path in enumerate(variant_files):
+        for name, action in _baked_actions(path if index else None):
+            owner = _owner(action, path)
+            per_owner.setdefault(owner.name, []).append((index, action))
+            action.name = f"{name} {labels[index]}"
+            renamed.setdefault(name, {})[index] = action.name
+    for owner_name, actions in per_owner.items():
+        animation = bpy.data.objects[owner_name].animation_data_create()
+        animation.action = None
+        for index, action in actions:
+            track = animation.nla_tracks.new()
+            track.name = labels[index]
+            strip = track.strips.new(action.name, int(action.frame_range[0]), action)
+            strip.action_slot = action.slots[0]
+            track.mute = index != 0
+    return renamed
+
+
+def _baked_actions(path):
+    """[(name, action)] of the baked actions of the open file (``path`` None) or loaded
+    from the variant file ``path``."""
+    if path is None:
+        return [(action.name, action) for action in bpy.data.actions
+                if action.name.endswith(ACTION_SUFFIX)]
+    with bpy.data.libraries.load(path, link=False) as (found, loaded):
+        names = [name for name in found.actions if name.endswith(ACTION_SUFFIX)]
+        loaded.actions = list(names)
+    return list(zip(names, loaded.actions))
+
+
+def _owner(action, path):
+    """The object ``action`` was baked for (its slot's name), brought in from ``path`` (a
+    variant file) without its own copy of the action when the open file lacks it."""
+    name = action.slots[0].name_display
+    owner = bpy.data.objects.get(name)
+    if owner is not None:
+        return owner
+    with bpy.data.libraries.load(path, link=False) as (_, loaded):
+        loaded.objects = [name]
+    owner = loaded.objects[0]
+    duplicate = owner.animation_data.action if owner.animation_data else None
+    if duplicate is not None and duplicate is not action:
+        owner.animation_data.action = None
+        bpy.data.actions.remove(duplicate)
+    bpy.context.scene.collection.objects.link(owner)
+    return owner
