@@ -1,7 +1,6 @@
 """The command-line commands: bake, export-mjcf, render, plot."""
 
 import argparse
-import hashlib
 import os
 import signal
 import sys
@@ -12,19 +11,17 @@ import bpy
 from ..physics import RagdollError
 from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from .bake import REPORT_VERSION, bake_together
+from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
+                           progress_printer, save_blend, sha256)
 from .export import export_mjcf
 from .physics_rig import find_physics_rig, ragdoll_sources
 from .report_json import strict_json
-from .safe_output import OutputFiles, cannot_write, find_clash
+from .safe_output import OutputFiles
 from .settings_io import write_setting
 from .summary import summary_line
 from .variants import MAX_VARIANTS_UNASKED, SweepUsageError
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
-
-
-class UsageError(RagdollError):
-    """Bad command-line arguments (exit status 2)."""
 
 
 class Terminated(BaseException):
@@ -118,7 +115,7 @@ def run(argv):
         return _fail("terminated", 143)
     except Exception as error:
         if debug:
-            _end_progress_line()
+            end_progress_line()
             traceback.print_exc()
             return 1
         return _fail(f"{type(error).__name__}: {error}", 1)
@@ -128,7 +125,7 @@ def run(argv):
 
 
 def _fail(message, status):
-    _end_progress_line()
+    end_progress_line()
     print(f"error: {message}", file=sys.stderr)
     return status
 
@@ -141,24 +138,6 @@ def _raise_on_sigterm():
         return signal.signal(signal.SIGTERM, terminate)
     except ValueError:
         return None
-
-
-def open_scene(path):
-    """Open a .blend file and make sure the extension is registered."""
-    if not os.path.isfile(path):
-        raise RagdollError(f"Scene file '{path}' does not exist")
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-    except RuntimeError as error:
-        detail = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
-        raise RagdollError(f"Cannot open '{path}' as a .blend file: {detail}") from None
-    if not hasattr(bpy.types.Object, "active_ragdoll"):
-        from .. import register, unregister
-        from .compat import unregister_at_exit
-
-        register()
-        unregister_at_exit(unregister)
-    return bpy.context.scene
 
 
 def pick_armatures(scene, names):
@@ -209,68 +188,6 @@ def _parse_sets(pairs):
     return values
 
 
-def _check_outputs(inputs, outputs):
-    """Refuse (UsageError) an output that is an input or another output, then one that cannot
-    be written; ``inputs`` and ``outputs`` are ``(label, path)`` pairs."""
-    clash = find_clash(inputs, outputs)
-    if clash:
-        (label, path), (other_label, other) = clash
-        raise UsageError(f"{label} '{path}' is the same file as {other_label} '{other}': "
-                         f"it would be overwritten; choose another {label}")
-    for _, path in outputs:
-        if os.path.isdir(path):
-            raise RagdollError(f"Cannot write '{path}': it is a folder")
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' does not exist")
-        if not os.access(folder, os.W_OK):
-            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' is not writable")
-
-
-_progress_line = {"open": False}
-
-
-def _progress_printer(label):
-    def show(fraction, text):
-        print(f"\r{label}: {fraction * 100:5.1f}% {text:<28}", end="", file=sys.stderr,
-              flush=True)
-        _progress_line["open"] = fraction < 1.0
-        if fraction >= 1.0:
-            print(file=sys.stderr)
-    return show
-
-
-def _end_progress_line():
-    """End an unfinished progress line so that an error message gets a line of its own."""
-    if _progress_line["open"]:
-        print(file=sys.stderr)
-        _progress_line["open"] = False
-
-
-def _save_blend(path, shown_path):
-    """Save a copy of the open file to ``path`` and read it back (Blender reports success
-    for a file cut short by a full disk); ``shown_path`` is the output named in errors."""
-    filepaths = bpy.context.preferences.filepaths
-    versions, filepaths.save_version = filepaths.save_version, 0
-    try:
-        bpy.ops.wm.save_as_mainfile(filepath=path, copy=True, compress=True)
-        with bpy.data.libraries.load(path):
-            pass
-    except (RuntimeError, OSError) as error:
-        detail = str(error).strip().splitlines()[-1] if str(error).strip() else "failed"
-        raise cannot_write(shown_path, detail.removeprefix("Error: ")) from None
-    finally:
-        filepaths.save_version = versions
-
-
-def _sha256(path):
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _bake(args):
     overrides = _parse_sets(args.set)
     if args.sweep or args.load_mass is not None:
@@ -279,7 +196,7 @@ def _bake(args):
         return sweep_bake(args, overrides)
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
     outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
-    _check_outputs([("the scene", args.scene)], outputs)
+    check_outputs([("the scene", args.scene)], outputs)
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise UsageError(f"--end {args.end} must be after --start {args.start}")
     with OutputFiles([path for _, path in outputs], "bake") as files:
@@ -290,12 +207,12 @@ def _bake(args):
             for name, value in overrides.items():
                 write_setting(source, name, value)
         reports = bake_together(sources, scene, args.start, args.end,
-                                progress=_progress_printer("bake"))
-        saved = files.write(out, lambda path: _save_blend(path, out))
+                                progress=progress_printer("bake"))
+        saved = files.write(out, lambda path: save_blend(path, out))
         for report in reports:
             report["output_blend"] = os.path.abspath(out)
         if args.report:
-            checksum = _sha256(saved)
+            checksum = sha256(saved)
             for report in reports:
                 report["output_blend_sha256"] = checksum
             content = reports[0] if len(reports) == 1 else {
@@ -314,7 +231,7 @@ def _bake(args):
 
 
 def _export(args):
-    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
+    check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     export_mjcf(pick_armatures(scene, args.armature), scene, args.out)
     print(f"wrote {args.out}")
@@ -324,7 +241,7 @@ def _export(args):
 def _render(args):
     from .contact_sheet import default_frames, render_contact_sheet
 
-    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
+    check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     source = pick_armature(scene, args.armature)
     rig = find_physics_rig(source)
@@ -373,7 +290,7 @@ def _plot(args):
     from .plot import default_label, plot_reports, read_report
 
     size = _parse_size(args.size)
-    _check_outputs([(f"report {index + 1}", path) for index, path in enumerate(args.reports)],
+    check_outputs([(f"report {index + 1}", path) for index, path in enumerate(args.reports)],
                    [("--out", args.out)])
     files = [(path, read_report(path)) for path in args.reports]
     reports = [report for _, found in files for report in found]

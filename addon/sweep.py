@@ -9,8 +9,8 @@ import time
 
 from ..physics import RagdollError
 from .bake import REPORT_VERSION
-from .commands import (UsageError, _check_outputs, _end_progress_line, _save_blend, _sha256,
-                       open_scene)
+from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
+                           save_blend, sha256)
 from .report_json import strict_json
 from .safe_output import OutputFiles
 from .sweep_merge import merge_variants
@@ -66,7 +66,7 @@ def sweep_bake(args, overrides):
     summary, reports = output_paths(out, args.report, count)
     outputs = [("--out", out), ("the sweep summary", summary)] + [
         (f"the report of {text}", path) for text, path in zip(labels, reports)]
-    _check_outputs([("the scene", args.scene)], outputs)
+    check_outputs([("the scene", args.scene)], outputs)
     if not os.path.isfile(args.scene):
         raise RagdollError(f"Scene file '{args.scene}' does not exist")
 
@@ -137,8 +137,8 @@ def write_sweep(scene, files, out, summary, report_paths, variants, labels, resu
             blends.append(path)
         open_scene(blends[0])
         renamed = merge_variants(blends, labels)
-        saved = files.write(out, lambda path: _save_blend(path, out))
-    checksum = _sha256(saved)
+        saved = files.write(out, lambda path: save_blend(path, out))
+    checksum = sha256(saved)
     rows = []
     for index, (values, text, result, path) in enumerate(
             zip(variants, labels, results, report_paths)):
@@ -186,7 +186,7 @@ def _write_json(files, path, content):
 
 def print_table(rows):
     """The summary as a table on stdout."""
-    _end_progress_line()
+    end_progress_line()
     header = ("variant", "mean err rad", "max err rad", "fell", "held frames", "time s")
     lines = [(row["variant"] + (f" {row['armature']}" if "armature" in row else ""),
               f"{row['mean_joint_error_rad']:.4f}", f"{row['max_joint_error_rad']:.4f}",
