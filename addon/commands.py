@@ -65,6 +65,20 @@ def build_parser():
                           help="variants baked at once (default: one per core)")
     bake_cmd.add_argument("--yes", action="store_true",
                           help=f"bake a sweep of more than {MAX_VARIANTS_UNASKED} variants")
+    bake_cmd.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                          help="bake the sweep's variants on this Dask cluster")
+
+    batch = commands.add_parser(
+        "batch", parents=[debug],
+        help="bake every job of a TOML file (scenes, settings, sweeps) into a folder, "
+             "skipping jobs whose inputs did not change")
+    batch.add_argument("jobs_file", metavar="JOBS.toml", help="the jobs ([[job]] tables)")
+    batch.add_argument("--out", required=True, metavar="DIR",
+                       help="folder of the outputs and their manifest.json")
+    batch.add_argument("--jobs", type=int, default=None,
+                       help="variants baked at once (default: one per core)")
+    batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                       help="bake the variants on this Dask cluster")
 
     export = commands.add_parser("export-mjcf", parents=[debug],
                                  help="write the ragdoll as MuJoCo MJCF XML")
@@ -103,7 +117,7 @@ def run(argv):
     try:
         args = build_parser().parse_args(argv)
         debug = args.debug
-        return {"bake": _bake, "export-mjcf": _export, "render": _render,
+        return {"bake": _bake, "batch": _batch, "export-mjcf": _export, "render": _render,
                 "plot": _plot}[args.command](args)
     except (UsageError, SweepUsageError) as error:
         return _fail(f"{error} (see --help)", 2)
@@ -228,6 +242,12 @@ def _bake(args):
         print(summary_line(report))
     print(f"wrote {out}" + (f" and {args.report}" if args.report else ""))
     return 0
+
+
+def _batch(args):
+    from .batch import run_batch
+
+    return run_batch(args)
 
 
 def _export(args):

@@ -73,7 +73,7 @@ def sweep_bake(args, overrides):
     common = common_arguments(args, overrides)
     tasks = [(args.scene, common + set_arguments(values)) for values in variants]
     with OutputFiles([path for _, path in outputs], "bake --sweep") as files:
-        results = run_variants(tasks, labels, jobs, getattr(args, "scheduler", None))
+        results = run_variants(tasks, labels, jobs, args.scheduler)
         rows = write_sweep(args.scene, files, out, summary, reports, variants, labels, results)
         files.commit()
     print_table(rows)
