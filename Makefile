@@ -13,7 +13,7 @@ setup: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,cluster]'
 	@# Headless Workbench renders need Mesa's EGL; install it where we may (CI runs as root).
 	@if ! dpkg -s libegl-mesa0 libgl1-mesa-dri >/dev/null 2>&1; then \
 	  if [ "$$(id -u)" = 0 ]; then \

@@ -58,10 +58,11 @@ def find_python(version):
 
 
 def dev_requirements():
-    """pyproject.toml's ``dev`` extra without its bpy pin (each venv has its own bpy)."""
+    """pyproject.toml's ``dev`` and ``cluster`` extras without the bpy pin (each venv has its
+    own bpy)."""
     with open(os.path.join(REPO, "pyproject.toml"), "rb") as stream:
-        dev = tomllib.load(stream)["project"]["optional-dependencies"]["dev"]
-    return [r for r in dev if not re.match(r"bpy\b", r)]
+        extras = tomllib.load(stream)["project"]["optional-dependencies"]
+    return [r for r in extras["dev"] + extras["cluster"] if not re.match(r"bpy\b", r)]
 
 
 def ensure_venv(label, requirement, python_version):

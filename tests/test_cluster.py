@@ -1,0 +1,95 @@
+"""Sweeps on a real Dask cluster: a scheduler and two workers on 127.0.0.1, started here."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import bpy
+import psutil
+import pytest
+from distributed import Client
+
+from conftest import REPO, WALK_BLEND
+from test_sweep import fingerprints
+
+DASK = os.path.join(os.path.dirname(sys.executable), "dask")
+SWEEP = ["--end", "40", "--sweep", "kp=600,700,800,900"]
+
+
+def free_port():
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """(scheduler address, [worker processes]); every process is stopped after the test."""
+    address = f"tcp://127.0.0.1:{free_port()}"
+    logs = open(tmp_path / "dask.log", "w")
+    processes = [subprocess.Popen(
+        [DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+         "--no-dashboard"], stdout=logs, stderr=logs)]
+    workers = [subprocess.Popen(
+        [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
+         "--no-dashboard"], stdout=logs, stderr=logs) for _ in range(2)]
+    processes += workers
+    try:
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address, workers
+    finally:
+        for process in reversed(processes):
+            if process.poll() is None:
+                process.terminate()
+        for process in processes:
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        logs.close()
+
+
+def sweep(out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND,
+                             "--out", str(out), *SWEEP, *extra], cwd=REPO, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+@pytest.mark.slow
+def test_cluster_sweep_gives_the_local_pools_keys(cluster, tmp_path):
+    address, _ = cluster
+    local, remote = sweep(tmp_path / "local.blend"), sweep(tmp_path / "remote.blend",
+                                                          "--scheduler", address)
+    for process in (local, remote):
+        _, stderr = process.communicate(timeout=600)
+        assert process.returncode == 0, stderr
+    expected = fingerprints(tmp_path / "local.blend")
+    assert len(expected) == 4
+    assert fingerprints(tmp_path / "remote.blend") == expected
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_variant(cluster, tmp_path):
+    address, workers = cluster
+    process = sweep(tmp_path / "remote.blend", "--scheduler", address)
+    victim = psutil.Process(workers[0].pid)
+    deadline = time.monotonic() + 120
+    while not victim.children() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    bakes = victim.children(recursive=True)
+    assert bakes, "the first worker never started a bake"
+    for child in [victim] + bakes:
+        child.send_signal(signal.SIGKILL)
+    _, stderr = process.communicate(timeout=600)
+    assert process.returncode == 0, stderr
+    assert workers[0].wait(timeout=10) == -signal.SIGKILL
+    baked = fingerprints(tmp_path / "remote.blend")
+    assert sorted(baked) == [f"Humanoid_physics kp={kp}" for kp in (600, 700, 800, 900)]
+    assert sorted(os.listdir(tmp_path)) == ["dask.log", "remote.blend", "remote_sweep.json",
+                                           "remote_sweep_v1.json", "remote_sweep_v2.json",
+                                           "remote_sweep_v3.json", "remote_sweep_v4.json"]
+    assert bpy.data.objects["Humanoid_ragdoll"].animation_data.nla_tracks[0].name == "kp=600"
