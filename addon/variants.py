@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 
@@ -18,6 +19,8 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 
 MAX_VARIANTS_UNASKED = 1000
 TOP_PACKAGE = __package__.rpartition(".")[0]
+_running = set()
+_stopping = threading.Event()
 
 
 class SweepUsageError(RagdollError):
@@ -107,11 +110,21 @@ def bake_variant(scene, arguments, scene_bytes=None):
         out, report = os.path.join(folder, "variant.blend"), os.path.join(folder, "variant.json")
         command = [sys.executable, "-m", TOP_PACKAGE, "bake", scene, "--out", out,
                    "--report", report] + list(arguments)
-        done = subprocess.run(command, capture_output=True, text=True, stdin=subprocess.DEVNULL)
-        if done.returncode != 0:
-            lines = [line for line in done.stderr.splitlines() if line.startswith("error:")]
+        if _stopping.is_set():
+            raise RagdollError("the sweep was stopped")
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   stdin=subprocess.DEVNULL, text=True)
+        _running.add(process)
+        try:
+            if _stopping.is_set():
+                process.terminate()
+            _, stderr = process.communicate()
+        finally:
+            _running.discard(process)
+        if process.returncode != 0:
+            lines = [line for line in stderr.splitlines() if line.startswith("error:")]
             detail = lines[-1].removeprefix("error: ") if lines else \
-                f"the bake process ended with status {done.returncode}"
+                f"the bake process ended with status {process.returncode}"
             raise RagdollError(detail)
         with open(out, "rb") as stream:
             blend = stream.read()
@@ -125,6 +138,8 @@ def bake_with_retry(scene, arguments, scene_bytes=None):
     try:
         return bake_variant(scene, arguments, scene_bytes)
     except RagdollError:
+        if _stopping.is_set():
+            raise
         return bake_variant(scene, arguments, scene_bytes)
 
 
@@ -133,6 +148,7 @@ def run_local(tasks, jobs, on_done=None):
     tried again once; returns one result or RagdollError per task, in order.
     ``on_done(index, result)`` is called as each ends."""
     results = [None] * len(tasks)
+    _stopping.clear()
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = {pool.submit(bake_with_retry, scene, arguments): index
                    for index, (scene, arguments) in enumerate(tasks)}
@@ -148,8 +164,17 @@ def run_local(tasks, jobs, on_done=None):
         except BaseException:
             for future in futures:
                 future.cancel()
+            stop_running()
             raise
     return results
+
+
+def stop_running():
+    """Terminate this process's running variant bakes and start no more (they remove their
+    own temporary files)."""
+    _stopping.set()
+    for process in list(_running):
+        process.terminate()
 
 
 def default_jobs():

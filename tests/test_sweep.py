@@ -2,8 +2,10 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import bpy
 import pytest
@@ -115,3 +117,25 @@ def test_sweep_gives_the_keys_of_separate_bakes_in_one_file(tmp_path):
     plot = cli("plot", str(tmp_path / "sweep_sweep.json"), "--out", str(tmp_path / "p.png"))
     assert plot.returncode == 0, plot.stderr
     assert "4 reports" in plot.stdout
+
+
+@pytest.mark.slow
+def test_terminated_sweep_stops_its_bakes_and_writes_nothing(tmp_path):
+    import psutil
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "active_ragdoll", "bake", LIFT, "--out", str(tmp_path / "s.blend"),
+         "--load-mass", "0,5,15,30", "--jobs", "2"], cwd=REPO, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    parent = psutil.Process(process.pid)
+    deadline = time.monotonic() + 60
+    while not parent.children() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    bakes = parent.children()
+    assert bakes
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 143
+    assert stderr.strip().splitlines()[-1].endswith("error: terminated")
+    assert not [bake for bake in bakes if bake.is_running()]
+    assert list(tmp_path.iterdir()) == []
