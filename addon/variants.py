@@ -19,6 +19,7 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 
 MAX_VARIANTS_UNASKED = 1000
 TOP_PACKAGE = __package__.rpartition(".")[0]
+CLI_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cli.py")
 _running = set()
 _stopping = threading.Event()
 
@@ -89,6 +90,16 @@ def set_arguments(values):
     return arguments
 
 
+def bake_command():
+    """The command line of a ``bake`` process: this Python with the bpy module, or inside a
+    real Blender that Blender in the background running addon/cli.py."""
+    app = getattr(sys.modules.get("bpy"), "app", None)
+    if app is not None and app.binary_path:
+        return [app.binary_path, "-b", "--factory-startup", "--python", CLI_SCRIPT, "--",
+                "bake"]
+    return [sys.executable, "-m", TOP_PACKAGE, "bake"]
+
+
 def bake_variant(scene, arguments, scene_bytes=None):
     """Bake one variant in a child process; returns {"blend": bytes, "report": bytes,
     "seconds": float}.
@@ -108,8 +119,7 @@ def bake_variant(scene, arguments, scene_bytes=None):
             with open(scene, "wb") as stream:
                 stream.write(scene_bytes)
         out, report = os.path.join(folder, "variant.blend"), os.path.join(folder, "variant.json")
-        command = [sys.executable, "-m", TOP_PACKAGE, "bake", scene, "--out", out,
-                   "--report", report] + list(arguments)
+        command = bake_command() + [scene, "--out", out, "--report", report] + list(arguments)
         if _stopping.is_set():
             raise RagdollError("the sweep was stopped")
         process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

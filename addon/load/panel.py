@@ -23,6 +23,22 @@ class VIEW3D_PT_active_ragdoll_load(RagdollSubpanelMixin, bpy.types.Panel):
         column.prop(settings, "grab")
         column.prop(settings, "use_box")
         column.prop(settings, "posture")
+        self.draw_variants(layout, source, settings)
+
+    def draw_variants(self, layout, source, settings):
+        from .ops import RUNNING
+
+        column = layout.column()
+        column.active = settings.object is not None
+        column.prop(settings, "variant_masses")
+        bake = RUNNING.get(source.name)
+        if bake is None:
+            column.operator("ragdoll.bake_variants", icon="NLA").armature = source.name
+            return
+        row = column.row()
+        row.progress(factor=bake.done / bake.total, type="BAR",
+                     text=f"{bake.done}/{bake.total} variants")
+        row.operator("ragdoll.cancel_variants", text="", icon="CANCEL").armature = source.name
 
 
 CLASSES = (VIEW3D_PT_active_ragdoll_load,)

@@ -32,6 +32,10 @@ class RagdollLoadSettings(bpy.types.PropertyGroup):
                    ("hip_offset", "Hip/Spine COM Offset",
                     "The thesis' method: shift the hip's centre of mass toward the load"),
                    ("none", "None", "No posture change for the load"))),
+        variant_masses=bpy.props.StringProperty(
+            name="Variant Masses", default="0,5,15,30",
+            description="Load masses (kg, comma-separated) that Bake Variants bakes, each as "
+                        "an NLA track of the physics rig"),
     )
 
 
