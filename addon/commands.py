@@ -208,6 +208,8 @@ def _bake(args):
         from .sweep import sweep_bake
 
         return sweep_bake(args, overrides)
+    if args.scheduler:
+        raise UsageError("--scheduler bakes the variants of a sweep: add --sweep KEY=V1,V2,...")
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
     outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
     check_outputs([("the scene", args.scene)], outputs)

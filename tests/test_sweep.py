@@ -139,3 +139,11 @@ def test_terminated_sweep_stops_its_bakes_and_writes_nothing(tmp_path):
     assert stderr.strip().splitlines()[-1].endswith("error: terminated")
     assert not [bake for bake in bakes if bake.is_running()]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_scheduler_without_a_sweep_is_refused(tmp_path):
+    done = cli("bake", LIFT, "--out", str(tmp_path / "x.blend"), "--scheduler",
+               "tcp://127.0.0.1:1")
+    assert done.returncode == 2
+    assert "--scheduler bakes the variants of a sweep" in done.stderr
+    assert list(tmp_path.iterdir()) == []
