@@ -1,7 +1,6 @@
 """The command-line commands: bake, export-mjcf, render, plot."""
 
 import argparse
-import hashlib
 import os
 import signal
 import sys
@@ -12,18 +11,17 @@ import bpy
 from ..physics import RagdollError
 from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from .bake import REPORT_VERSION, bake_together
+from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
+                           progress_printer, save_blend, sha256)
 from .export import export_mjcf
 from .physics_rig import find_physics_rig, ragdoll_sources
 from .report_json import strict_json
-from .safe_output import OutputFiles, cannot_write, find_clash
+from .safe_output import OutputFiles
 from .settings_io import write_setting
 from .summary import summary_line
+from .variants import MAX_VARIANTS_UNASKED, SweepUsageError
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
-
-
-class UsageError(RagdollError):
-    """Bad command-line arguments (exit status 2)."""
 
 
 class Terminated(BaseException):
@@ -58,6 +56,29 @@ def build_parser():
     bake_cmd.add_argument("--report", help="JSON report to write")
     bake_cmd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help=f"override a setting ({', '.join(SET_KEYS)})")
+    bake_cmd.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                          help="bake one variant per combination of the sweeps' values, in "
+                               "parallel processes, into one .blend (NLA strips per variant)")
+    bake_cmd.add_argument("--load-mass", metavar="KG1,KG2,...",
+                          help="shorthand for --sweep load_mass_kg=KG1,KG2,...")
+    bake_cmd.add_argument("--jobs", type=int, default=None,
+                          help="variants baked at once (default: one per core)")
+    bake_cmd.add_argument("--yes", action="store_true",
+                          help=f"bake a sweep of more than {MAX_VARIANTS_UNASKED} variants")
+    bake_cmd.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                          help="bake the sweep's variants on this Dask cluster")
+
+    batch = commands.add_parser(
+        "batch", parents=[debug],
+        help="bake every job of a TOML file (scenes, settings, sweeps) into a folder, "
+             "skipping jobs whose inputs did not change")
+    batch.add_argument("jobs_file", metavar="JOBS.toml", help="the jobs ([[job]] tables)")
+    batch.add_argument("--out", required=True, metavar="DIR",
+                       help="folder of the outputs and their manifest.json")
+    batch.add_argument("--jobs", type=int, default=None,
+                       help="variants baked at once (default: one per core)")
+    batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                       help="bake the variants on this Dask cluster")
 
     export = commands.add_parser("export-mjcf", parents=[debug],
                                  help="write the ragdoll as MuJoCo MJCF XML")
@@ -96,9 +117,9 @@ def run(argv):
     try:
         args = build_parser().parse_args(argv)
         debug = args.debug
-        return {"bake": _bake, "export-mjcf": _export, "render": _render,
+        return {"bake": _bake, "batch": _batch, "export-mjcf": _export, "render": _render,
                 "plot": _plot}[args.command](args)
-    except UsageError as error:
+    except (UsageError, SweepUsageError) as error:
         return _fail(f"{error} (see --help)", 2)
     except RagdollError as error:
         return _fail(error, 1)
@@ -108,7 +129,7 @@ def run(argv):
         return _fail("terminated", 143)
     except Exception as error:
         if debug:
-            _end_progress_line()
+            end_progress_line()
             traceback.print_exc()
             return 1
         return _fail(f"{type(error).__name__}: {error}", 1)
@@ -118,7 +139,7 @@ def run(argv):
 
 
 def _fail(message, status):
-    _end_progress_line()
+    end_progress_line()
     print(f"error: {message}", file=sys.stderr)
     return status
 
@@ -131,24 +152,6 @@ def _raise_on_sigterm():
         return signal.signal(signal.SIGTERM, terminate)
     except ValueError:
         return None
-
-
-def open_scene(path):
-    """Open a .blend file and make sure the extension is registered."""
-    if not os.path.isfile(path):
-        raise RagdollError(f"Scene file '{path}' does not exist")
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-    except RuntimeError as error:
-        detail = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
-        raise RagdollError(f"Cannot open '{path}' as a .blend file: {detail}") from None
-    if not hasattr(bpy.types.Object, "active_ragdoll"):
-        from .. import register, unregister
-        from .compat import unregister_at_exit
-
-        register()
-        unregister_at_exit(unregister)
-    return bpy.context.scene
 
 
 def pick_armatures(scene, names):
@@ -199,73 +202,17 @@ def _parse_sets(pairs):
     return values
 
 
-def _check_outputs(inputs, outputs):
-    """Refuse (UsageError) an output that is an input or another output, then one that cannot
-    be written; ``inputs`` and ``outputs`` are ``(label, path)`` pairs."""
-    clash = find_clash(inputs, outputs)
-    if clash:
-        (label, path), (other_label, other) = clash
-        raise UsageError(f"{label} '{path}' is the same file as {other_label} '{other}': "
-                         f"it would be overwritten; choose another {label}")
-    for _, path in outputs:
-        if os.path.isdir(path):
-            raise RagdollError(f"Cannot write '{path}': it is a folder")
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' does not exist")
-        if not os.access(folder, os.W_OK):
-            raise RagdollError(f"Cannot write '{path}': the folder '{folder}' is not writable")
-
-
-_progress_line = {"open": False}
-
-
-def _progress_printer(label):
-    def show(fraction, text):
-        print(f"\r{label}: {fraction * 100:5.1f}% {text:<28}", end="", file=sys.stderr,
-              flush=True)
-        _progress_line["open"] = fraction < 1.0
-        if fraction >= 1.0:
-            print(file=sys.stderr)
-    return show
-
-
-def _end_progress_line():
-    """End an unfinished progress line so that an error message gets a line of its own."""
-    if _progress_line["open"]:
-        print(file=sys.stderr)
-        _progress_line["open"] = False
-
-
-def _save_blend(path, shown_path):
-    """Save a copy of the open file to ``path`` and read it back (Blender reports success
-    for a file cut short by a full disk); ``shown_path`` is the output named in errors."""
-    filepaths = bpy.context.preferences.filepaths
-    versions, filepaths.save_version = filepaths.save_version, 0
-    try:
-        bpy.ops.wm.save_as_mainfile(filepath=path, copy=True, compress=True)
-        with bpy.data.libraries.load(path):
-            pass
-    except (RuntimeError, OSError) as error:
-        detail = str(error).strip().splitlines()[-1] if str(error).strip() else "failed"
-        raise cannot_write(shown_path, detail.removeprefix("Error: ")) from None
-    finally:
-        filepaths.save_version = versions
-
-
-def _sha256(path):
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _bake(args):
     overrides = _parse_sets(args.set)
+    if args.sweep or args.load_mass is not None:
+        from .sweep import sweep_bake
+
+        return sweep_bake(args, overrides)
+    if args.scheduler:
+        raise UsageError("--scheduler bakes the variants of a sweep: add --sweep KEY=V1,V2,...")
     out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
     outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
-    _check_outputs([("the scene", args.scene)], outputs)
+    check_outputs([("the scene", args.scene)], outputs)
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise UsageError(f"--end {args.end} must be after --start {args.start}")
     with OutputFiles([path for _, path in outputs], "bake") as files:
@@ -276,12 +223,12 @@ def _bake(args):
             for name, value in overrides.items():
                 write_setting(source, name, value)
         reports = bake_together(sources, scene, args.start, args.end,
-                                progress=_progress_printer("bake"))
-        saved = files.write(out, lambda path: _save_blend(path, out))
+                                progress=progress_printer("bake"))
+        saved = files.write(out, lambda path: save_blend(path, out))
         for report in reports:
             report["output_blend"] = os.path.abspath(out)
         if args.report:
-            checksum = _sha256(saved)
+            checksum = sha256(saved)
             for report in reports:
                 report["output_blend_sha256"] = checksum
             content = reports[0] if len(reports) == 1 else {
@@ -299,8 +246,14 @@ def _bake(args):
     return 0
 
 
+def _batch(args):
+    from .batch import run_batch
+
+    return run_batch(args)
+
+
 def _export(args):
-    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
+    check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     export_mjcf(pick_armatures(scene, args.armature), scene, args.out)
     print(f"wrote {args.out}")
@@ -310,7 +263,7 @@ def _export(args):
 def _render(args):
     from .contact_sheet import default_frames, render_contact_sheet
 
-    _check_outputs([("the scene", args.scene)], [("--out", args.out)])
+    check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)
     source = pick_armature(scene, args.armature)
     rig = find_physics_rig(source)
@@ -359,7 +312,7 @@ def _plot(args):
     from .plot import default_label, plot_reports, read_report
 
     size = _parse_size(args.size)
-    _check_outputs([(f"report {index + 1}", path) for index, path in enumerate(args.reports)],
+    check_outputs([(f"report {index + 1}", path) for index, path in enumerate(args.reports)],
                    [("--out", args.out)])
     files = [(path, read_report(path)) for path in args.reports]
     reports = [report for _, found in files for report in found]
@@ -367,8 +320,9 @@ def _plot(args):
         raise UsageError(f"--label was given {len(args.label)} times for {len(reports)} "
                          "reports (a shared-world report holds one per armature): give one "
                          "per report or none")
-    labels = args.label or [default_label(path, report, shared=len(found) > 1)
-                            for path, found in files for report in found]
+    labels = args.label or [
+        default_label(path, report, shared=len({r.get("armature") for r in found}) > 1)
+        for path, found in files for report in found]
     with OutputFiles([args.out], "plot") as outputs:
         outputs.write(args.out, lambda path: plot_reports(reports, labels, path, size))
         outputs.commit()
