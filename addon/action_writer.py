@@ -33,31 +33,12 @@ def write_bone_action(rig, bone_names, frames, channels, action_name):
 
 def _write_action(owner, frames, channels, action_name, bone_names):
     """Build the action for ``owner``; ``bone_names`` None means object channels."""
-    for name, values in channels.items():
-        if not np.isfinite(values).all():
-            raise RagdollError(f"The baked {name} has non-finite values: nothing was written")
-    frames = np.asarray(frames, dtype=np.float32)
-    action = bpy.data.actions.new(f"{action_name}.baking")
-    try:
-        slot = action.slots.new(id_type="OBJECT", name=owner.name)
-        strip = action.layers.new("Physics").strips.new(type="KEYFRAME")
-        channelbag = strip.channelbag(slot, ensure=True)
-        coords = np.empty((len(frames), 2), dtype=np.float32)
-        coords[:, 0] = frames
-        for bone_index, bone in enumerate(bone_names):
-            for channel, width in CHANNELS:
-                path = (channel if bone is None
-                        else f'pose.bones["{bpy.utils.escape_identifier(bone)}"].{channel}')
-                for axis in range(width):
-                    curve = new_fcurve(channelbag, path, axis, bone or "Object")
-                    coords[:, 1] = channels[channel][:, bone_index, axis]
-                    curve.keyframe_points.add(len(frames))
-                    curve.keyframe_points.foreach_set("co", coords.ravel())
-                    curve.update()
-    except BaseException:
-        bpy.data.actions.remove(action)
-        raise
-
+    curves = {}
+    for bone_index, bone in enumerate(bone_names):
+        prefix = "" if bone is None else f'pose.bones["{bpy.utils.escape_identifier(bone)}"].'
+        curves[bone or "Object"] = [(f"{prefix}{channel}", channels[channel][:, bone_index])
+                                    for channel, _ in CHANNELS]
+    action, slot = build_action(owner.name, frames, curves, f"{action_name}.baking")
     old = bpy.data.actions.get(action_name)
     if old is not None:
         bpy.data.actions.remove(old)
@@ -66,6 +47,49 @@ def _write_action(owner, frames, channels, action_name, bone_names):
     animation.action = action
     animation.action_slot = slot
     return action
+
+
+def build_action(slot_name, frames, curves, action_name):
+    """A new layered action with one key per frame on every curve, assigned to nothing.
+
+    Args:
+        slot_name: name of its one object slot.
+        frames: (F,) frame numbers.
+        curves: {group name: [(data path, (F, k) values)]}: k curves per path.
+        action_name: the new action's name.
+
+    Returns:
+        (action, slot).
+
+    Raises:
+        RagdollError: if any value is not finite (no action is left then).
+    """
+    for group in curves.values():
+        for path, values in group:
+            if not np.isfinite(values).all():
+                raise RagdollError(f"The baked {path.rsplit('.', 1)[-1]} has non-finite "
+                                   "values: nothing was written")
+    frames = np.asarray(frames, dtype=np.float32)
+    action = bpy.data.actions.new(action_name)
+    try:
+        slot = action.slots.new(id_type="OBJECT", name=slot_name)
+        strip = action.layers.new("Physics").strips.new(type="KEYFRAME")
+        channelbag = strip.channelbag(slot, ensure=True)
+        coords = np.empty((len(frames), 2), dtype=np.float32)
+        coords[:, 0] = frames
+        for group, paths in curves.items():
+            for path, values in paths:
+                values = np.asarray(values).reshape(len(frames), -1)
+                for axis in range(values.shape[1]):
+                    curve = new_fcurve(channelbag, path, axis, group)
+                    coords[:, 1] = values[:, axis]
+                    curve.keyframe_points.add(len(frames))
+                    curve.keyframe_points.foreach_set("co", coords.ravel())
+                    curve.update()
+    except BaseException:
+        bpy.data.actions.remove(action)
+        raise
+    return action, slot
 
 
 def write_object_action(obj, frames, matrices, action_name):

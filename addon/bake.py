@@ -21,6 +21,8 @@ from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions
+from .source_bake import (ragdoll_tracks_muted, source_basis, source_channels,
+                          source_warnings, source_writable, write_source_track)
 from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory
 
 REPORT_VERSION = 2
@@ -98,7 +100,7 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
-    with evaluable(sources, scene, found), live.suspended():
+    with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
         sessions = build_sessions(sources, scene, configs)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
@@ -113,8 +115,9 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
-    reports = [_key_character(session, source, record)
-               for session, source, record in zip(sessions, sources, run.records)]
+    reports = [_key_character(session, source, record, reader.object_matrices[index])
+               for index, (session, source, record)
+               in enumerate(zip(sessions, sources, run.records))]
     keys_s = time.perf_counter() - keys_started
     progress(1.0, "done")
     timing = {"total": time.perf_counter() - started, "physics": run.stepping_s,
@@ -148,8 +151,13 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record):
-    """Key one armature's physics rig, load copy and ball; returns its report (no timing)."""
+def _key_character(session, source, record, object_matrices):
+    """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
+    Ragdoll track; returns its report (no timing).
+
+    Args:
+        object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
+    """
     frames, log, targets = record.frames, record.log, record.character.targets
     measures, physics_warnings = physics_report(record, session.config)
     measures["settings"] = dict(session.settings)
@@ -161,6 +169,17 @@ def _key_character(session, source, record):
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},
         f"{source.name}{ACTION_SUFFIX}")
+    source_action = None
+    if source.active_ragdoll.bake_to == "SOURCE":
+        refused = source_writable(source)
+        if refused:
+            session.warnings.append(refused)
+        else:
+            session.warnings += source_warnings(source, session.bridge.names)
+            channels = source_channels(source, session.bridge, source_basis(
+                session.bridge, basis, np.array(rig.matrix_world), object_matrices))
+            source_action = write_source_track(
+                source, frames, channels, source.active_ragdoll.keep_previous_bakes).name
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])
     carry = measures.get("load")
@@ -177,6 +196,7 @@ def _key_character(session, source, record):
         "physics_rig": rig.name,
         "fps": float(session.fps),
         "output_action": action.name,
+        "source_action": source_action,
         "warnings": list(session.warnings) + physics_warnings,
         "diagnostics": diagnostics,
     }

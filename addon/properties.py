@@ -40,6 +40,17 @@ class RagdollSettings(bpy.types.PropertyGroup):
             name="Live Preview",
             description="Simulate while the timeline plays; any jump resets to the animation",
             default=False, update=_on_live_toggle),
+        bake_to=bpy.props.EnumProperty(
+            name="Bake To",
+            items=[("SOURCE", "Source Rig", "Key the physics on this armature as a 'Ragdoll' "
+                    "NLA track above its animation (and on the physics rig)"),
+                   ("PHYSICS", "Physics Rig", "Key the physics only on the physics rig")],
+            default="SOURCE"),
+        keep_previous_bakes=bpy.props.BoolProperty(
+            name="Keep Previous Bakes",
+            description="A new bake onto the source rig keeps the previous one as a muted, "
+                        "numbered track",
+            default=False),
         use_frame_range=bpy.props.BoolProperty(
             name="Custom Range", description="Bake this range instead of the scene's",
             default=False),

@@ -50,7 +50,10 @@ def bake_scene_fingerprints(name):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", f"{name}.blend"))
     scene = bpy.context.scene
     before = set(bpy.data.actions.keys())
-    bake_together(ragdoll_sources(scene), scene)
+    sources = ragdoll_sources(scene)
+    for source in sources:
+        source.active_ragdoll.bake_to = "PHYSICS"
+    bake_together(sources, scene)
     return {action.name: action_fingerprint(action) for action in bpy.data.actions
             if action.name not in before}
 

@@ -53,6 +53,7 @@ def test_pose_round_trips_through_mujoco(empty_scene, transform):
 
 def test_bake_writes_every_frame_and_keeps_source(empty_scene):
     obj = _animated_humanoid(empty_scene)
+    obj.active_ragdoll.bake_to = "PHYSICS"
     source_action = obj.animation_data.action
     before = _curve_data(source_action)
     rest_before = [tuple(b.head_local) + tuple(b.tail_local) for b in obj.data.bones]
@@ -77,6 +78,7 @@ def test_bake_writes_every_frame_and_keeps_source(empty_scene):
 
 def test_baked_pose_follows_the_physics_not_a_copy(empty_scene):
     obj = _animated_humanoid(empty_scene)
+    obj.active_ragdoll.bake_to = "PHYSICS"
     report = bake(obj, empty_scene)
     rig = bpy.data.objects["Humanoid_ragdoll"]
     empty_scene.frame_set(12)

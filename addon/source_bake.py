@@ -1,0 +1,245 @@
+"""Bake onto the source rig: the simulated pose as an NLA track on top of the armature's animation.
+
+The physics rig's world pose is turned into the source's own bone channels (each bone's
+rotation mode, the armature's own per-frame object matrix), keyed on a new action, and shown
+by a "Ragdoll" track (one Replace strip, influence 1) above the animation. An active action
+is pushed down to a track of its own first (the action itself is not changed), because
+Blender evaluates the active action above every track. Muting the Ragdoll track shows the
+animation again.
+"""
+
+import contextlib
+import json
+
+import bpy
+import mathutils
+import numpy as np
+
+from ..physics.transforms import make_sign_continuous, quat_from_matrix
+from .action_writer import build_action
+
+TRACK = "Ragdoll"
+SOURCE_ACTION_SUFFIX = "_physics_source"
+SCALE_NOISE = 1e-5
+STATIC_KEY = "active_ragdoll_static_channels"
+
+
+def source_writable(source):
+    """None when keys can be written on ``source``, else why not (linked library data)."""
+    for what, block in (("object", source), ("armature data", source.data)):
+        if block.library is not None:
+            return (f"The armature's {what} is linked from library '{block.library.filepath}' "
+                    "and cannot be written: the bake went to the physics rig")
+    return None
+
+
+def source_warnings(source, bone_names):
+    """Warnings about bones whose keys on the source will not show or override a lock."""
+    warnings = []
+    driven = set()
+    animation = source.animation_data
+    for driver in (animation.drivers if animation else ()):
+        path = driver.data_path
+        if path.startswith('pose.bones["') and ".rotation" in path:
+            driven.add(path.split('"')[1])
+    if driven:
+        warnings.append(f"Bones with rotation drivers ({', '.join(sorted(driven))}) do not "
+                        "show the physics on the source rig: drivers override the NLA")
+    locked = [name for name in bone_names if _locked(source.pose.bones[name])]
+    if locked:
+        warnings.append(f"Locked channels were keyed anyway on {', '.join(locked[:6])}"
+                        f"{', ...' if len(locked) > 6 else ''}: the physics needs them")
+    return warnings
+
+
+def _locked(pose_bone):
+    return (any(pose_bone.lock_location) or any(pose_bone.lock_rotation)
+            or pose_bone.lock_rotation_w or any(pose_bone.lock_scale))
+
+
+@contextlib.contextmanager
+def ragdoll_tracks_muted(sources):
+    """Within this block every source's Ragdoll track is muted and the channels only it keys
+    hold their values from before the first bake (the animation is read as it was); then
+    both are put back as they were."""
+    muted, channels = [], []
+    for source in sources:
+        track = ragdoll_track(source)
+        if track is not None and not track.mute:
+            track.mute = True
+            muted.append(track)
+        for path, values in json.loads(source.get(STATIC_KEY, "{}")).items():
+            channels.append((source, path, tuple(source.path_resolve(path))))
+            _set_channel(source, path, values)
+    try:
+        yield
+    finally:
+        for track in muted:
+            track.mute = False
+        for source, path, values in channels:
+            _set_channel(source, path, values)
+
+
+def _set_channel(source, path, values):
+    owner, attribute = path.rsplit(".", 1)
+    setattr(source.path_resolve(owner), attribute, values)
+
+
+def animated_paths(source):
+    """Data paths the source's own animation (active action, NLA strips but the Ragdoll
+    ones, drivers) writes."""
+    animation = source.animation_data
+    if animation is None:
+        return set()
+    pairs = [(animation.action, animation.action_slot)]
+    pairs += [(strip.action, strip.action_slot) for track in animation.nla_tracks
+              if not track.name.startswith(TRACK) for strip in track.strips]
+    paths = {driver.data_path for driver in animation.drivers}
+    for action, slot in pairs:
+        if action is None or slot is None:
+            continue
+        for layer in action.layers:
+            for strip in layer.strips:
+                bag = strip.channelbag(slot)
+                paths.update(curve.data_path for curve in (bag.fcurves if bag else ()))
+    return paths
+
+
+def remember_static_channels(source, channels):
+    """Store on ``source`` the values of the channels that only the Ragdoll strip will key,
+    as they are before the first bake: a muted Ragdoll track leaves those channels at their
+    last evaluated value, and re-bakes read them from here."""
+    animated = animated_paths(source)
+    stored = json.loads(source.get(STATIC_KEY, "{}"))
+    static = {path: stored.get(path, list(source.path_resolve(path)))
+              for group in channels.values() for path, _ in group if path not in animated}
+    source[STATIC_KEY] = json.dumps(static)
+
+
+def ragdoll_track(source):
+    """The source's Ragdoll NLA track, or None."""
+    animation = source.animation_data
+    return animation.nla_tracks.get(TRACK) if animation else None
+
+
+def source_basis(bridge, rig_basis, rig_matrix, object_matrices):
+    """matrix_basis (F, n, 4, 4) of the source's bones that gives the physics rig's world pose.
+
+    Args:
+        bridge: the source's ArmatureBridge (bone order).
+        rig_basis: (F, n, 4, 4) the physics rig's matrix_basis.
+        rig_matrix: (4, 4) the physics rig's world matrix.
+        object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
+    """
+    pose = np.empty_like(rig_basis)
+    for bone, parent in enumerate(bridge.parents):
+        local = bridge.rest_relative[bone] @ rig_basis[:, bone]
+        pose[:, bone] = local if parent < 0 else pose[:, parent] @ local
+    pose = np.linalg.solve(object_matrices[:, None], np.asarray(rig_matrix) @ pose)
+    basis = np.empty_like(pose)
+    roots = bridge.parents < 0
+    basis[:, roots] = bridge.rest_relative_inv[roots] @ pose[:, roots]
+    child = ~roots
+    basis[:, child] = (bridge.rest_relative_inv[child]
+                       @ np.linalg.solve(pose[:, bridge.parents[child]], pose[:, child]))
+    return basis
+
+
+def rotation_channels(rotation, mode):
+    """(path, (F, k) values) of rotation matrices (F, 3, 3) in a bone's rotation mode."""
+    quaternion = make_sign_continuous(quat_from_matrix(rotation), axis=0)
+    if mode == "QUATERNION":
+        return "rotation_quaternion", quaternion
+    if mode == "AXIS_ANGLE":
+        half = np.arccos(np.clip(quaternion[:, 0], -1.0, 1.0))
+        sine = np.sin(half)[:, None]
+        axis = np.where(sine > 1e-9, quaternion[:, 1:] / np.where(sine > 1e-9, sine, 1.0),
+                        [0.0, 1.0, 0.0])
+        return "rotation_axis_angle", np.concatenate([2 * half[:, None], axis], axis=1)
+    values, previous = np.empty((len(rotation), 3)), None
+    for frame, matrix in enumerate(rotation):
+        euler = mathutils.Matrix(matrix.tolist()).to_euler(mode, *(
+            (previous,) if previous is not None else ()))
+        values[frame] = euler
+        previous = euler
+    return "rotation_euler", values
+
+
+def source_channels(source, bridge, basis):
+    """{bone name: [(data path, (F, k) values)]}: location, rotation (own mode), scale.
+
+    A scale that is 1 but for rounding is not keyed: a channel keyed only by the Ragdoll
+    strip keeps its last value when the track is muted, and the bone's own scale stays.
+    """
+    location = basis[..., :3, 3]
+    scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
+    rotation = basis[..., :3, :3] / scale[..., None, :]
+    channels = {}
+    for bone, name in enumerate(bridge.names):
+        prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
+        path, values = rotation_channels(rotation[:, bone],
+                                         source.pose.bones[name].rotation_mode)
+        channels[name] = [(f"{prefix}location", location[:, bone]), (f"{prefix}{path}", values)]
+        if np.abs(scale[:, bone] - 1.0).max() > SCALE_NOISE:
+            channels[name].append((f"{prefix}scale", scale[:, bone]))
+    return channels
+
+
+def write_source_track(source, frames, channels, keep_previous=False):
+    """Key ``channels`` on a new action and show it as the top "Ragdoll" track of ``source``.
+
+    The action is written whole before anything of the source changes. A previous Ragdoll
+    strip is replaced, or kept muted in a numbered track ("Ragdoll 1", ...) with
+    ``keep_previous``. Returns the new action.
+    """
+    name = f"{source.name}{SOURCE_ACTION_SUFFIX}"
+    action, slot = build_action(source.name, frames, channels, f"{name}.baking")
+    remember_static_channels(source, channels)
+    animation = source.animation_data or source.animation_data_create()
+    if animation.action is not None:
+        _push_down(animation)
+    old_track = animation.nla_tracks.get(TRACK)
+    old_action = None
+    if old_track is not None:
+        if keep_previous:
+            number = 1
+            while animation.nla_tracks.get(f"{TRACK} {number}") is not None:
+                number += 1
+            old_track.name, old_track.mute = f"{TRACK} {number}", True
+            for strip in old_track.strips:
+                if strip.action is not None and strip.action.name == name:
+                    strip.action.name = f"{name}.{number}"
+        else:
+            old_action = [strip.action for strip in old_track.strips]
+            animation.nla_tracks.remove(old_track)
+    for stale in old_action or ():
+        if stale is not None and stale.users == 0:
+            bpy.data.actions.remove(stale)
+    old = bpy.data.actions.get(name)
+    if old is not None and old.users == 0:
+        bpy.data.actions.remove(old)
+    action.name = name
+    track = animation.nla_tracks.new(prev=animation.nla_tracks[-1]
+                                     if len(animation.nla_tracks) else None)
+    track.name = TRACK
+    strip = track.strips.new(TRACK, int(frames[0]), action)
+    strip.action_slot = slot
+    strip.blend_type = "REPLACE"
+    strip.influence = 1.0
+    strip.extrapolation = "HOLD"
+    return action
+
+
+def _push_down(animation):
+    """Move the active action to a new bottom-up track, as Blender's Push Down does."""
+    action, slot = animation.action, animation.action_slot
+    below = animation.nla_tracks[-1] if len(animation.nla_tracks) else None
+    track = animation.nla_tracks.new(prev=below)
+    track.name = action.name
+    start = int(np.floor(action.frame_range[0]))
+    strip = track.strips.new(action.name, start, action)
+    strip.action_slot = slot
+    strip.blend_type = animation.action_blend_type
+    strip.influence = animation.action_influence
+    strip.extrapolation = animation.action_extrapolation
+    animation.action = None
