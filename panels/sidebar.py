@@ -30,7 +30,11 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
                      icon="PAUSE" if settings.live else "PLAY",
                      depress=settings.live).armature = source.name
         row.operator("ragdoll.reset", text="", icon="LOOP_BACK").armature = source.name
-        layout.operator("ragdoll.bake", icon="REC").armature = source.name
+        row = layout.row(align=True)
+        row.operator("ragdoll.bake", icon="REC").armature = source.name
+        row.prop(settings, "bake_to", text="")
+        if settings.bake_to == "SOURCE":
+            layout.prop(settings, "keep_previous_bakes")
         if len(ragdoll_sources(context.scene)) > 1:
             row = layout.row(align=True)
             row.label(text="Together:", icon="COMMUNITY")

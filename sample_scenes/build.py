@@ -205,7 +205,47 @@ def create_humanoid(name="Humanoid"):
     bpy.ops.object.mode_set(mode="OBJECT")
     for pb in obj.pose.bones:
         pb.rotation_mode = "QUATERNION"
+    add_body(obj)
     return obj
+
+
+BODY_SIDES = 6
+
+
+def add_body(armature, name=None):
+    """A low-poly skinned body for ``armature``: one closed six-sided prism per bone, as
+    thick as its capsule, weighted fully to that bone (vertex group of its name), parented
+    to the armature and deformed by an Armature modifier. Not a collider: the physics does
+    not see it."""
+    name = name or f"{armature.name}_body"
+    verts, faces, groups = [], [], []
+    for bone in armature.data.bones:
+        head, tail = np.array(bone.head_local), np.array(bone.tail_local)
+        axis = _unit(tail - head)
+        side = _unit(_cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        other = _cross(axis, side)
+        radius = capsule_radius(bone.name, bone.length)
+        base = len(verts)
+        for end in (head - axis * radius * 0.5, tail + axis * radius * 0.5):
+            for k in range(BODY_SIDES):
+                angle = 2 * math.pi * k / BODY_SIDES
+                verts.append(tuple(end + radius * (math.cos(angle) * side
+                                                   + math.sin(angle) * other)))
+        faces.append([base + k for k in reversed(range(BODY_SIDES))])
+        faces.append([base + BODY_SIDES + k for k in range(BODY_SIDES)])
+        faces += [[base + k, base + (k + 1) % BODY_SIDES, base + BODY_SIDES + (k + 1) % BODY_SIDES,
+                   base + BODY_SIDES + k] for k in range(BODY_SIDES)]
+        groups.append((bone.name, list(range(base, base + 2 * BODY_SIDES))))
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], faces)
+    body = bpy.data.objects.new(name, mesh)
+    for collection in armature.users_collection or (bpy.context.scene.collection,):
+        collection.objects.link(body)
+    body.parent = armature
+    for bone, indices in groups:
+        body.vertex_groups.new(name=bone).add(indices, 1.0, "REPLACE")
+    body.modifiers.new("Armature", "ARMATURE").object = armature
+    return body
 
 
 # --------------------------------------------------------------------------------------
@@ -807,6 +847,7 @@ def add_humanoid_copy(source, name, offset_m, animated=True):
         obj.animation_data_clear()
     for collection in source.users_collection:
         collection.objects.link(obj)
+    add_body(obj)
     return obj
 
 
