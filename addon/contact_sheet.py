@@ -1,6 +1,8 @@
 """Render a contact sheet: the animated target (top row) over the baked ragdoll (bottom row).
 
-Armatures do not render, so both rigs get temporary capsule meshes parented to their
+The scene's own meshes deformed by the armature show the character: the animation on top
+(the Ragdoll track muted for it), the physics below when the bake went onto the source rig.
+Otherwise armatures do not render, so the rigs get temporary capsule meshes parented to their
 simulated bones, drawn by Workbench (headless, no GPU needed), and a camera that follows the
 character from the side. The top row also shows the load where it stands in the scene (the
 object itself, tinted); the bottom row shows its simulated copy and any projectile (a mesh
@@ -17,6 +19,7 @@ from mathutils import Vector
 
 from .physics_rig import SOURCE_KEY
 from .session import RagdollSession
+from .source_bake import ragdoll_track
 
 TARGET_COLOR = (0.35, 0.55, 0.95, 1.0)
 RAGDOLL_COLOR = (0.95, 0.55, 0.2, 1.0)
@@ -72,6 +75,13 @@ def _add_capsules(rig, layout, color, collection):
     return objects
 
 
+def character_meshes(scene, armature):
+    """The scene's meshes deformed by ``armature`` (an Armature modifier on it)."""
+    return [obj for obj in scene.objects if obj.type == "MESH" and any(
+        modifier.type == "ARMATURE" and modifier.object == armature
+        for modifier in obj.modifiers)]
+
+
 def row_objects(scene, source):
     """Scene meshes that belong to one row only, with the colour they get there.
 
@@ -115,10 +125,15 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
     rows, such as those baked in one world with ``source``; the camera follows ``source``.
     """
     layout = RagdollSession(source, scene).layout
+    body = character_meshes(scene, source)
+    track = ragdoll_track(source)
+    on_source = bool(body) and track is not None and not track.mute
     collection = bpy.data.collections.new("contact_sheet")
     scene.collection.children.link(collection)
-    target_objects = _add_capsules(source, layout, TARGET_COLOR, collection)
-    ragdoll_objects = _add_capsules(rig, layout, RAGDOLL_COLOR, collection)
+    target_objects = (list(body) if body
+                      else _add_capsules(source, layout, TARGET_COLOR, collection))
+    ragdoll_objects = (list(body) if on_source
+                       else _add_capsules(rig, layout, RAGDOLL_COLOR, collection))
     for other, other_rig in companions:
         other_layout = RagdollSession(other, scene).layout
         target_objects += _add_capsules(other, other_layout, TARGET_COLOR, collection)
@@ -129,10 +144,10 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
              scene.camera)
     hidden = [obj for obj in scene.objects if obj.type == "MESH"
               and obj.users_collection[0] is not collection and obj.hide_render is False
-              and obj.parent in characters]
+              and obj.parent in characters and obj not in body]
     target_extra, ragdoll_extra = row_objects(scene, source)
     extras = {obj: (obj.hide_render, tuple(obj.color))
-              for obj in (*target_extra, *ragdoll_extra)}
+              for obj in (*target_extra, *ragdoll_extra, *body)}
     try:
         scene.render.engine = "BLENDER_WORKBENCH"
         scene.display.shading.color_type = "OBJECT"
@@ -149,17 +164,25 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
         ragdoll_objects = ragdoll_objects + [o for o in ragdoll_extra if not extras[o][0]]
         rows = []
         with tempfile.TemporaryDirectory() as folder:
-            for followed, show, hide in ((source, target_objects, ragdoll_objects),
-                                         (rig, ragdoll_objects, target_objects)):
-                for obj in show:
-                    obj.hide_render = False
+            for followed, show, hide, color in (
+                    (source, target_objects, ragdoll_objects, TARGET_COLOR),
+                    (source if on_source else rig, ragdoll_objects, target_objects,
+                     RAGDOLL_COLOR)):
                 for obj in hide:
                     obj.hide_render = True
+                for obj in show:
+                    obj.hide_render = False
+                for obj in body:
+                    obj.color = color
+                if on_source:
+                    track.mute = color == TARGET_COLOR
                 tiles = [_render_frame(scene, f, os.path.join(folder, f"{f}.png"), camera,
                                        followed, layout.names[0]) for f in frames]
                 rows.append(np.concatenate(tiles, axis=1))
         _save_png(np.concatenate(rows[::-1], axis=0), path)
     finally:
+        if on_source:
+            track.mute = False
         for obj in hidden:
             obj.hide_render = False
         for obj, (hide_render, color) in extras.items():

@@ -232,3 +232,39 @@ def test_an_active_action_is_pushed_down_unchanged(walk_scene):
     animation.nla_tracks[TRACK].mute = True
     for frame in FRAMES:
         assert np.array_equal(vertex_positions(mesh, walk_scene, frame), animated[frame]), frame
+
+
+@pytest.mark.slow
+def test_render_shows_the_character_mesh_in_both_rows(walk_scene, tmp_path):
+    """The sample's own body: blue (animation) on top, orange (physics on the source) below;
+    without it, capsules (another picture)."""
+    import os
+    import subprocess
+    import sys
+
+    from matplotlib.image import imread
+
+    from conftest import REPO
+
+    source = bpy.data.objects["Humanoid"]
+    bake(source, walk_scene, 1, 60)
+    sheets = []
+    for name in ("with_body", "capsules"):
+        baked, out = tmp_path / f"{name}.blend", tmp_path / f"{name}.png"
+        bpy.ops.wm.save_as_mainfile(filepath=str(baked))
+        run = subprocess.run([sys.executable, "-m", "active_ragdoll", "render", str(baked),
+                              "--frames", "1,30,60", "--out", str(out)], capture_output=True,
+                             text=True, cwd=REPO, timeout=300,
+                             env={**os.environ, "LIBGL_ALWAYS_SOFTWARE": "1"})
+        assert run.returncode == 0, run.stderr
+        sheets.append(imread(out))
+        if name == "with_body":
+            bpy.data.objects.remove(bpy.data.objects["Humanoid_body"])
+    pixels = sheets[0]
+    top, bottom = pixels[:pixels.shape[0] // 2], pixels[pixels.shape[0] // 2:]
+    blue = lambda p: int((p[..., 2] > p[..., 0] + 0.15).sum())  # noqa: E731
+    orange = lambda p: int((p[..., 0] > p[..., 2] + 0.15).sum())  # noqa: E731
+    assert blue(top) > 1000 and orange(top) == 0
+    assert orange(bottom) > 1000 and blue(bottom) == 0
+    assert abs(orange(bottom) - blue(top)) < 0.2 * blue(top), "the same body in both rows"
+    assert np.abs(sheets[0] - sheets[1]).max() > 0.3, "the body, not the capsules"
