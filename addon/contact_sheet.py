@@ -127,7 +127,8 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
     layout = RagdollSession(source, scene).layout
     body = character_meshes(scene, source)
     track = ragdoll_track(source)
-    on_source = bool(body) and track is not None and not track.mute
+    playing = track is not None and not track.mute
+    on_source = bool(body) and playing
     collection = bpy.data.collections.new("contact_sheet")
     scene.collection.children.link(collection)
     target_objects = (list(body) if body
@@ -174,14 +175,14 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
                     obj.hide_render = False
                 for obj in body:
                     obj.color = color
-                if on_source:
+                if playing:
                     track.mute = color == TARGET_COLOR
                 tiles = [_render_frame(scene, f, os.path.join(folder, f"{f}.png"), camera,
                                        followed, layout.names[0]) for f in frames]
                 rows.append(np.concatenate(tiles, axis=1))
         _save_png(np.concatenate(rows[::-1], axis=0), path)
     finally:
-        if on_source:
+        if playing:
             track.mute = False
         for obj in hidden:
             obj.hide_render = False
