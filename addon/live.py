@@ -19,6 +19,7 @@ from .load.io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
 from .session import build_sessions, scene_fps
 from .settings_io import config_from_object
+from .source_bake import show_animation
 
 _sessions = {}
 _live_names = set()
@@ -207,13 +208,15 @@ def on_load(*_args):
 
 
 def start(source, scene):
-    """Turn live preview on for ``source``: the rig's baked action is kept but detached.
+    """Turn live preview on for ``source``: the rig's baked action is kept but detached, and
+    a Ragdoll track of a bake onto the source is muted, so the preview follows the animation.
 
     Raises:
         RagdollError: when the first step fails; live preview is off again then.
     """
     rig = ensure_physics_rig(source)
     _detach_baked_action(rig)
+    show_animation(source)
     source.active_ragdoll.status = ""
     source.active_ragdoll.live_error = ""
     source.active_ragdoll.live = True

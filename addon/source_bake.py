@@ -80,6 +80,16 @@ def ragdoll_tracks_muted(sources):
             _set_channel(source, path, values)
 
 
+def show_animation(source):
+    """Mute the source's Ragdoll track for good and give the channels only it keys their
+    values from before the first bake: the armature plays its animation again."""
+    track = ragdoll_track(source)
+    if track is not None:
+        track.mute = True
+    for path, values in json.loads(source.get(STATIC_KEY, "{}")).items():
+        _set_channel(source, path, values)
+
+
 def _set_channel(source, path, values):
     owner, attribute = path.rsplit(".", 1)
     setattr(source.path_resolve(owner), attribute, values)

@@ -268,3 +268,23 @@ def test_render_shows_the_character_mesh_in_both_rows(walk_scene, tmp_path):
     assert orange(bottom) > 1000 and blue(bottom) == 0
     assert abs(orange(bottom) - blue(top)) < 0.2 * blue(top), "the same body in both rows"
     assert np.abs(sheets[0] - sheets[1]).max() > 0.3, "the body, not the capsules"
+
+
+def test_live_preview_after_a_source_bake_follows_the_animation(walk_scene):
+    """Live preview reads the animation, not the baked physics: the Ragdoll track is muted
+    and the source's pose at each frame is the animation's again."""
+    from active_ragdoll.addon import live
+
+    source = bpy.data.objects["Humanoid"]
+    animated = {frame: world_pose(source, walk_scene, (frame,)) for frame in FRAMES}
+    bake(source, walk_scene, 1, END)
+    walk_scene.frame_set(END)
+    assert not np.array_equal(world_pose(source, walk_scene, (END,)), animated[END])
+    walk_scene.frame_set(1)
+    live.start(source, walk_scene)
+    try:
+        assert source.animation_data.nla_tracks[TRACK].mute
+        for frame in FRAMES:
+            assert np.array_equal(world_pose(source, walk_scene, (frame,)), animated[frame])
+    finally:
+        source.active_ragdoll.live = False
