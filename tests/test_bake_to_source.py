@@ -288,3 +288,23 @@ def test_live_preview_after_a_source_bake_follows_the_animation(walk_scene):
             assert np.array_equal(world_pose(source, walk_scene, (frame,)), animated[frame])
     finally:
         source.active_ragdoll.live = False
+
+
+def test_the_ball_hit_shows_on_the_sample_body():
+    """ball_hit: the ball (thrown at frame 48) moves the sample's own body away from the
+    animation, far more than the walk's tracking error before it."""
+    import os
+
+    from conftest import REPO
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "ball_hit.blend"))
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    body = bpy.data.objects["Humanoid_body"]
+    bake(source, scene, 1, 72)
+    frames = range(1, 73)
+    physics = {frame: vertex_positions(body, scene, frame) for frame in frames}
+    source.animation_data.nla_tracks[TRACK].mute = True
+    apart = np.array([np.abs(vertex_positions(body, scene, f) - physics[f]).max()
+                      for f in frames])
+    before, after = apart[:47].max(), apart[55:].max()
+    assert after > 0.025 and after > 2 * before, (before, after)
