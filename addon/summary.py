@@ -17,4 +17,6 @@ def summary_line(report):
             f"{tracking['mean_joint_error_rad']:.3f} rad, root error "
             f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {fell} "
             f"-> action '{report['output_action']}'"
+            + (f" and track 'Ragdoll' on '{report['armature']}'"
+               if report.get("source_action") else "")
             + "".join(f"; warning: {warning}" for warning in report["warnings"]))

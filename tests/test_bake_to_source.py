@@ -6,6 +6,7 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.source_bake import SOURCE_ACTION_SUFFIX, TRACK
+from active_ragdoll.addon.summary import summary_line
 from key_hashes import action_fingerprint
 
 FRAMES = (1, 40, 80)
@@ -79,6 +80,7 @@ def test_source_bake_deforms_the_mesh_as_the_physics_rig(walk_with_body):
     source.active_ragdoll.bake_to = "SOURCE"
     report = bake(source, scene, 1, END)
     assert report["source_action"] == f"Humanoid{SOURCE_ACTION_SUFFIX}"
+    assert "track 'Ragdoll' on 'Humanoid'" in summary_line(report)
     track = source.animation_data.nla_tracks[-1]
     assert track.name == TRACK and len(track.strips) == 1
     strip = track.strips[0]
