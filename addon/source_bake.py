@@ -209,7 +209,7 @@ def write_source_track(source, frames, channels, keep_previous=False):
     if animation.action is not None:
         _push_down(animation)
     old_track = animation.nla_tracks.get(TRACK)
-    old_action = None
+    stale_actions = []
     if old_track is not None:
         if keep_previous:
             number = 1
@@ -220,9 +220,9 @@ def write_source_track(source, frames, channels, keep_previous=False):
                 if strip.action is not None and strip.action.name == name:
                     strip.action.name = f"{name}.{number}"
         else:
-            old_action = [strip.action for strip in old_track.strips]
+            stale_actions = [strip.action for strip in old_track.strips]
             animation.nla_tracks.remove(old_track)
-    for stale in old_action or ():
+    for stale in stale_actions:
         if stale is not None and stale.users == 0:
             bpy.data.actions.remove(stale)
     old = bpy.data.actions.get(name)
