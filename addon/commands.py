@@ -54,6 +54,10 @@ def build_parser():
     bake_cmd.add_argument("--end", type=int, help="last frame (default: scene end)")
     bake_cmd.add_argument("--out", help="baked .blend to write (default: SCENE_baked.blend)")
     bake_cmd.add_argument("--report", help="JSON report to write")
+    bake_cmd.add_argument("--bake-to", choices=("source", "physics"),
+                          help="key the physics on the source armature as a 'Ragdoll' NLA "
+                               "track (and on the physics rig), or on the physics rig only "
+                               "(default: each armature's Bake To setting)")
     bake_cmd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help=f"override a setting ({', '.join(SET_KEYS)})")
     bake_cmd.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
@@ -222,6 +226,8 @@ def _bake(args):
         for source in sources:
             for name, value in overrides.items():
                 write_setting(source, name, value)
+            if args.bake_to:
+                source.active_ragdoll.bake_to = args.bake_to.upper()
         reports = bake_together(sources, scene, args.start, args.end,
                                 progress=progress_printer("bake"))
         saved = files.write(out, lambda path: save_blend(path, out))

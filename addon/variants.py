@@ -119,7 +119,9 @@ def bake_variant(scene, arguments, scene_bytes=None):
             with open(scene, "wb") as stream:
                 stream.write(scene_bytes)
         out, report = os.path.join(folder, "variant.blend"), os.path.join(folder, "variant.json")
-        command = bake_command() + [scene, "--out", out, "--report", report] + list(arguments)
+        # A sweep's variants are NLA tracks on the physics rig (see sweep_merge).
+        command = bake_command() + [scene, "--out", out, "--report", report,
+                                    "--bake-to", "physics"] + list(arguments)
         if _stopping.is_set():
             raise RagdollError("the sweep was stopped")
         process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -157,3 +157,23 @@ def test_ball_settings_from_the_command_line(tmp_path):
                       "--set", "balance_threshold_ns=-1")
     assert refused.returncode == 2 and "balance_threshold_ns" in refused.stderr
     assert not (tmp_path / "no.blend").exists()
+
+
+def test_bake_to_chooses_the_source_rigs_ragdoll_track_or_the_physics_rig_only(tmp_path):
+    import bpy
+
+    tracks = {}
+    for choice in ("source", "physics"):
+        out = tmp_path / f"{choice}.blend"
+        result = run_cli("bake", WALK_BLEND, "--start", "1", "--end", "12", "--out", str(out),
+                         "--bake-to", choice)
+        assert result.returncode == 0, result.stderr
+        bpy.ops.wm.open_mainfile(filepath=str(out))
+        source = bpy.data.objects["Humanoid"]
+        tracks[choice] = [track.name for track in source.animation_data.nla_tracks]
+        assert source.active_ragdoll.bake_to == choice.upper(), "the file says what was baked"
+        assert bpy.data.objects["Humanoid_ragdoll"].animation_data.action.name == (
+            "Humanoid_physics")
+    assert "Ragdoll" in tracks["source"] and "Ragdoll" not in tracks["physics"]
+    assert run_cli("bake", WALK_BLEND, "--bake-to", "mesh", "--out",
+                   str(tmp_path / "x.blend")).returncode == 2

@@ -77,7 +77,8 @@ def test_cli_refuses_a_bad_sweep_before_baking(tmp_path):
 def test_sweep_gives_the_keys_of_separate_bakes_in_one_file(tmp_path):
     singles = [subprocess.Popen(
         [sys.executable, "-m", "active_ragdoll", "bake", LIFT, "--out",
-         str(tmp_path / f"single{kg}.blend"), "--set", f"load_mass_kg={kg}"],
+         str(tmp_path / f"single{kg}.blend"), "--set", f"load_mass_kg={kg}",
+         "--bake-to", "physics"],
         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for kg in MASSES]
     assert all(process.wait(timeout=600) == 0 for process in singles)
     out = tmp_path / "sweep.blend"
