@@ -163,6 +163,10 @@ class ArmatureBridge:
         for bones, parents in self.copying_levels(body_bones):
             relative = np.linalg.solve(target_pose[:, parents], target_pose[:, bones])
             pose[:, bones] = pose[:, parents] @ relative
+        return self.basis_from_pose(pose)
+
+    def basis_from_pose(self, pose):
+        """(F, n, 4, 4) matrix_basis of every bone from its armature-space pose (F, n, 4, 4)."""
         basis = np.empty_like(pose)
         roots = self.parents < 0
         basis[:, roots] = self.rest_relative_inv[roots] @ pose[:, roots]
@@ -170,6 +174,15 @@ class ArmatureBridge:
         basis[:, child] = (self.rest_relative_inv[child]
                            @ np.linalg.solve(pose[:, self.parents[child]], pose[:, child]))
         return basis
+
+    def pose_from_basis(self, basis):
+        """(F, n, 4, 4) armature-space pose of every bone from its matrix_basis (F, n, 4, 4)
+        (bones are in parents-first order)."""
+        pose = np.empty_like(basis)
+        for bone, parent in enumerate(self.parents):
+            local = self.rest_relative[bone] @ basis[:, bone]
+            pose[:, bone] = local if parent < 0 else pose[:, parent] @ local
+        return pose
 
     def copying_levels(self, body_bones):
         """The bones that copy the target's pose relative to their parent (not simulated, not

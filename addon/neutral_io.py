@@ -49,7 +49,7 @@ def pose_at_frames(source, bridge, frames):
     Unkeyed channels keep the pose bone's current value.
     """
     curves = _bone_curves(source, bridge.names)
-    out = np.empty((len(frames), len(bridge.names), 4, 4))
+    basis = np.empty((len(frames), len(bridge.names), 4, 4))
     for index, frame in enumerate(frames):
         for bone, name in enumerate(bridge.names):
             pose_bone = source.pose.bones[name]
@@ -62,11 +62,8 @@ def pose_at_frames(source, bridge, frames):
                     if curve is not None:
                         value[axis] = curve.evaluate(frame)
                 values[channel] = value
-            out[index, bone] = _basis(pose_bone.rotation_mode, values)
-            parent = bridge.parents[bone]
-            relative = bridge.rest_relative[bone] @ out[index, bone]
-            out[index, bone] = relative if parent < 0 else out[index, parent] @ relative
-    return out
+            basis[index, bone] = _basis(pose_bone.rotation_mode, values)
+    return bridge.pose_from_basis(basis)
 
 
 def _basis(mode, values):

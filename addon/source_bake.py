@@ -141,18 +141,9 @@ def source_basis(bridge, rig_basis, rig_matrix, object_matrices):
         rig_matrix: (4, 4) the physics rig's world matrix.
         object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
     """
-    pose = np.empty_like(rig_basis)
-    for bone, parent in enumerate(bridge.parents):
-        local = bridge.rest_relative[bone] @ rig_basis[:, bone]
-        pose[:, bone] = local if parent < 0 else pose[:, parent] @ local
+    pose = bridge.pose_from_basis(rig_basis)
     pose = np.linalg.solve(object_matrices[:, None], np.asarray(rig_matrix) @ pose)
-    basis = np.empty_like(pose)
-    roots = bridge.parents < 0
-    basis[:, roots] = bridge.rest_relative_inv[roots] @ pose[:, roots]
-    child = ~roots
-    basis[:, child] = (bridge.rest_relative_inv[child]
-                       @ np.linalg.solve(pose[:, bridge.parents[child]], pose[:, child]))
-    return basis
+    return bridge.basis_from_pose(pose)
 
 
 def rotation_channels(rotation, mode):
