@@ -53,6 +53,29 @@ def cluster(tmp_path):
         logs.close()
 
 
+def busy_worker(workers, process, timeout_s=300):
+    """(psutil.Process of the first worker seen running a bake, its bake processes).
+
+    Either worker may get the first variant: the scheduler chooses, so wait for whichever
+    starts a bake child process first (a fresh machine can take a minute to start Blender).
+    """
+    deadline = time.monotonic() + timeout_s
+    watched = [psutil.Process(worker.pid) for worker in workers]
+    while time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()[1]
+        for worker in watched:
+            bakes = worker.children(recursive=True)
+            if bakes:
+                return worker, bakes
+        time.sleep(0.1)
+    raise AssertionError(f"no worker started a bake within {timeout_s} s")
+
+
+def victim_process(workers, victim):
+    """The Popen of the worker ``victim`` (a psutil.Process)."""
+    return next(worker for worker in workers if worker.pid == victim.pid)
+
+
 def sweep(out, *extra):
     return subprocess.Popen([sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND,
                              "--out", str(out), *SWEEP, *extra], cwd=REPO, text=True,
@@ -76,17 +99,12 @@ def test_cluster_sweep_gives_the_local_pools_keys(cluster, tmp_path):
 def test_a_killed_worker_loses_no_variant(cluster, tmp_path):
     address, workers = cluster
     process = sweep(tmp_path / "remote.blend", "--scheduler", address)
-    victim = psutil.Process(workers[0].pid)
-    deadline = time.monotonic() + 120
-    while not victim.children() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    bakes = victim.children(recursive=True)
-    assert bakes, "the first worker never started a bake"
+    victim, bakes = busy_worker(workers, process)
     for child in [victim] + bakes:
         child.send_signal(signal.SIGKILL)
     _, stderr = process.communicate(timeout=600)
     assert process.returncode == 0, stderr
-    assert workers[0].wait(timeout=10) == -signal.SIGKILL
+    assert victim_process(workers, victim).wait(timeout=10) == -signal.SIGKILL
     baked = fingerprints(tmp_path / "remote.blend")
     assert sorted(baked) == [f"Humanoid_physics kp={kp}" for kp in (600, 700, 800, 900)]
     assert sorted(os.listdir(tmp_path)) == ["dask.log", "remote.blend", "remote_sweep.json",
