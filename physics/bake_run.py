@@ -32,6 +32,7 @@ import numpy as np
 
 from .config import SETTINGS
 from .features import FootPlacementFeature
+from .feet_report import external_help, feet_figures, planted_feet
 from .recognition import role_report
 from .simulation import target_from_world
 from .tracking import MAX_ROOT_SPEED_MS, TrackingLog
@@ -333,6 +334,14 @@ def physics_report(record, config):
     report.update(measures)
     report.update(role_report(layout))
     report.update(world_summary(simulation, log, targets, feet))
+    surface_below = feet.surface_below if feet is not None else None
+    planted, legs = planted_feet(log, targets, surface_below)
+    report["external_help"] = external_help(log, planted)
+    report["feet"] = feet_figures(log, planted, legs, surface_below)
+    report["per_frame"]["external_force_n"] = [[round(float(v), 3) for v in row]
+                                               for row in log.external_force_n]
+    report["per_frame"]["external_torque_nm"] = [[round(float(v), 3) for v in row]
+                                                 for row in log.external_torque_nm]
     report.update(record.feature_reports())
     carry = report.get("load")
     if carry is not None and carry["grab_frames"] and not carry["held_frames"]:

@@ -34,6 +34,17 @@ SETTINGS = (
             "Strength of the force and torque that pull the root toward the animation "
             "(1 = default, 0 = free ragdoll)",
             source=WALK_TUNED),
+    Setting("assist", 0.1, 0.0, 1.0, "fraction", "Assist",
+            "Share of the body's weight and of the pull toward the animated position that "
+            "the root pin applies from outside; the stance legs carry the rest (1 = all by "
+            "the pin, as before the legs carried the body)",
+            source="the samples: at 0.1 the walk's ground carries 94% of the weight (40% "
+                   "at 1) with the pin's force at 9% of it (docs/DESIGN.md)"),
+    Setting("turn_assist", 1.0, 0.0, 1.0, "fraction", "Turn Assist",
+            "Share of the servo that keeps the pelvis's orientation that the root pin "
+            "applies from outside (at least the assist); the stance legs make the rest",
+            source="the lift sample: with the legs turning the pelvis (0.1) a 30 kg box "
+                   "tipped the trunk forward and the carrier fell (docs/DESIGN.md)"),
     Setting("physics_hz", 600.0, 60.0, 10000.0, "Hz", "Physics Rate",
             "Requested physics steps per second; rounded so whole steps fill each frame",
             source=WALK_TUNED),
@@ -81,6 +92,8 @@ class RagdollConfig:
     kd: float = SETTINGS_BY_NAME["kd"].default
     max_torque_nm: float = SETTINGS_BY_NAME["max_torque_nm"].default
     pin_strength: float = SETTINGS_BY_NAME["pin_strength"].default
+    assist: float = SETTINGS_BY_NAME["assist"].default
+    turn_assist: float = SETTINGS_BY_NAME["turn_assist"].default
     physics_hz: float = SETTINGS_BY_NAME["physics_hz"].default
     bone_gain: dict = field(default_factory=dict)
     bone_pin: dict = field(default_factory=dict)

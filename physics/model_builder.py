@@ -27,6 +27,7 @@ from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
 from .features import BallFeature, BuildContext, LoadFeature
 from .settings import Setting
+from .support import find_legs
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
@@ -43,6 +44,11 @@ DRAG_SETTINGS = (
             source="off: still air pushes a walker with under 1 N, and MuJoCo's drag model "
                    "doubles the cost of a step", soft_maximum=5000.0),
 )
+# How far behind the ankle a foot's heel reaches, in foot bone lengths (ankle to ball): the
+# ankle lies about a quarter of the foot's length in front of the heel and the ball about
+# 70% (Winter, "Biomechanics and Motor Control of Human Movement", 4th ed., table 4.1
+# foot landmarks), so the heel is ~0.5 bone lengths back; 0.4 keeps it inside the shoe.
+HEEL_BACK_FRACTION = 0.4
 # Joint-limit time constant (s) and damping ratio. MuJoCo's default 0.02 s lets a limb run far
 # past its cone (an elbow driven by 60 N*m: 26 degrees); with 4 ms a servo driving a joint
 # 30 degrees past its cone at full strength is stopped within 4 degrees of it
@@ -73,7 +79,11 @@ class RagdollModel:
         root_inertia_kgm2: whole-body rotational inertia about the root in the rest pose.
         joint_inertia_kgm2: (nb-1,) smallest rotational inertia of the bodies each ball joint
             moves, about the joint, in the rest pose.
-        foot_geoms: geom ids of the foot and toe capsules (empty for non-humanoids).
+        foot_geoms: geom ids of the foot and toe capsules and the heel spheres (empty for
+            non-humanoids).
+        heel_geoms: {foot body index: geom id of its heel sphere}.
+        leg_springs: (legs,) actuator id of each leg's axial spring (physics.support.find_legs
+            order; empty unless the ragdoll has two legs).
         mocap_bodies: {collider name: mocap id} of animated colliders.
         prefix: name prefix of this character's bodies, joints, actuators, load and balls
             ('' when it is alone in its model).
@@ -100,6 +110,8 @@ class RagdollModel:
     root_inertia_kgm2: float
     joint_inertia_kgm2: np.ndarray
     foot_geoms: np.ndarray
+    heel_geoms: dict
+    leg_springs: np.ndarray
     mocap_bodies: dict
     prefix: str
     root_qpos_adr: int
@@ -209,6 +221,7 @@ def build_world(characters, fps, colliders=(), drag=0.0):
         pinned.append([body for body in range(1, len(names))
                        if character.config.bone_pin.get(names[body], 0.0) > 0])
         _add_actuators(spec, names, pinned[-1], character.prefix)
+        _add_leg_springs(spec, character.layout, character.prefix)
     mocap = add_colliders(spec, colliders)
     _exclude_rest_contacts(spec, characters)
     context = BuildContext()
@@ -233,6 +246,12 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
     root = model.joint(f"{names[0]}_joint")
     feet = [model.geom(f"{name}_geom").id for name, role in zip(names, layout.roles)
             if role in FOOT_ROLES]
+    legs = find_legs(layout) if layout.humanoid else []
+    leg_springs = np.array([model.actuator(f"{names[leg['foot']]}_leg_spring").id
+                            for leg in legs], dtype=int)
+    heels = {body: model.geom(f"{name}_heel").id for body, (name, role)
+             in enumerate(zip(names, layout.roles)) if role == "foot" and layout.humanoid}
+    feet += list(heels.values())
     root_dofs = root.dofadr[0] + np.arange(3, 6)
     return RagdollModel(
         layout=layout,
@@ -258,6 +277,8 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
         joint_inertia_kgm2=np.array([np.linalg.eigvalsh(inertia[a:a + 3, a:a + 3]).min()
                                      for a in (j.dofadr[0] for j in joints)]),
         foot_geoms=np.array(feet, dtype=int),
+        heel_geoms=heels,
+        leg_springs=leg_springs,
         mocap_bodies=mocap,
         prefix=prefix,
         root_qpos_adr=int(root.qposadr[0]),
@@ -304,7 +325,49 @@ def _add_bodies(spec, layout, prefix):
                            solref=CONTACT_SOLREF, group=RAGDOLL_GROUP,
                            **capsule_geometry(length, float(layout.radii_m[body])))
         spec_body.add_site(name=f"{name}_com", pos=[0.0, 0.5 * length, 0.0])
+        if layout.humanoid and layout.roles[body] == "foot":
+            spec_body.add_geom(name=f"{name}_heel", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                               size=[float(layout.radii_m[body]), 0.0, 0.0], mass=0.0,
+                               pos=heel_position(layout, body), solref=CONTACT_SOLREF,
+                               group=RAGDOLL_GROUP)
         bodies.append(spec_body)
+
+
+def heel_position(layout, body):
+    """(3,) centre of a foot's heel sphere in the foot bone's frame, m.
+
+    The foot bone runs from the ankle to the ball, so its capsule has no heel: the ankle is
+    the back edge of the sole and a character whose centre of mass is over its ankles tips
+    backward. The heel sphere (the foot capsule's radius) is level with the sole (the foot's
+    and toe's capsules) in the rest pose, HEEL_BACK_FRACTION of the foot bone's length behind
+    the ankle; "down" is from the pelvis to the feet, so a rest pose lying down gets the
+    same heel.
+    """
+    rest = layout.skeleton.rest_world[layout.bones]
+    feet = [foot for foot, role in enumerate(layout.roles) if role == "foot"]
+    up = rest[0, :3, 3] - rest[feet, :3, 3].mean(axis=0)
+    up /= np.linalg.norm(up)
+    length, radius = float(layout.lengths_m[body]), float(layout.radii_m[body])
+    axis, ankle = rest[body, :3, 1], rest[body, :3, 3]
+    sole = min(_capsule_bottom(layout, sole, up) for sole in [body] + [
+        child for child, parent in enumerate(layout.parents)
+        if parent == body and layout.roles[child] == "toe"])
+    forward = axis - (axis @ up) * up
+    reach = float(np.linalg.norm(forward))
+    forward = forward / reach if reach > 1e-6 else np.zeros(3)
+    heel = ankle - forward * HEEL_BACK_FRACTION * length
+    heel += (min(sole + radius, float(ankle @ up)) - heel @ up) * up
+    return rest[body, :3, :3].T @ (heel - ankle)
+    return rest[:3, :3].T @ (heel - ankle)
+
+
+def _capsule_bottom(layout, body, up):
+    """Lowest height along ``up`` (3,) of a body's capsule surface in the rest pose, m."""
+    rest = layout.skeleton.rest_world[layout.bones[body]]
+    length, radius = float(layout.lengths_m[body]), float(layout.radii_m[body])
+    ends = [rest[:3, 3] + rest[:3, 1] * min(radius, 0.5 * length),
+            rest[:3, 3] + rest[:3, 1] * max(length - radius, 0.5 * length)]
+    return min(float(end @ up) for end in ends) - radius
 
 
 def capsule_geometry(length_m, radius_m):
@@ -351,6 +414,24 @@ def _add_actuators(spec, bone_names, pinned, prefix):
             pin.set_to_position(kp=1.0, kv=0.0)
             pin.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             pin.forcerange = [-1.0, 1.0]
+
+
+def _add_leg_springs(spec, layout, prefix):
+    """Per leg of a humanoid, a spatial tendon from the pelvis's centre of mass to the foot's
+    and a servo on its length: the stance leg's axial spring (physics.support sets its gains
+    each frame; zero while the root pin carries the body). The tendon's force pulls both ends
+    along the line between them, so it is internal: no net force or torque on the body."""
+    if not layout.humanoid:
+        return
+    root = f"{prefix}{layout.names[0]}_com"
+    for leg in find_legs(layout):
+        foot = f"{prefix}{layout.names[leg['foot']]}"
+        tendon = spec.add_tendon(name=f"{foot}_leg")
+        tendon.wrap_site(root)
+        tendon.wrap_site(f"{foot}_com")
+        spring = spec.add_actuator(name=f"{foot}_leg_spring", target=f"{foot}_leg",
+                                   trntype=mujoco.mjtTrn.mjTRN_TENDON)
+        spring.set_to_position(kp=0.0, kv=0.0)
 
 
 def _exclude_rest_contacts(spec, characters):

@@ -9,6 +9,8 @@ from . import segments
 from .features import BalanceFeature, BallFeature, FrameInputs, LoadFeature
 from .load import HELD_HAND_GAIN
 from .posture import DEFAULT_POSTURE
+from .support import (ASSIST_SETTLE_PER_S, LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST,
+                      LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
                          quat_log, quat_multiply, rigid, rigid_inverse)
 from .world import World
@@ -108,10 +110,13 @@ class Simulation:
         self._root_quat_ctrl = self.model.actuator_ctrladr[ragdoll.root_rotation_actuator] + np.arange(4)
         self._root_pos_ctrl = self.model.actuator_ctrladr[ragdoll.root_position_actuators]
         self._pin_ctrl = self.model.actuator_ctrladr[ragdoll.pin_actuators]
+        self._leg_ctrl = self.model.actuator_ctrladr[ragdoll.leg_springs]
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
         self.features = []
         self._reach_m = None
+        legs = find_legs(ragdoll.layout) if ragdoll.layout.humanoid else []
+        self.support = LegSupport(self, legs) if legs else None
         self.apply_gains(config)
 
     @property
@@ -166,24 +171,17 @@ class Simulation:
         model.dof_damping[ragdoll.joint_dof_adr[:, None] + np.arange(3)] = kd[:, None]
         self.joint_kd = kd
 
-        mass = layout.subtree_mass_kg[0]
-        omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
-        pin = config.pin_strength
-        k_rot = pin * ragdoll.root_inertia_kgm2 * omega**2
-        c_rot = pin * 2.0 * cfg.PIN_DAMPING_RATIO * ragdoll.root_inertia_kgm2 * omega
-        self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,
-                        k_rot * cfg.PIN_MAX_TORQUE_ERROR_RAD)
-        model.dof_damping[ragdoll.root_dof_adr + 3:ragdoll.root_dof_adr + 6] = c_rot
-        self._root_rot_feedforward = c_rot / k_rot if k_rot > 0 else 0.0
-        k_lin = pin * mass * omega**2
-        c_lin = pin * 2.0 * cfg.PIN_DAMPING_RATIO * mass * omega
-        f_max = pin * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * mass * cfg.GRAVITY_MS2
-        self._set_servo(ragdoll.root_position_actuators, k_lin, c_lin, -f_max, f_max)
-        self.model.actuator_biasprm[ragdoll.root_position_actuators, 0] = 0.0
-        self.model.actuator_biasprm[ragdoll.root_position_actuators[2], 0] = (
-            (pin if weight_support is None else weight_support)
-            * cfg.PIN_WEIGHT_SUPPORT * mass * cfg.GRAVITY_MS2)
+        balance = config.pin_strength if weight_support is None else weight_support
+        self._pin_strengths = (config.pin_strength, balance)
+        if self.support is None:
+            config = config.with_values(assist=1.0, turn_assist=1.0)
+        if self.support is not None:
+            self.support.set_share(balance * (1.0 - config.assist),
+                                   balance * (1.0 - max(config.assist, config.turn_assist)))
+        self._root_assist = None
+        self.write_root_pin(config.assist)
 
+        omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
         weights = np.array([config.bone_pin.get(names[b], 0.0) for b in ragdoll.pin_bodies])
         pin_mass = layout.masses_kg[ragdoll.pin_bodies]
         for body, actuators, weight, body_mass in zip(ragdoll.pin_bodies, ragdoll.pin_actuators,
@@ -193,6 +191,32 @@ class Simulation:
             limit = weight * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * body_mass * cfg.GRAVITY_MS2
             self._set_servo(actuators, k, c, -limit, limit)
         self._pin_feedforward = 2.0 * cfg.PIN_DAMPING_RATIO / omega
+
+    def write_root_pin(self, assist):
+        """Write the root pin's gains for the share ``assist`` (0..1) of the root wrench it
+        applies from outside (the stance legs produce the rest; physics.support)."""
+        if assist == self._root_assist:
+            return
+        self._root_assist = assist
+        ragdoll, model = self.ragdoll, self.model
+        strength, balance = self._pin_strengths
+        mass = ragdoll.layout.subtree_mass_kg[0]
+        omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
+        pin = strength * assist
+        turn = strength * max(assist, self.config.turn_assist)
+        k_rot = turn * ragdoll.root_inertia_kgm2 * omega**2
+        c_rot = turn * 2.0 * cfg.PIN_DAMPING_RATIO * ragdoll.root_inertia_kgm2 * omega
+        self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,
+                        k_rot * cfg.PIN_MAX_TORQUE_ERROR_RAD)
+        model.dof_damping[ragdoll.root_dof_adr + 3:ragdoll.root_dof_adr + 6] = c_rot
+        self._root_rot_feedforward = c_rot / k_rot if k_rot > 0 else 0.0
+        k_lin = pin * mass * omega**2
+        c_lin = pin * 2.0 * cfg.PIN_DAMPING_RATIO * mass * omega
+        f_max = pin * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * mass * cfg.GRAVITY_MS2
+        self._set_servo(ragdoll.root_position_actuators, k_lin, c_lin, -f_max, f_max)
+        model.actuator_biasprm[ragdoll.root_position_actuators, 0] = 0.0
+        model.actuator_biasprm[ragdoll.root_position_actuators[2], 0] = (
+            balance * assist * cfg.PIN_WEIGHT_SUPPORT * mass * cfg.GRAVITY_MS2)
 
     def damping_limit(self):
         """(nb-1,) most joint damping the timestep keeps stable, N*m*s/rad.
@@ -323,7 +347,26 @@ class Simulation:
     @property
     def interactive(self):
         """Whether a feature needs the ragdoll stepped one frame at a time."""
-        return any(feature.interactive for feature in self.features)
+        return self.legs_carry or any(feature.interactive for feature in self.features)
+
+    @property
+    def legs_carry(self):
+        """Whether the stance legs produce part of the root wrench (then every frame's
+        control depends on the state, so the ragdoll is stepped one frame at a time)."""
+        config = self.base_config
+        return (self.support is not None and config.assist < 1.0
+                and config.pin_strength > 0.0)
+
+    def add_leg_support(self, rows, target, next_target):
+        """Set the stance legs' springs for the coming frame from the state now, add their
+        joint torques to its control ``rows`` (substeps, nu), and set the root pin's share of
+        the balance; see physics.support."""
+        if self.legs_carry:
+            rows[:, self._motor_ctrl] += self.support.update(target, next_target)
+            wanted = self.config.assist if self.support.stance.any() else max(
+                self.config.assist, LOST_CONTACT_ASSIST)
+            settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
+            self.write_root_pin(max(wanted, self._root_assist - settle))
 
     def _feature(self, kind):
         return next((feature for feature in self.features if isinstance(feature, kind)), None)
@@ -402,6 +445,14 @@ class Simulation:
         if len(self.ragdoll.pin_bodies):
             pins = self.ragdoll.pin_bodies
             rows[..., self._pin_ctrl] = com[..., pins, :] + lead[..., pins, :]
+        if self.support is not None:
+            feet = self.support.feet
+            length = np.linalg.norm(com[..., feet, :] - com[..., :1, :], axis=-1)
+            change = np.linalg.norm(next_target.com_pos[..., feet, :]
+                                    - next_target.com_pos[..., :1, :], axis=-1) - np.linalg.norm(
+                target.com_pos[..., feet, :] - target.com_pos[..., :1, :], axis=-1)
+            rows[..., self._leg_ctrl] = length + (LEG_SPRING_LEAD_S / frame_dt) * change[
+                ..., None, :]
         return rows
 
     def step_controls(self, rows, after_substep=None):

@@ -1,7 +1,9 @@
 """Record a simulation frame by frame, then measure how well it followed its targets."""
 
+import mujoco
 import numpy as np
 
+from .environment import ENVIRONMENT_GROUP
 from .posture import SUPPORT_HEIGHT_M
 from .transforms import matrix_from_quat, quat_angle, rigid
 
@@ -49,6 +51,14 @@ class TrackingLog:
         self.body_com = np.empty((count, len(self._bodies), 3))
         self.load_com = np.full((count, 3), np.nan)
         self.load_carried_kg = np.zeros(count)
+        self.external_force_n = np.zeros((count, 3))
+        self.external_torque_nm = np.zeros((count, 3))
+        self.ground_force_n = np.zeros(count)
+        self.sole_contact = np.zeros((count, len(self._feet)), dtype=bool)
+        self._is_sole = np.full(ragdoll.model.ngeom, -1)
+        self._is_sole[self._feet] = np.arange(len(self._feet))
+        self._ground = ragdoll.model.geom_group == ENVIRONMENT_GROUP
+        self._contact_force = np.zeros(6)
         self.recorded = 0
 
     def record(self):
@@ -70,7 +80,35 @@ class TrackingLog:
         if hold is not None and hold.held:
             self.load_com[index] = data.xipos[hold.body]
             self.load_carried_kg[index] = hold.carried_mass_kg
+        self._record_help(index)
         self.recorded += 1
+
+    def _record_help(self, index):
+        """The external wrench on the character and the ground's vertical force on its soles.
+
+        Joint actuators and joint damping act between bodies; only the root pin, the bone
+        pins and the root's own damping act from outside, and they are exactly the
+        generalized force on the free joint: its translation dofs (world frame) hold the
+        external force, its rotation dofs (root frame) the torque about the root.
+        """
+        data, model, dof = self.simulation.data, self.simulation.model, self._root_dof
+        external = data.qfrc_actuator[dof:dof + 6] + data.qfrc_damper[dof:dof + 6]
+        self.external_force_n[index] = external[:3]
+        root = self.simulation.ragdoll.body_ids[0]
+        self.external_torque_nm[index] = data.xmat[root].reshape(3, 3) @ external[3:]
+        if not data.ncon:
+            return
+        pairs = data.contact.geom[:data.ncon]
+        vertical = 0.0
+        for first, second in ((0, 1), (1, 0)):
+            soles = self._is_sole[pairs[:, first]]
+            touching = soles >= 0
+            self.sole_contact[index, soles[touching]] = True
+            for contact in np.flatnonzero(touching & self._ground[pairs[:, second]]):
+                mujoco.mj_contactForce(model, data, int(contact), self._contact_force)
+                frame = data.contact.frame[contact].reshape(3, 3)
+                vertical += abs(float(frame.T @ self._contact_force[:3] @ [0.0, 0.0, 1.0]))
+        self.ground_force_n[index] = vertical
 
     def body_world(self):
         """(F, nb, 4, 4) rigid world transform of each body at each recorded frame."""

@@ -137,6 +137,7 @@ class World:
                                                          next_targets, grabs, strict=True):
             target, next_target, watcher = simulation.before_frame(target, next_target, grab)
             simulation.control_rows(target, next_target, out=rows)
+            simulation.add_leg_support(rows, target, next_target)
             if watcher is not None:
                 watchers.append(watcher)
         if len(watchers) > 1:
@@ -161,7 +162,8 @@ class World:
         """
         data, model = self.data, self.model
         if after_substep is None and not self.impulses:
-            self._rollout(rows)
+            states = self._rollout(rows)
+            self._restore_last_step(states[-2], states[-1], rows[-1])
             rows = ()
         for substep, row in enumerate(rows):
             data.ctrl[:] = row
@@ -202,24 +204,34 @@ class World:
         model, data = self.model, self.data
         count, substeps, nu = rows.shape
         states = self._rollout(rows.reshape(count * substeps, nu))
-        warmstart = data.qacc_warmstart.copy()
         for index in range(count):
             end = (index + 1) * substeps
             state = states[end]
-            mujoco.mj_setState(model, data, states[end - 1], _STATE)
-            data.ctrl[:] = rows[index, -1]
-            mujoco.mj_fwdPosition(model, data)
-            mujoco.mj_fwdVelocity(model, data)
-            mujoco.mj_fwdActuation(model, data)
-            mujoco.mj_setState(model, data, state, _STATE)
-            mujoco.mj_kinematics(model, data)
+            self._restore_last_step(states[end - 1], state, rows[index, -1])
             self.frame += 1
             if not np.isfinite(state).all():
                 self.check_stable()
             if after_frame is not None:
                 after_frame(index)
-        data.qacc_warmstart[:] = warmstart
         self.check_stable()
+
+    def _restore_last_step(self, before, after, row):
+        """Leave ``data`` as mj_step leaves it after the step from state ``before`` to
+        ``after`` with controls ``row``: the state ``after``, its body poses, and the forces
+        of that step (actuators, damping, contacts and their constraint forces), which a
+        rollout does not keep."""
+        model, data = self.model, self.data
+        warmstart = data.qacc_warmstart.copy()
+        mujoco.mj_setState(model, data, before, _STATE)
+        data.ctrl[:] = row
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        mujoco.mj_fwdActuation(model, data)
+        mujoco.mj_fwdAcceleration(model, data)
+        mujoco.mj_fwdConstraint(model, data)
+        mujoco.mj_setState(model, data, after, _STATE)
+        mujoco.mj_kinematics(model, data)
+        data.qacc_warmstart[:] = warmstart
 
     def _rollout(self, rows):
         """Step once per control row (steps, nu) in one ``mujoco.rollout`` from the current

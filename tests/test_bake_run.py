@@ -5,6 +5,7 @@ also show that the bake engine needs nothing from Blender.
 """
 
 import numpy as np
+import pytest
 
 from active_ragdoll.physics import RagdollConfig, Simulation, TargetPose, build_model
 from active_ragdoll.physics.bake_run import CharacterFrames, run_bake
@@ -43,12 +44,15 @@ def _frames_read(calls):
     return [frame for start, stop in calls for frame in range(start, stop)]
 
 
-def test_a_run_reads_every_frame_once_in_order_and_tracks_it():
+@pytest.mark.parametrize("assist, strategy", [(1.0, "chunked"), (0.1, "interactive")])
+def test_a_run_reads_every_frame_once_in_order_and_tracks_it(assist, strategy):
+    """With the root pin doing it all, MuJoCo steps chunks of frames while the next are read;
+    with the legs carrying the body, each frame's control depends on the state."""
     targets = arm_swing_targets(FRAMES, amplitude_deg=40.0)
-    simulation, _ = standing_simulation()
+    simulation, _ = standing_simulation(RagdollConfig(assist=assist))
     source = ListSource(targets)
     run = run_bake([simulation], np.arange(1, FRAMES + 1), source)
-    assert run.strategy == "chunked"
+    assert run.strategy == strategy
     assert _frames_read(source.read_calls) == list(range(FRAMES))
     summary = run.records[0].log.summary(TargetPose.stack(targets))
     assert not summary["fell"]

@@ -40,12 +40,15 @@ def test_two_characters_bake_together_and_collide():
     assert alone["tracking"]["max_root_position_error_m"] < 0.02, "it stands still alone"
 
     walker_report, bystander_report = bake_together([walker, bystander], scene)
-    # The walker runs into the bystander, which is pushed well off the spot it holds.
+    # The walker runs into the bystander, which is pushed well off the spot it holds; the
+    # walker's toe catches the bystander's shin and, its legs carrying it, it trips and falls.
     assert bystander_report["tracking"]["max_root_position_error_m"] > 0.2
     assert walker_report["tracking"]["max_root_position_error_m"] > 0.2
     for report in (walker_report, bystander_report):
         assert report["world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
-        assert not report["fell"]
+    assert not bystander_report["fell"]
+    first_touch = min(impact["frame"] for impact in walker_report["impacts"])
+    assert walker_report["fell"] and walker_report["fall_frame"] > first_touch
     rig = bpy.data.objects["Bystander_ragdoll"]
     values = np.concatenate([v for v in _baked_keys(bystander).values()])
     assert np.isfinite(values).all()
@@ -140,7 +143,7 @@ def test_live_armatures_share_one_world_and_collide():
         moved = max(moved, float(np.linalg.norm(
             live.live_session("Bystander").simulation.body_world()[0, :3, 3] - start)))
     assert live.live_session("Humanoid").simulation.frame == 79, "it stepped, never reset"
-    assert moved > 0.2, "the walker pushes the bystander in live preview too"
+    assert moved > 0.1, "the walker pushes the bystander in live preview too (then trips)"
     bystander.active_ragdoll.live = False
     scene.frame_set(80)
     assert len(live.live_session("Humanoid").simulation.world.simulations) == 1

@@ -1,0 +1,242 @@
+"""Legs carry the body: the root's balance made by the stance legs instead of an outside pin.
+
+What the root pin applies from outside (physics.simulation: the body's weight, the spring and
+damper that pull the pelvis toward the animation, the servo that keeps the trunk's
+orientation) is made, for the share ``1 - assist`` (physics.config), by the legs whose soles
+touch the ground:
+
+- **height and weight**: each stance leg has an axial spring from the foot's centre of mass
+  to the pelvis's (a MuJoCo tendon servo, run at every physics step, as stiff and damped as
+  the root pin) that pushes with its share of the weight, the load the hands carry
+  included. Its force acts along the line between its ends, so it is internal: the ground
+  carries it, or the foot lifts;
+- **trunk orientation**: the root pin's orientation servo, mapped onto the stance legs'
+  joints by the transposed rotational Jacobian of the sole (virtual model control: Pratt et
+  al., "Virtual model control: an intuitive approach for bipedal locomotion", IJRR 2001;
+  Coros, Beaudoin and van de Panne, "Generalized Biped Walking Control", SIGGRAPH 2010),
+  set once per animation frame.
+
+Stance comes from the contacts at the frame's start; in double stance the foot nearer the
+centre of mass carries more. The pelvis's horizontal position is left to the joint servos
+and the pin's share: pushing it through the feet made them skate (docs/DESIGN.md). While no
+sole touches the ground the pin takes over (LOST_CONTACT_ASSIST).
+"""
+
+import mujoco
+import numpy as np
+
+from . import config as cfg
+from .environment import ENVIRONMENT_GROUP
+from .segments import bone_side
+
+# The root pin's share while no sole touches the ground (a flight phase, a foot that missed
+# its step): the legs cannot hold the body then. Half of the old pin: the full pin (1)
+# jerked the lift sample's 30 kg box out of the hands when a heel left the floor.
+LOST_CONTACT_ASSIST = 0.5
+# How fast the pin's share falls back to the assist once a sole touches again (per second):
+# at once, it would drop the body the moment a toe grazes the ground.
+ASSIST_SETTLE_PER_S = 10.0
+# Natural frequency of the legs' servo on the pelvis's orientation (critically damped). It is
+# set once per animation frame, and a servo that fast sampled that slowly overshoots:
+# standing still at 24 fps with no assist, 1 Hz and above fell within 4 s, 0.5 Hz stood.
+# (As a MuJoCo servo of the pelvis relative to the foot, run every step, it rolled the feet
+# off the ground: the walk lost contact in 16 of its frames at 0.5 Hz, 12 at 1 Hz.)
+LEG_TURN_HZ = 0.5
+# Natural frequency and damping ratio of a stance leg's axial spring: the root pin's, so the
+# legs hold the body's height as firmly as the pin did.
+LEG_SPRING_HZ = 2.5
+LEG_SPRING_DAMPING_RATIO = 1.0
+# The spring's target leads by its damping over its stiffness, so it follows a moving target
+# without lag (as the root pin's target does).
+LEG_SPRING_LEAD_S = 2.0 * LEG_SPRING_DAMPING_RATIO / (2.0 * np.pi * LEG_SPRING_HZ)
+# A leg's push is its weight share over the cosine of the leg's tilt, tilts beyond 60
+# degrees counted as 60 (a leg that far over would throw the body sideways).
+MIN_LEG_UPRIGHT = 0.5
+LEG_ROLES = ("thigh", "shin", "foot", "toe")
+
+
+class LegSupport:
+    """The stance legs' share of the root's balance for one ragdoll: their springs' gains and
+    the joint torques that turn the pelvis, set once per animation frame.
+
+    Args:
+        simulation: physics.simulation.Simulation (its ragdoll has two legs with a foot).
+        legs: [{role: body index}] of each leg, from ``find_legs``.
+    """
+
+    def __init__(self, simulation, legs):
+        self.simulation = simulation
+        ragdoll, model = simulation.ragdoll, simulation.model
+        self.legs = legs
+        self._root_body = int(ragdoll.body_ids[0])
+        self._root_site = model.site(f"{ragdoll.prefix}{ragdoll.layout.names[0]}_com").id
+        self._root_dof = ragdoll.root_dof_adr
+        self.mass_kg = float(model.body_mass[ragdoll.body_ids].sum())
+        # Each leg's joint dofs and joint indices, thigh to toe.
+        self._leg_dofs = [np.concatenate([ragdoll.joint_dof_adr[leg[role] - 1] + np.arange(3)
+                                          for role in LEG_ROLES if role in leg]) for leg in legs]
+        self._leg_joints = [np.array([leg[role] - 1 for role in LEG_ROLES if role in leg])
+                            for leg in legs]
+        # Each sole geom's leg, and its rank: 0 on the foot (capsule, heel), 1 on the toe.
+        self._sole_owner = np.full(model.ngeom, -1)
+        self._sole_rank = np.zeros(model.ngeom, dtype=int)
+        self._sole_body = []
+        for index, leg in enumerate(legs):
+            roles = [role for role in ("foot", "toe") if role in leg]
+            self._sole_body.append([int(ragdoll.body_ids[leg[role]]) for role in roles])
+            for rank, role in enumerate(roles):
+                geoms = sole_geoms(ragdoll, leg[role])
+                self._sole_owner[geoms] = index
+                self._sole_rank[geoms] = rank
+        self.feet = np.array([leg["foot"] for leg in legs], dtype=int)
+        self._springs = ragdoll.leg_springs
+        self._jacr = np.zeros((3, model.nv))
+        self._error, self._goal_spin = np.zeros(3), np.zeros(3)
+        self.torque = np.zeros((len(ragdoll.joint_dof_adr), 3))
+        self._foot_sites = [model.site(f"{ragdoll.prefix}{ragdoll.layout.names[foot]}_com").id
+                            for foot in self.feet]
+        self._ground = model.geom_group == ENVIRONMENT_GROUP
+        self.share = self.turn_share = 0.0
+        self.stance = np.zeros(len(legs), dtype=bool)
+
+    def set_share(self, share, turn_share):
+        """Set the fractions (0..) of the root's balance the legs make: of its weight and
+        height (pin strength times (1 - assist) times what the weak balance leaves), and of
+        the pelvis's orientation (the same with the turn assist)."""
+        self.share, self.turn_share = float(share), float(turn_share)
+
+    def _ground_contacts(self):
+        """(leg (k,), sole rank (k,), position (k, 3)) of the contacts between a sole geom and
+        a ground or collider geom now; rank 0 is the foot (capsule or heel), 1 the toe."""
+        data = self.simulation.data
+        count = data.ncon
+        pairs = data.contact.geom[:count]
+        first_is_sole = self._sole_owner[pairs[:, 0]] >= 0
+        sole = np.where(first_is_sole, pairs[:, 0], pairs[:, 1])
+        other = np.where(first_is_sole, pairs[:, 1], pairs[:, 0])
+        keep = (self._sole_owner[sole] >= 0) & self._ground[other]
+        return (self._sole_owner[sole[keep]], self._sole_rank[sole[keep]],
+                data.contact.pos[:count][keep])
+
+    def stance_legs(self):
+        """(legs,) whether each leg's foot or toe touches a ground or collider geom now."""
+        legs, _, _ = self._ground_contacts()
+        stance = np.zeros(len(self.legs), dtype=bool)
+        stance[legs] = True
+        return stance
+
+    def update(self, target, next_target):
+        """Set the stance legs' springs for the coming frame from the state now, and return
+        the joint torques (nb-1, 3) that turn the pelvis toward its target (zeros in the air).
+
+        Args:
+            target, next_target: one-frame TargetPoses the frame tracks from and to.
+        """
+        self.torque[:] = 0.0
+        legs, ranks, positions = self._ground_contacts()
+        stance = np.zeros(len(self.legs), dtype=bool)
+        stance[legs] = True
+        self.stance = stance
+        if self.share <= 0.0 or not stance.any():
+            self._write_springs(np.zeros(len(self.legs)), 0.0)
+            return self.torque
+        model, data = self.simulation.model, self.simulation.data
+        mujoco.mj_comPos(model, data)
+        mass, com = self._centre_of_mass()
+        soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
+        shares = self._leg_shares(soles, com, stance)
+        self._write_springs(shares * self.share, mass)
+        if self.turn_share <= 0.0:
+            return self.torque
+        turn = self.turn_share * self._pelvis_torque(target, next_target)
+        for leg, leg_share in enumerate(shares):
+            if leg_share <= 0.0:
+                continue
+            point, sole = soles[leg]
+            mujoco.mj_jac(model, data, None, self._jacr, point, sole)
+            tau = -self._jacr[:, self._leg_dofs[leg]].T @ (leg_share * turn)
+            self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
+        return self.torque
+
+    def _pelvis_torque(self, target, next_target):
+        """(3,) world torque of the root pin's orientation servo at full strength and
+        LEG_TURN_HZ, toward ``next_target``'s root orientation, N*m."""
+        data, frame_dt = self.simulation.data, self.simulation.ragdoll.frame_dt_s
+        omega = 2.0 * np.pi * LEG_TURN_HZ
+        damping = 2.0 * cfg.PIN_DAMPING_RATIO * omega
+        mujoco.mju_subQuat(self._error, next_target.root_quat, data.xquat[self._root_body])
+        mujoco.mju_subQuat(self._goal_spin, next_target.root_quat, target.root_quat)
+        spin = data.qvel[self._root_dof + 3:self._root_dof + 6]
+        rotation = data.xmat[self._root_body].reshape(3, 3)
+        inertia = self.simulation.ragdoll.root_inertia_kgm2
+        return inertia * (rotation @ (omega**2 * self._error
+                                      + damping * (self._goal_spin / frame_dt - spin)))
+
+    def _sole_point(self, leg, legs, ranks, positions):
+        """(mean contact point (3,), body id) where the ground holds ``leg``: its foot when the
+        foot touches, else its toe; None in the air."""
+        mine = legs == leg
+        if not mine.any():
+            return None
+        nearest = mine & (ranks == ranks[mine].min())
+        return positions[nearest].mean(axis=0), self._sole_body[leg][int(ranks[nearest][0])]
+
+    def _write_springs(self, shares, mass):
+        """Set each leg's axial spring for its ``shares`` (legs,) of the body: the root pin's
+        stiffness and damping on that share of the body's mass, and a push that carries that
+        share of the weight of ``mass`` kg (body and carried load) along the leg."""
+        model, data = self.simulation.model, self.simulation.data
+        pelvis = data.site_xpos[self._root_site]
+        omega = 2.0 * np.pi * LEG_SPRING_HZ
+        damping = 2.0 * LEG_SPRING_DAMPING_RATIO * omega
+        for leg, (spring, leg_share) in enumerate(zip(self._springs, shares)):
+            kp, kv = leg_share * self.mass_kg * omega**2, leg_share * self.mass_kg * damping
+            push = 0.0
+            if leg_share > 0.0:
+                line = pelvis - data.site_xpos[self._foot_sites[leg]]
+                upright = max(line[2] / max(np.linalg.norm(line), 1e-6), MIN_LEG_UPRIGHT)
+                push = leg_share * mass * cfg.GRAVITY_MS2 / upright
+            model.actuator_gainprm[spring, 0] = kp
+            model.actuator_biasprm[spring, 0:3] = (push, -kp, -kv)
+
+    def _centre_of_mass(self):
+        """(mass kg, centre of mass (3,)) of the body plus the load its hands carry."""
+        simulation, data = self.simulation, self.simulation.data
+        com, mass = data.subtree_com[self._root_body].copy(), self.mass_kg
+        hold = simulation.hold
+        if hold is not None and hold.held and hold.carried_mass_kg > 0.0:
+            carried = hold.carried_mass_kg
+            com = (mass * com + carried * data.xipos[hold.body]) / (mass + carried)
+            mass += carried
+        return mass, com
+
+    def _leg_shares(self, contacts, com, stance):
+        """(legs,) share of the wrench each stance leg carries: in double stance, by where the
+        centre of mass lies between the two contact points (the nearer foot carries more)."""
+        shares = stance.astype(float)
+        if stance.all() and len(stance) == 2:
+            first, second = contacts[0][0][:2], contacts[1][0][:2]
+            between = second - first
+            length = float(between @ between)
+            along = 0.5 if length < 1e-8 else float(
+                np.clip((com[:2] - first) @ between / length, 0.0, 1.0))
+            shares = np.array([1.0 - along, along])
+        return shares
+
+
+def sole_geoms(ragdoll, body):
+    """Geom ids that a foot or toe body stands on: its capsule, and a foot's heel sphere."""
+    heel = ragdoll.heel_geoms.get(body)
+    return [int(ragdoll.geoms[body])] + ([int(heel)] if heel is not None else [])
+
+
+def find_legs(layout):
+    """[{role: body index}] of the layout's legs (each with a thigh, shin and foot), left
+    first; empty unless there are exactly two."""
+    legs = []
+    for side in "LR":
+        bones = {role: body for body, (name, role) in enumerate(zip(layout.names, layout.roles))
+                 if role in LEG_ROLES and bone_side(name) == side}
+        if {"thigh", "shin", "foot"} <= set(bones):
+            legs.append(bones)
+    return legs if len(legs) == 2 else []
