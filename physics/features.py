@@ -28,6 +28,7 @@ from .foot_placement import FootPlacer
 from .load import LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
+from .support import find_legs
 from .transforms import rigid
 
 
@@ -166,21 +167,56 @@ class LoadRecorder(Recorder):
         self.held = np.zeros(count, dtype=bool)
         self.lean = np.zeros(count)
         self.support = np.zeros(count)
+        self.carried = np.zeros(count, dtype=bool)
+        self.knee_flexion = np.zeros((count, 2))
+        self.pelvis_shift = np.zeros(count)
+        self.tilt = np.zeros(count)
+        self.hand_gap = np.zeros(count)
+        self._grab_up = None
         posture = feature.posture
         self.trunk_body = posture.chest if posture.chest is not None else posture.spine
         layout = simulation.ragdoll.layout
         self.trunk_bone = layout.bones[self.trunk_body] if self.trunk_body is not None else None
+        self.legs = find_legs(layout)
 
     def record(self, index, world):
         simulation, hold, posture = self.simulation, self.feature.hold, self.feature.posture
         self.load_pose[index] = simulation.load_pose()
         self.held[index] = hold.held
+        self._record_carry(index, world)
         if index and hold.held and self.trunk_bone is not None:
             self.support[index] = posture.support_distance_m()
             if posture.direction is not None:
                 simulated_up = simulation.body_world()[self.trunk_body, :3, 1]
                 animated_up = world[index, self.trunk_bone, :3, 1]
                 self.lean[index] = float(np.dot(animated_up - simulated_up, posture.direction))
+
+    def _record_carry(self, index, world):
+        """While the hands carry the whole load: each knee's extra flexion over the
+        animation's (rad), the pelvis's shift from the animation's along the facing
+        direction (m, negative is back), the load's tilt since the grab (rad) and the
+        largest gap between a hand and the load (m)."""
+        simulation, hold = self.simulation, self.feature.hold
+        if not hold.held:
+            self._grab_up = None
+            return
+        rotation = self.load_pose[index, :3, :3]
+        if self._grab_up is None:
+            self._grab_up = rotation.T @ np.array([0.0, 0.0, 1.0])
+        self.tilt[index] = np.arccos(np.clip((rotation @ self._grab_up)[2], -1.0, 1.0))
+        self.carried[index] = hold.carried_share >= 1.0
+        layout, bodies = simulation.ragdoll.layout, simulation.body_world()
+        for leg_index, leg in enumerate(self.legs):
+            chain = [leg[role] for role in ("thigh", "shin", "foot")]
+            simulated = _flexion(*(bodies[body, :3, 3] for body in chain))
+            animated = _flexion(*(world[index, layout.bones[body], :3, 3] for body in chain))
+            self.knee_flexion[index, leg_index] = simulated - animated
+        facing = simulation.facing_xy()
+        facing = facing / max(np.linalg.norm(facing), 1e-9)
+        shift = bodies[0, :2, 3] - world[index, layout.bones[0], :2, 3]
+        self.pelvis_shift[index] = float(shift @ facing)
+        reach = 4.0 * hold.load.grab_distance_m  # hand_distance_m's farthest measure
+        self.hand_gap[index] = min(max(hold.hand_distance_m(), 0.0), reach)
 
     def report(self, grabs):
         hold, posture, held = self.feature.hold, self.feature.posture, self.held
@@ -203,8 +239,29 @@ class LoadRecorder(Recorder):
                 "mean": float(support.mean()) if held.any() else 0.0,
                 "max": float(support.max()) if held.any() else 0.0},
             "com_in_support_fraction": float(np.mean(support == 0.0)) if held.any() else 0.0,
+            "carry": self._carry_report(),
             "load_pose": self.load_pose,
         }
+
+    def _carry_report(self):
+        """The carry's measures (see _record_carry) over the frames the whole load is carried."""
+        carried = self.carried
+        if not carried.any():
+            return None
+        return {
+            "frames": int(carried.sum()),
+            "mean_extra_knee_flexion_rad": float(self.knee_flexion[carried].mean()),
+            "mean_pelvis_shift_m": float(self.pelvis_shift[carried].mean()),
+            "max_tilt_rad": float(self.tilt[carried].max()),
+            "max_hand_gap_m": float(self.hand_gap[carried].max()),
+        }
+
+
+def _flexion(hip, knee, ankle):
+    """Angle (rad) between the thigh (hip to knee) and the shin (knee to ankle): 0 straight."""
+    thigh, shin = knee - hip, ankle - knee
+    cosine = thigh @ shin / max(np.linalg.norm(thigh) * np.linalg.norm(shin), 1e-12)
+    return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 class BallFeature(Feature):

@@ -110,7 +110,9 @@ def feet_figures(log, planted, legs, surface_below=None):
         "net_slide_cm_max": float(max(slides) * 100.0) if slides else 0.0,
         "floating_share": float(floating.mean()) if floating.size else 0.0,
         "frames_without_contact": int((any_planted & ~sole_any).sum()),
+        "feet": [layout.names[leg["foot"]] for leg in legs],
         "per_frame_gap_m": [[round(float(g), 4) for g in row] for row in gap],
+        "per_frame_planted": planted.tolist(),
     }
 
 

@@ -1,0 +1,120 @@
+"""The samples carried by their own legs, measured as an animator would see them.
+
+Each figure is checked against the old control in the same test (assist 1: the root pin
+carries the body), so copying the animation or keeping the pin could not pass. The foot
+figures come from the simulated feet over every frame in which the animation has a foot
+planted, and are checked against the baked physics rig's own bones.
+"""
+
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake
+from conftest import REPO
+
+SAMPLES = os.path.join(REPO, "sample_scenes")
+
+
+def bake_sample(name, **settings):
+    """The report of a bake of sample ``name`` to the physics rig, with ``settings`` set on
+    the armature (``load_mass_kg`` on its load)."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, f"{name}.blend"))
+    source = bpy.data.objects["Humanoid"]
+    source.active_ragdoll.bake_to = "PHYSICS"
+    for key, value in settings.items():
+        owner = source.active_ragdoll.load if key.startswith("load_") else source.active_ragdoll
+        setattr(owner, key, value)
+    return bake(source, bpy.context.scene)
+
+
+def test_the_walk_is_carried_by_its_legs_where_the_pin_carried_half():
+    new, old = bake_sample("walk"), bake_sample("walk", assist=1.0)
+    assert not new["fell"]
+    assert new["tracking"]["mean_joint_error_rad"] <= 0.03
+    assert new["external_help"]["ground_share_planted"] >= 0.9
+    assert new["external_help"]["mean_fraction_of_weight"] <= 0.10
+    assert old["external_help"]["ground_share_planted"] < 0.5
+    assert old["external_help"]["mean_fraction_of_weight"] > 0.5
+    feet = new["feet"]
+    assert feet["net_slide_cm_max"] <= 3.0
+    assert feet["floating_share"] <= 0.05
+    assert feet["frames_without_contact"] <= 2
+
+
+@pytest.mark.xfail(strict=True, reason="planted-foot slip on the walk is 0.35 cm per frame "
+                   "(0.36 with the old pin; target 0.3): the worst frames (1.0-1.7 cm) are "
+                   "the last of a stance, where the simulated heel already rises onto the "
+                   "toes and the ankle moves while the animation's foot is still planted")
+def test_the_walks_planted_feet_slip_less_than_3_mm_per_frame():
+    assert bake_sample("walk")["feet"]["slip_cm_per_frame"]["mean"] <= 0.3
+
+
+def test_the_foot_figures_are_the_physics_rigs_own_bones():
+    report = bake_sample("walk")
+    rig = bpy.data.objects[report["physics_rig"]]
+    scene, feet = bpy.context.scene, report["feet"]
+    planted = np.array(feet["per_frame_planted"])
+    ankles = []
+    for frame in range(report["frame_start"], report["frame_end"] + 1):
+        scene.frame_set(frame)
+        ankles.append([np.array(rig.matrix_world @ rig.pose.bones[name].head)
+                       for name in feet["feet"]])
+    ankles = np.array(ankles)
+    step = np.linalg.norm(np.diff(ankles[..., :2], axis=0), axis=-1) * 100.0
+    slips = step[planted[1:] & planted[:-1]]
+    assert len(slips) > 50
+    assert slips.mean() == pytest.approx(feet["slip_cm_per_frame"]["mean"], abs=1e-3)
+    assert slips.max() == pytest.approx(feet["slip_cm_per_frame"]["max"], abs=1e-3)
+
+
+@pytest.mark.slow
+def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
+    light, heavy = (bake_sample("lift_carry", load_mass_kg=mass) for mass in (15.0, 30.0))
+    old = bake_sample("lift_carry", load_mass_kg=30.0, assist=1.0)
+    for report in (light, heavy):
+        assert not report["fell"] and not report["load"]["dropped"]
+        assert report["external_help"]["ground_share_planted"] >= 0.9
+        assert report["external_help"]["mean_fraction_of_weight"] <= 0.10
+        assert report["load"]["carry"]["max_hand_gap_m"] <= 0.02
+    assert old["external_help"]["ground_share_planted"] < 0.6
+    shifts = [report["load"]["carry"]["mean_pelvis_shift_m"] for report in (light, heavy)]
+    assert shifts[1] < shifts[0] < 0.0, "the hips go back, more for more mass"
+    assert heavy["load"]["com_in_support_fraction"] >= 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the box tilts 14-17 degrees in the hands (target 8), "
+                   "the knees bend no more with 30 kg than with none (the posture shifts the "
+                   "hips and leans the trunk, but never bends the knees), and the feet slide "
+                   "7.5 cm over the 30 kg carry (target 3)")
+def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
+    report = bake_sample("lift_carry", load_mass_kg=30.0)
+    carry = report["load"]["carry"]
+    assert carry["max_tilt_rad"] <= np.radians(8.0)
+    assert carry["mean_extra_knee_flexion_rad"] > 0.05
+    assert report["feet"]["net_slide_cm_max"] <= 3.0
+
+
+@pytest.mark.slow
+def test_stairs_and_terrain_put_their_weight_on_the_feet():
+    for name in ("stairs", "terrain"):
+        new, old = bake_sample(name), bake_sample(name, assist=1.0)
+        assert not new["fell"]
+        assert new["external_help"]["ground_share_planted"] >= 0.8
+        assert old["external_help"]["ground_share_planted"] < 0.5
+        assert new["feet"]["net_slide_cm_max"] < 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="on the stairs both feet are in the air in 7 frames "
+                   "where the animation has one planted (21 on the terrain), and on the "
+                   "terrain a planted foot floats more than 1 cm above the ground in 8.5% "
+                   "of its planted frames (3.6% on the stairs)")
+def test_stairs_keep_a_foot_on_the_ground_whenever_the_animation_does():
+    for name in ("stairs", "terrain"):
+        feet = bake_sample(name)["feet"]
+        assert feet["frames_without_contact"] == 0
+        assert feet["floating_share"] <= 0.05
