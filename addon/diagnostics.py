@@ -22,6 +22,10 @@ CURVES = (
      "or with no foot on the ground"),
     ("ragdoll_torque_nm", ("per_frame", "joint_torque_nm"), "NONE",
      "Mean joint control torque, the effort (N*m)"),
+    ("ragdoll_external_force_n", ("per_frame", "external_force_norm_n"), "NONE",
+     "Force the root pin applies to the body from outside, the help beyond physics (N)"),
+    ("ragdoll_external_torque_nm", ("per_frame", "external_torque_norm_nm"), "NONE",
+     "Torque the root pin applies to the body from outside (N*m)"),
 )
 BONE_PROPERTY = "ragdoll_error_rad"
 GROUP = "Diagnostics"

@@ -12,10 +12,15 @@ def summary_line(report):
         held = "dropped it at frame {}".format(load["drop_frame"]) if load["dropped"] else (
             f"held it {load['held_frames']} frames")
         fell += f", carried '{load['object']}' ({load['mass_kg']:g} kg): {held}"
+    help_ = report.get("external_help")
+    carried = ""
+    if help_ and help_["ground_share_planted"] is not None:
+        carried = (f"ground carried {help_['ground_share_planted']:.0%} of the weight, the pin "
+                   f"{help_['mean_fraction_of_weight']:.0%}, ")
     return (f"Baked {report['frames']} frames of '{report['armature']}' in "
             f"{report['timing_s']['total']:.2f} s: mean joint error "
             f"{tracking['mean_joint_error_rad']:.3f} rad, root error "
-            f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {fell} "
+            f"{tracking['mean_root_position_error_m'] * 100:.1f} cm, {carried}{fell} "
             f"-> action '{report['output_action']}'"
             + (f" and track 'Ragdoll' on '{report['armature']}'"
                if report.get("source_action") else "")

@@ -342,6 +342,10 @@ def physics_report(record, config):
                                                for row in log.external_force_n]
     report["per_frame"]["external_torque_nm"] = [[round(float(v), 3) for v in row]
                                                  for row in log.external_torque_nm]
+    for key, values in (("external_force_norm_n", log.external_force_n),
+                        ("external_torque_norm_nm", log.external_torque_nm)):
+        report["per_frame"][key] = [round(float(v), 3)
+                                    for v in np.linalg.norm(values, axis=-1)]
     report.update(record.feature_reports())
     carry = report.get("load")
     if carry is not None and carry["grab_frames"] and not carry["held_frames"]:
