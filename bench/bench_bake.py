@@ -3,7 +3,8 @@ frame-count scaling and several characters in one world.
 
 Prints one table and exits non-zero when any target is missed ("target missed" is printed
 next to it): bake / pure physics (the floor: ``mj_step`` on the same model for the same
-number of steps) <= TARGET_RATIO, live handler median <= LIVE_TARGET_MS, peer / bake >=
+number of steps) <= TARGET_RATIO, the default bake (legs carry the body) / the same bake
+with the root pin doing it all (assist 1) <= LEGS_TARGET_RATIO, live handler median <= LIVE_TARGET_MS, peer / bake >=
 PEER_TARGET_RATIO, 4000-frame cost per frame within SCALING_TOLERANCE of 1000-frame, and
 time per character-frame of CHARACTER_COUNTS walkers in one world growing by at most
 CHARACTER_GROWTH from the first count to the last. Numbers are medians of several runs in
@@ -42,12 +43,14 @@ from active_ragdoll.addon import live  # noqa: E402
 from active_ragdoll.addon.bake import bake, bake_together  # noqa: E402
 from active_ragdoll.addon.frame_reader import FrameReader  # noqa: E402
 from active_ragdoll.addon.session import RagdollSession  # noqa: E402
+from active_ragdoll.physics.config import SETTINGS_BY_NAME  # noqa: E402
 from sample_scenes.build import add_humanoid_copy, build_walk_scene  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_scaling import run_json, run_scaling  # noqa: E402
 
 TARGET_RATIO = 1.3
+LEGS_TARGET_RATIO = 1.3  # the legs carrying the body / the root pin doing it all (assist 1)
 LIVE_TARGET_MS = 2.0
 PEER_TARGET_RATIO = 10.0  # Blender's rigid-body bake + bake_to_keyframes / our bake, at least
 SCALING_FRAMES = (250, 1000, 4000)
@@ -203,6 +206,10 @@ def main():
     scene.frame_end = scene.frame_start + args.frames - 1
 
     reports = [bake(source, scene) for _ in range(args.runs)]
+    source.active_ragdoll.assist = 1.0
+    pin_reports = [bake(source, scene) for _ in range(args.runs)]
+    source.active_ragdoll.assist = SETTINGS_BY_NAME["assist"].default
+    pin_total = statistics.median(r["timing_s"]["total"] for r in pin_reports)
     pure_runs = [pure_stepping_s(source, scene, args.frames) for _ in range(args.runs)]
     pure = statistics.median(seconds for seconds, _ in pure_runs)
     steps = pure_runs[0][1]
@@ -225,6 +232,12 @@ def main():
          f"{timing['blender'] / frames * 1e3:.3f} ms/frame, in the main thread while the "
          "physics steps"),
         ("  key writing", f"{timing['keys']:.3f} s", f"{timing['keys'] / frames * 1e3:.3f} ms/frame"),
+        ("bake, root pin does it all", f"{pin_total:.3f} s",
+         f"{pin_total / frames * 1e3:.3f} ms/frame (assist 1, the control before the legs "
+         "carried the body)"),
+        ("legs carry / root pin", f"{timing['total'] / pin_total:.2f}x",
+         f"target <= {LEGS_TARGET_RATIO}x (stepped one frame at a time, the legs' springs "
+         "set from the contacts)"),
         ("pure mj_step", f"{pure:.3f} s", f"{pure / steps * 1e6:.1f} us/step"),
         ("bake / pure mj_step", f"{ratio:.2f}x", f"target <= {TARGET_RATIO}x"),
         ("live handler median", f"{np.median(live_ms):.2f} ms", f"target <= {LIVE_TARGET_MS} ms"),
@@ -241,6 +254,8 @@ def main():
     for name, value, note in rows:
         print(f"  {name:<{width}}  {value:>12}  {note}")
     missed = []
+    if timing["total"] / pin_total > LEGS_TARGET_RATIO:
+        missed.append(f"legs/pin {timing['total'] / pin_total:.2f}x > {LEGS_TARGET_RATIO}x")
     if ratio > TARGET_RATIO:
         missed.append(f"bake/pure {ratio:.2f}x > {TARGET_RATIO}x")
     if np.median(live_ms) > LIVE_TARGET_MS:
