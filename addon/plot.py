@@ -17,6 +17,7 @@ PANELS = (
     ("tracking", "per_frame_mean_joint_error_rad", "mean joint error (rad)", None),
     ("per_frame", "root_height_m", "root height (m)", "animated_root_height_m"),
     ("per_frame", "com_support_distance_m", "COM outside support (m)", None),
+    ("per_frame", "external_force_norm_n", "root pin force (N)", None),
 )
 DEFAULT_SIZE_PX = (1200, 900)
 DPI = 100

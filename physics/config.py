@@ -38,7 +38,7 @@ SETTINGS = (
             "Share of the body's weight and of the pull toward the animated position that "
             "the root pin applies from outside; the stance legs carry the rest (1 = all by "
             "the pin, as before the legs carried the body)",
-            source="the samples: at 0.1 the walk's ground carries 94% of the weight (40% "
+            source="the samples: at 0.1 the walk's ground carries 97% of the weight (39% "
                    "at 1) with the pin's force at 9% of it (docs/DESIGN.md)"),
     Setting("turn_assist", 1.0, 0.0, 1.0, "fraction", "Turn Assist",
             "Share of the servo that keeps the pelvis's orientation that the root pin "

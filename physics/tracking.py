@@ -92,6 +92,8 @@ class TrackingLog:
         external force, its rotation dofs (root frame) the torque about the root.
         """
         data, model, dof = self.simulation.data, self.simulation.model, self._root_dof
+        if data.time == 0.0:
+            return  # the reset pose: no step, no control has acted yet
         external = data.qfrc_actuator[dof:dof + 6] + data.qfrc_damper[dof:dof + 6]
         self.external_force_n[index] = external[:3]
         root = self.simulation.ragdoll.body_ids[0]
