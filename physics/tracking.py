@@ -92,12 +92,11 @@ class TrackingLog:
         external force, its rotation dofs (root frame) the torque about the root.
         """
         data, model, dof = self.simulation.data, self.simulation.model, self._root_dof
-        if data.time == 0.0:
-            return  # the reset pose: no step, no control has acted yet
-        external = data.qfrc_actuator[dof:dof + 6] + data.qfrc_damper[dof:dof + 6]
-        self.external_force_n[index] = external[:3]
-        root = self.simulation.ragdoll.body_ids[0]
-        self.external_torque_nm[index] = data.xmat[root].reshape(3, 3) @ external[3:]
+        if data.time > 0.0:  # at the reset pose no step, and no control, has acted yet
+            external = data.qfrc_actuator[dof:dof + 6] + data.qfrc_damper[dof:dof + 6]
+            self.external_force_n[index] = external[:3]
+            root = self.simulation.ragdoll.body_ids[0]
+            self.external_torque_nm[index] = data.xmat[root].reshape(3, 3) @ external[3:]
         if not data.ncon:
             return
         pairs = data.contact.geom[:data.ncon]
