@@ -32,6 +32,7 @@ import numpy as np
 
 from .config import SETTINGS
 from .features import FootPlacementFeature
+from .fallen import fallen_state
 from .feet_report import external_help, feet_figures, planted_feet
 from .recognition import role_report
 from .simulation import target_from_world
@@ -337,6 +338,7 @@ def physics_report(record, config):
     surface_below = feet.surface_below if feet is not None else None
     planted, legs = planted_feet(log, targets, surface_below)
     report["external_help"] = external_help(log, planted)
+    report["fallen"] = fallen_state(log, targets, measures["fall_frame"])
     report["feet"] = feet_figures(log, planted, legs, surface_below)
     report["per_frame"]["external_force_n"] = [[round(float(v), 3) for v in row]
                                                for row in log.external_force_n]
