@@ -99,10 +99,12 @@ def test_stairs_sample_is_climbed():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "Since the joint limits are right (before, every ball joint was held to a 0.5-3 degree "
-    "cone) the toes catch on the risers: at frame 53 toe.R hits step 2 at speed and sinks "
-    "5.3 cm for one frame (1.1-1.4 cm after), the same at steps 3-9. Foot placement on stairs "
-    "is the issue 'Carried by its own legs'."))
+    "The heels catch the steps' edges: each time the rear foot steps up, foot placement raises "
+    "the body's target a whole riser (20 cm) in one frame, and the rear heel is driven into "
+    "the step it leaves (4.7-5.9 cm for a frame at frames 66, 79, 92, 119, 132, 145; the "
+    "knees turn up to 60 degrees in a frame there). Smoothing the rise (tried: 0.6 m/s for the "
+    "body, 1-2 m/s per foot) took the knees under 26 degrees but left the planted feet above "
+    "the treads in 27-42% of frames."))
 def test_stairs_toes_do_not_sink_into_the_steps():
     _, report = _bake_scene("stairs")
     assert report["deepest_penetration_m"] < 0.02
