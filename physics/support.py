@@ -10,11 +10,12 @@ touch the ground:
   the root pin) that pushes with its share of the weight, the load the hands carry
   included. Its force acts along the line between its ends, so it is internal: the ground
   carries it, or the foot lifts;
-- **trunk orientation**: the root pin's orientation servo, mapped onto the stance legs'
-  joints by the transposed rotational Jacobian of the sole (virtual model control: Pratt et
-  al., "Virtual model control: an intuitive approach for bipedal locomotion", IJRR 2001;
-  Coros, Beaudoin and van de Panne, "Generalized Biped Walking Control", SIGGRAPH 2010),
-  set once per animation frame.
+- **trunk orientation**, for the share ``1 - turn_assist`` (none by default: the pin keeps
+  it, as the legs could not hold up a 30 kg carrier's trunk): the root pin's orientation
+  servo, mapped onto the stance legs' joints by the transposed rotational Jacobian of the
+  sole (virtual model control: Pratt et al., "Virtual model control: an intuitive approach
+  for bipedal locomotion", IJRR 2001; Coros, Beaudoin and van de Panne, "Generalized Biped
+  Walking Control", SIGGRAPH 2010), set once per animation frame.
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more. The pelvis's horizontal position is left to the joint servos
