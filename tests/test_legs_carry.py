@@ -112,3 +112,15 @@ def _lowest_point(model, data, geom):
     half = model.geom_size[geom][1] if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE \
         else 0.0
     return data.geom_xpos[geom][2] - abs(axis[2]) * half - model.geom_size[geom][0]
+
+
+def test_with_a_low_turn_assist_the_legs_turn_the_pelvis_and_the_pin_lets_go():
+    legs, run = stand(assist=0.1, turn_assist=0.1)
+    pin, _ = stand(assist=0.1)
+    actuator = legs.ragdoll.root_rotation_actuator
+    stiffness = [s.model.actuator_gainprm[actuator, 0] for s in (legs, pin)]
+    assert stiffness[0] == pytest.approx(0.1 * stiffness[1])
+    assert legs.support.turn_share == pytest.approx(0.9)
+    assert np.abs(legs.support.torque).max() > 0.0, "the stance legs' joints turn it"
+    assert pin.support.turn_share == 0.0 and not np.abs(pin.support.torque).any()
+    assert run.root_height_m[-1] > 0.95 * run.root_height_m[0], "it still stands"
