@@ -420,10 +420,13 @@ def _add_leg_springs(spec, layout, prefix):
     """Per leg of a humanoid, a spatial tendon from the pelvis's centre of mass to the foot's
     and a servo on its length: the stance leg's axial spring (physics.support sets its gains
     each frame; zero while the root pin carries the body). The tendon's force pulls both ends
-    along the line between them, so it is internal: no net force or torque on the body."""
+    along the line between them, so it is internal: no net force or torque on the body. The
+    pelvis end is a site of its own: the load's posture moves the root pin's site."""
     if not layout.humanoid:
         return
-    root = f"{prefix}{layout.names[0]}_com"
+    root_body = spec.body(f"{prefix}{layout.names[0]}")
+    root = root_body.add_site(name=f"{prefix}{layout.names[0]}_legs",
+                              pos=[0.0, 0.5 * float(layout.lengths_m[0]), 0.0]).name
     for leg in find_legs(layout):
         foot = f"{prefix}{layout.names[leg['foot']]}"
         tendon = spec.add_tendon(name=f"{foot}_leg")

@@ -70,7 +70,7 @@ class LegSupport:
         ragdoll, model = simulation.ragdoll, simulation.model
         self.legs = legs
         self._root_body = int(ragdoll.body_ids[0])
-        self._root_site = model.site(f"{ragdoll.prefix}{ragdoll.layout.names[0]}_com").id
+        self._root_site = model.site(f"{ragdoll.prefix}{ragdoll.layout.names[0]}_legs").id
         self._root_dof = ragdoll.root_dof_adr
         self.mass_kg = float(model.body_mass[ragdoll.body_ids].sum())
         # Each leg's joint dofs and joint indices, thigh to toe.
