@@ -40,12 +40,18 @@ WELD_SOLREF = [0.01, 1.0]
 # load leaves what it rests on, and goes off them when it is set down: 0.25 s from floor to
 # fully carried, about the time people take to take up a load's weight.
 CARRY_RATE_PER_S = 4.0
-# Multiplier of the holding hands' wrist gains (kp, kd, max torque) while they hold a load.
+# Multiplier of the holding hands' wrist stiffness and strength (kp, max torque) while they
+# hold a load.
 # A wrist servo stiff enough for a free hand (kp per kg of hand) chatters against the weld of
 # a heavy load, whose weight the arms carry anyway: on the lift sample with correct joint
 # limits, full wrist gains shook a 15 kg box at 6-12 Hz with a mean holding force of 700 N
 # (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N).
 HELD_HAND_GAIN = 0.25
+# Multiplier of the holding hands' wrist damping (kd). The chatter came from the wrists'
+# spring against the weld; their damping is kept, so the box does not sway in the hands with
+# every step: with the legs carrying the body, the 30 kg box tilted up to 0.34 rad at a
+# quarter of the damping, 0.20 at full damping; at twice it the box dropped.
+HELD_HAND_DAMPING = 1.0
 
 LOAD_SETTINGS = (
     Setting("load_mass_kg", LOAD_MASS_KG, 0.0, 1e4, "kg", "Mass",

@@ -7,7 +7,7 @@ import numpy as np
 from . import config as cfg
 from . import segments
 from .features import BalanceFeature, BallFeature, FrameInputs, LoadFeature
-from .load import HELD_HAND_GAIN
+from .load import HELD_HAND_DAMPING, HELD_HAND_GAIN
 from .posture import DEFAULT_POSTURE
 from .support import (ASSIST_SETTLE_PER_S, LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST,
                       LegSupport, find_legs)
@@ -154,10 +154,13 @@ class Simulation:
         control_mass = layout.control_mass_kg[1:]
         strength = layout.strength_nm[1:]
         multiplier = np.array([config.bone_gain.get(name, 1.0) for name in names[1:]])
+        damping = multiplier.copy()
         if self.hold is not None and self.hold.held:
-            multiplier[np.asarray(self.hold.hand_indices, dtype=int) - 1] *= HELD_HAND_GAIN
+            hands = np.asarray(self.hold.hand_indices, dtype=int) - 1
+            multiplier[hands] *= HELD_HAND_GAIN
+            damping[hands] *= HELD_HAND_DAMPING
         kp = config.kp * control_mass * multiplier
-        kd = config.kd * control_mass * multiplier
+        kd = config.kd * control_mass * damping
         kd = np.maximum(kd, cfg.MIN_DAMPING_RATIO * 2.0 * np.sqrt(
             kp * self.ragdoll.joint_inertia_kgm2))
         limit = self.damping_limit()

@@ -86,10 +86,10 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the box tilts 14 (15 kg) to 20 (30 kg) degrees in "
-                   "the hands (target 8), the knees bend no more with 30 kg than with none (the "
-                   "posture shifts the hips and leans the trunk, but never bends the knees), "
-                   "and the feet slide 7 cm over the 30 kg carry (target 3)")
+@pytest.mark.xfail(strict=True, reason="the box sways up to 12 degrees in the hands at 30 kg "
+                   "(13 at 15 kg; target 8), the knees bend no more with 30 kg than with none "
+                   "(the posture shifts the hips and leans the trunk, but never bends the "
+                   "knees), and the feet slide 4.8 cm over the 30 kg carry (target 3)")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
     report = bake_sample("lift_carry", load_mass_kg=30.0)
     carry = report["load"]["carry"]
