@@ -91,6 +91,7 @@ class WeakBalance:
         self._recover_from = None
         self.fallen = False
         self.time_s = 0.0
+        self.rejoin = None  # physics.rejoin.Rejoin, set by physics.features.BalanceFeature
 
     @property
     def watching(self):

@@ -28,6 +28,7 @@ from .foot_placement import FootPlacer
 from .load import LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
+from .rejoin import Rejoin
 from .support import find_legs
 from .transforms import rigid
 
@@ -332,6 +333,12 @@ class BalanceFeature(Feature):
                     if model.body_mocapid[model.geom_bodyid[g]] >= 0]
         hitters += [int(g) for other in simulation.others() for g in other.ragdoll.geoms]
         self.balance = WeakBalance(simulation, self.settings, hitters)
+        self.balance.rejoin = Rejoin(simulation, self.balance)
+
+    def before_frame(self, simulation, target, next_target, inputs):
+        rejoin = self.balance.rejoin
+        rejoin.update(target)
+        return rejoin.apply(target), rejoin.apply(next_target)
 
     def substep_watcher(self, simulation):
         launched = any(feature.thrower.launched for feature in simulation.features

@@ -30,7 +30,9 @@ def world_summary(simulation, log, targets, feet=None):
             simulation.ragdoll.frame_dt_s)
         later = np.flatnonzero((log.frames >= settle) & (errors < RECOVERED_ERROR_RAD))
         recovered = int(log.frames[later[0]]) if len(later) else None
+    rejoin = balance.rejoin if balance is not None else None
     return {"impacts": impacts, "recovered_frame": recovered,
+            "rejoin": list(rejoin.events) if rejoin is not None else [],
             "foot_surface_error_m": _foot_surface_error(simulation, log, feet),
             "deepest_penetration_m": float(log.deepest_contact_m.max())}
 

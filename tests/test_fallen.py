@@ -64,3 +64,20 @@ def test_the_heavy_ball_lays_the_sample_on_its_back_until_it_is_hoisted():
     source.active_ragdoll.world.stay_down = True
     fallen = bake(source, scene, 1, 240)["fallen"]
     assert fallen["lying"] == "back" and fallen["rest_frame"] is not None
+
+
+def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path():
+    """A standing target hit by a 10 kg ball: the body falls back about a third of a metre,
+    and the animation it recovers into is moved there (feet where they lie), so the pin does
+    not drag it back to the spot it was hit on."""
+    from test_world import throw
+
+    simulation, _, root, _, target = throw(10.0, 10.0, frames=200)
+    events = simulation.balance.rejoin.events
+    assert len(events) == 1 and simulation.balance.fallen
+    offset = np.array(events[0]["offset_m"])
+    assert np.linalg.norm(offset) > 0.2, "it fell away from the spot"
+    pelvis = simulation.data.xipos[simulation.ragdoll.body_ids[0]]
+    assert root[-1] > 0.9 * target.root_pos[2], "up again"
+    moved = pelvis[:2] - target.com_pos[0][:2]
+    assert np.linalg.norm(moved - offset) < 0.1, "it stands where it rejoined"

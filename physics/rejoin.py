@@ -1,0 +1,79 @@
+"""Rejoin the animation where the character fell, instead of being pulled back to its path.
+
+When the weak balance lets a fallen character recover, the rest of the animation is moved
+(a turn about the vertical and a shift in the ground plane) so that it continues from where
+the feet lie and the way the hips face, instead of the root pin dragging the body back to
+where the animation would have been. The feet, not the pelvis: the body rises over them
+(the root pin lifts the pelvis; the get-up through the limbs is still to come). Joint
+targets are unchanged; only where the animation happens moves.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from .support import find_legs
+from .transforms import quat_multiply
+
+
+class Rejoin:
+    """The root offset of one character after its falls.
+
+    Args:
+        simulation: physics.simulation.Simulation.
+        balance: its physics.balance.WeakBalance.
+
+    Attributes:
+        events: [{"frame", "offset_m" [x, y], "heading_rad"}] each time the offset was set.
+    """
+
+    def __init__(self, simulation, balance):
+        self.simulation, self.balance = simulation, balance
+        self.legs = find_legs(simulation.ragdoll.layout)
+        self.events = []
+        self._rotation = np.eye(3)
+        self._quat = np.array([1.0, 0.0, 0.0, 0.0])
+        self._pivot = np.zeros(3)
+        self._shift = np.zeros(3)
+        self._was_limp = False
+
+    @property
+    def active(self):
+        """Whether an offset is applied."""
+        return bool(self.events)
+
+    def update(self, target):
+        """Set the offset once the body starts to recover from a fall (``target``: this
+        frame's one-frame TargetPose, before any offset)."""
+        limp = self.balance.support == 0.0
+        if self._was_limp and not limp and self.legs:
+            self._set_offset(target)
+        self._was_limp = limp
+
+    def apply(self, target):
+        """``target`` (one or many frames) moved by the offset (unchanged without one)."""
+        if not self.active:
+            return target
+        rotation, pivot, shift = self._rotation, self._pivot, self._shift
+        moved_root = (target.root_pos - pivot) @ rotation.T + pivot + shift
+        moved_com = (target.com_pos - pivot) @ rotation.T + pivot + shift
+        return replace(target, root_pos=moved_root, com_pos=moved_com,
+                       root_quat=quat_multiply(self._quat, target.root_quat))
+
+    def _set_offset(self, target):
+        simulation = self.simulation
+        facing = simulation.facing_xy()
+        lateral = (target.com_pos[self.legs[0]["thigh"]] - target.com_pos[self.legs[1]["thigh"]])
+        animated = np.cross(lateral, [0.0, 0.0, 1.0])[:2]
+        turn = float(np.arctan2(facing[1], facing[0]) - np.arctan2(animated[1], animated[0]))
+        turn = (turn + np.pi) % (2.0 * np.pi) - np.pi
+        cosine, sine = np.cos(turn), np.sin(turn)
+        self._rotation = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
+        self._quat = np.array([np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2)])
+        feet = [leg["foot"] for leg in self.legs]
+        self._pivot = target.com_pos[feet].mean(axis=0)
+        lying = simulation.data.xipos[simulation.ragdoll.body_ids[feet]].mean(axis=0)
+        self._shift = np.array([lying[0] - self._pivot[0], lying[1] - self._pivot[1], 0.0])
+        self.events.append({"frame": int(simulation.frame),
+                            "offset_m": [round(float(v), 4) for v in self._shift[:2]],
+                            "heading_rad": round(turn, 4)})
