@@ -21,8 +21,7 @@ from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions
-from .source_bake import (ragdoll_tracks_muted, source_basis, source_channels,
-                          source_warnings, source_writable, write_source_track)
+from .source_bake import bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable
 from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory
 
 REPORT_VERSION = 2
@@ -115,7 +114,7 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
-    reports = [_key_character(session, source, record, reader.object_matrices[index])
+    reports = [_key_character(session, source, record, reader.object_matrices[index], scene)
                for index, (session, source, record)
                in enumerate(zip(sessions, sources, run.records))]
     keys_s = time.perf_counter() - keys_started
@@ -151,7 +150,7 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, object_matrices):
+def _key_character(session, source, record, object_matrices, scene):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
     Ragdoll track; returns its report (no timing).
 
@@ -169,17 +168,17 @@ def _key_character(session, source, record, object_matrices):
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},
         f"{source.name}{ACTION_SUFFIX}")
-    source_action = None
+    source_action = controls = None
     if source.active_ragdoll.bake_to == "SOURCE":
         refused = source_writable(source)
         if refused:
             session.warnings.append(refused)
         else:
-            session.warnings += source_warnings(source, session.bridge.names)
-            channels = source_channels(source, session.bridge, source_basis(
-                session.bridge, basis, np.array(rig.matrix_world), object_matrices))
-            source_action = write_source_track(
-                source, frames, channels, source.active_ragdoll.keep_previous_bakes).name
+            source_action, warnings, controls = bake_onto_source(
+                source, scene, session.bridge, source_basis(
+                    session.bridge, basis, np.array(rig.matrix_world), object_matrices),
+                frames, session.layout.names, object_matrices)
+            session.warnings += warnings
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])
     carry = measures.get("load")
@@ -198,6 +197,7 @@ def _key_character(session, source, record, object_matrices):
         "output_action": action.name,
         "neutral_pose": session.neutral.label,
         "source_action": source_action,
+        "control_rig": controls,
         "warnings": list(session.warnings) + physics_warnings,
         "diagnostics": diagnostics,
     }

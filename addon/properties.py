@@ -51,6 +51,12 @@ class RagdollSettings(bpy.types.PropertyGroup):
             description="A new bake onto the source rig keeps the previous one as a muted, "
                         "numbered track",
             default=False),
+        skip_locked_channels=bpy.props.BoolProperty(
+            name="Skip Locked Channels",
+            description="A bake onto the source rig leaves the bones' locked channels unkeyed "
+                        "(off: they are keyed anyway, as the physics needs them, and named in a "
+                        "warning)",
+            default=False),
         use_frame_range=bpy.props.BoolProperty(
             name="Custom Range", description="Bake this range instead of the scene's",
             default=False),
@@ -90,6 +96,11 @@ class RagdollBoneSettings(bpy.types.PropertyGroup):
     role: bpy.props.EnumProperty(
         name="Role", items=ROLE_ITEMS, default=AUTO_ROLE, update=_on_role_change,
         description="Body segment this bone stands for (sets its mass, size and joint range)")
+    bake_to_bone: bpy.props.StringProperty(
+        name="Bake To",
+        description="Control bone that receives this bone's physics in a bake onto the source "
+                    "rig, for control rigs whose deform bones follow controls by constraints "
+                    "(empty: the bone itself, or its Rigify control)")
 
 
 CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings, RagdollSettings,

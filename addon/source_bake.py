@@ -17,6 +17,8 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
+from .control_rig import (control_channels, locked_components, measure, plan_controls,
+                          solve_controls, uses_controls)
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -33,8 +35,9 @@ def source_writable(source):
     return None
 
 
-def source_warnings(source, bone_names):
-    """Warnings about bones whose keys on the source will not show or override a lock."""
+def source_warnings(source, bone_names, skip_locked=False):
+    """Warnings about bones whose keys on the source will not show, override a lock or (with
+    ``skip_locked``) leave a locked channel out."""
     warnings = []
     driven = set()
     animation = source.animation_data
@@ -47,8 +50,11 @@ def source_warnings(source, bone_names):
                         "show the physics on the source rig: drivers override the NLA")
     locked = [name for name in bone_names if _locked(source.pose.bones[name])]
     if locked:
-        warnings.append(f"Locked channels were keyed anyway on {', '.join(locked[:6])}"
-                        f"{', ...' if len(locked) > 6 else ''}: the physics needs them")
+        names = f"{', '.join(locked[:6])}{', ...' if len(locked) > 6 else ''}"
+        warnings.append(f"Locked channels were not keyed on {names} (Skip Locked Channels): "
+                        "the pose there is the animation's, not the physics'" if skip_locked
+                        else f"Locked channels were keyed anyway on {names}: the physics "
+                        "needs them (turn on Skip Locked Channels to leave them out)")
     return warnings
 
 
@@ -69,7 +75,7 @@ def ragdoll_tracks_muted(sources):
             track.mute = True
             muted.append(track)
         for path, values in json.loads(source.get(STATIC_KEY, "{}")).items():
-            channels.append((source, path, tuple(source.path_resolve(path))))
+            channels.append((source, path, read_channel(source, path)))
             _set_channel(source, path, values)
     try:
         yield
@@ -90,7 +96,18 @@ def show_animation(source):
         _set_channel(source, path, values)
 
 
+def read_channel(source, path):
+    """Values (a list) of the channel at ``path``: a property or a custom property."""
+    value = source.path_resolve(path)
+    return list(value) if hasattr(value, "__len__") else [value]
+
+
 def _set_channel(source, path, values):
+    if path.endswith('"]'):
+        owner, key = path[:-2].rsplit('["', 1)
+        holder = source.path_resolve(owner)
+        holder[key] = type(holder[key])(values[0])
+        return
     owner, attribute = path.rsplit(".", 1)
     setattr(source.path_resolve(owner), attribute, values)
 
@@ -121,7 +138,7 @@ def remember_static_channels(source, channels):
     last evaluated value, and re-bakes read them from here."""
     animated = animated_paths(source)
     stored = json.loads(source.get(STATIC_KEY, "{}"))
-    static = {path: stored.get(path, list(source.path_resolve(path)))
+    static = {path: stored.get(path, read_channel(source, path))
               for group in channels.values() for path, _ in group if path not in animated}
     source[STATIC_KEY] = json.dumps(static)
 
@@ -186,15 +203,18 @@ def source_channels(source, bridge, basis):
     return channels
 
 
-def write_source_track(source, frames, channels, keep_previous=False):
+def write_source_track(source, frames, channels, keep_previous=False, skip_locked=False):
     """Key ``channels`` on a new action and show it as the top "Ragdoll" track of ``source``.
 
     The action is written whole before anything of the source changes. A previous Ragdoll
     strip is replaced, or kept muted in a numbered track ("Ragdoll 1", ...) with
-    ``keep_previous``. Returns the new action.
+    ``keep_previous``; ``skip_locked`` leaves the bones' locked channels unkeyed. Returns
+    the new action.
     """
     name = f"{source.name}{SOURCE_ACTION_SUFFIX}"
     action, slot = build_action(source.name, frames, channels, f"{name}.baking")
+    if skip_locked:
+        _drop_locked(source, action.layers[0].strips[0].channelbag(slot))
     remember_static_channels(source, channels)
     animation = source.animation_data or source.animation_data_create()
     if animation.action is not None:
@@ -229,6 +249,73 @@ def write_source_track(source, frames, channels, keep_previous=False):
     strip.influence = 1.0
     strip.extrapolation = "HOLD"
     return action
+
+
+def _drop_locked(source, channelbag):
+    """Remove the F-curves of locked channels of ``source``'s pose bones."""
+    locks = {}
+    for curve in list(channelbag.fcurves):
+        path = curve.data_path
+        if not path.startswith('pose.bones["') or path.endswith('"]'):
+            continue
+        bone, channel = path[len('pose.bones["'):].split('"].')
+        bone = bone.replace('\\"', '"').replace("\\\\", "\\")
+        if bone not in locks:
+            locks[bone] = locked_components(source.pose.bones[bone])
+        if curve.array_index in locks[bone].get(channel, ()):
+            channelbag.fcurves.remove(curve)
+
+
+def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_matrices):
+    """Key the physics on ``source`` as its Ragdoll track: on its own bones, or on a control
+    rig's controls (addon/control_rig.py).
+
+    Args:
+        bridge: the source's ArmatureBridge.
+        basis: (F, n, 4, 4) matrix_basis of the source's bones that gives the physics pose.
+        frames: (F,) frame numbers.
+        simulated: names of the simulated bones.
+        object_matrices: (F, 4, 4) the source's world matrix at each frame.
+
+    Returns:
+        (the new action's name, warnings, control report or None). The control report
+        names the controls and switches keyed and the worst distance of the deform bones,
+        evaluated through the rig's constraints, from the physics pose (m, rad).
+    """
+    settings = source.active_ragdoll
+    skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
+    if not uses_controls(source):
+        warnings = source_warnings(source, bridge.names, skip)
+        action = write_source_track(source, frames, source_channels(source, bridge, basis),
+                                    keep, skip)
+        return action.name, warnings, None
+    pose = bridge.pose_from_basis(basis)
+    position = {name: index for index, name in enumerate(bridge.names)}
+    original_frame = scene.frame_current
+    try:
+        with ragdoll_tracks_muted([source]):
+            plan = plan_controls(source, simulated, scene)
+            targets = pose[:, [position[name] for name in plan.anchors]]
+            solved, passes = solve_controls(source, scene, plan, frames, targets, skip)
+        warnings = source_warnings(source, plan.controls, skip)
+        if plan.unmatched:
+            warnings.append("Bones with no control to bake to were not keyed: " + "; ".join(
+                f"{bone} ({why})" for bone, why in sorted(plan.unmatched.items()))
+                + ". Name their controls in the Bone Roles' Bake To column")
+        action = write_source_track(source, frames, control_channels(source, plan, solved),
+                                    keep, skip)
+        measured = plan.measured
+        error = measure(source, scene, measured, frames,
+                        pose[:, [position[name] for name in measured]], object_matrices)
+    finally:
+        scene.frame_set(original_frame)
+    report = {"controls": list(plan.controls), "anchors": list(plan.anchors),
+              "followers": dict(plan.followers),
+              "switches": {f"{bone}[{key}]": value for (bone, key), value
+                           in sorted(plan.switches.items())},
+              "unmatched": sorted(plan.unmatched), "solver_passes_max": max(passes),
+              **error}
+    return action.name, warnings, report
 
 
 def _push_down(animation):

@@ -1,0 +1,129 @@
+"""Bake onto a control rig: the physics keyed on the controls, the deform bones following
+through the rig's own constraints (a generated Rigify rig; Bake To overrides elsewhere)."""
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake
+from active_ragdoll.addon.source_bake import TRACK, show_animation
+from key_hashes import action_fingerprint
+
+END = 16
+CHECKED = (1, 6, 11, 16)
+MAX_POSITION_M = 0.01
+MAX_ROTATION_RAD = 0.02
+MECHANISM = ("DEF-", "MCH-", "ORG-")
+
+
+def world_matrices(obj, scene, names, frames):
+    """(F, m, 4, 4) world matrices of pose bones ``names``, evaluated at each frame."""
+    result = []
+    for frame in frames:
+        scene.frame_set(frame)
+        result.append([np.array(obj.matrix_world @ obj.pose.bones[name].matrix)
+                       for name in names])
+    return np.array(result)
+
+
+def rotation_angle(a, b):
+    """(...) angle between the rotation parts of matrices a and b (scale divided out)."""
+    ra = a[..., :3, :3] / np.linalg.norm(a[..., :3, :3], axis=-2)[..., None, :]
+    rb = b[..., :3, :3] / np.linalg.norm(b[..., :3, :3], axis=-2)[..., None, :]
+    cosine = (np.trace(np.swapaxes(ra, -1, -2) @ rb, axis1=-2, axis2=-1) - 1) / 2
+    return np.arccos(np.clip(cosine, -1, 1))
+
+
+def key_rotations(obj, keys, name):
+    """An action keying quaternion rotations {bone: [(frame, (axis xyz in the bone's frame,
+    degrees))]} on ``obj``, assigned as its active action."""
+    action = bpy.data.actions.new(name)
+    slot = action.slots.new(id_type="OBJECT", name=obj.name)
+    bag = action.layers.new("Layer").strips.new(type="KEYFRAME").channelbag(slot, ensure=True)
+    for bone, frames in keys.items():
+        obj.pose.bones[bone].rotation_mode = "QUATERNION"
+        values = []
+        for frame, (axis, degrees) in frames:
+            half = math.radians(degrees) / 2
+            axis = np.array(axis) / np.linalg.norm(axis)
+            values.append((frame, (math.cos(half), *(axis * math.sin(half)))))
+        for index in range(4):
+            curve = bag.fcurves.new(f'pose.bones["{bone}"].rotation_quaternion', index=index)
+            curve.keyframe_points.add(len(values))
+            curve.keyframe_points.foreach_set(
+                "co", [v for frame, q in values for v in (frame, q[index])])
+            curve.update()
+    obj.animation_data_create()
+    obj.animation_data.action = action
+    obj.animation_data.action_slot = slot
+    return action
+
+
+def action_keys(action):
+    """{data path} keyed by ``action`` (every layer, strip and slot)."""
+    return {curve.data_path for layer in action.layers for strip in layer.strips
+            for bag in strip.channelbags for curve in bag.fcurves}
+
+
+@pytest.fixture
+def generated_rig(rigify):
+    """A Rigify rig generated from the human metarig, its arms in FK (swinging), its legs in
+    IK (standing), the chest turning: an action on its controls, frames 1-16 at 24 fps."""
+    bpy.ops.object.armature_human_metarig_add()
+    bpy.ops.pose.rigify_generate()
+    rig = bpy.context.active_object
+    scene = rigify
+    scene.render.fps, scene.render.fps_base = 24, 1.0
+    for side in "LR":
+        rig.pose.bones[f"upper_arm_parent.{side}"]["IK_FK"] = 1.0
+    swing = [(1, ((1, 0, 0), 0.0)), (8, ((1, 0, 0), 35.0)), (16, ((1, 0, 0), -20.0))]
+    bend = [(1, ((1, 0, 0), 10.0)), (16, ((1, 0, 0), 50.0))]
+    action = key_rotations(rig, {"upper_arm_fk.L": swing, "upper_arm_fk.R": swing[::-1],
+                                 "forearm_fk.L": bend, "chest": [(1, ((0, 1, 0), 0.0)),
+                                                                 (16, ((0, 1, 0), 15.0))]},
+                           "rig_controls")
+    return rig, scene, action
+
+
+def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig):
+    rig, scene, action = generated_rig
+    before = {a.name: action_fingerprint(a) for a in bpy.data.actions}
+    report = bake(rig, scene, 1, END)
+    controls = report["control_rig"]
+    simulated = report["simulated_bones"]
+    print({key: value for key, value in controls.items() if key not in ("controls", "anchors")})
+
+    physics = world_matrices(bpy.data.objects["rig_ragdoll"], scene, simulated, CHECKED)
+    shown = world_matrices(rig, scene, simulated, CHECKED)
+    moved = np.linalg.norm(shown[..., :3, 3] - physics[..., :3, 3], axis=-1)
+    turned = rotation_angle(shown, physics)
+    worst = np.unravel_index(np.argmax(moved), moved.shape)
+    print(f"worst {moved.max() * 100:.3f} cm ({simulated[worst[1]]}, frame "
+          f"{CHECKED[worst[0]]}), {turned.max():.4f} rad")
+    assert moved.max() < MAX_POSITION_M
+    assert turned.max() < MAX_ROTATION_RAD
+    assert controls["max_position_error_m"] < MAX_POSITION_M
+    assert controls["max_rotation_error_rad"] < MAX_ROTATION_RAD
+
+    track = rig.animation_data.nla_tracks[TRACK]
+    keyed = action_keys(track.strips[0].action)
+    bones = {path.split('"')[1] for path in keyed}
+    assert not [bone for bone in bones if bone.startswith(MECHANISM)]
+    for control in ("upper_arm_fk.L", "forearm_fk.L", "hand_fk.R", "thigh_fk.L", "shin_fk.R",
+                    "foot_fk.L", "shoulder.L", "hips", "chest", "head"):
+        assert f'pose.bones["{control}"].location' in keyed, control
+    for limb in ("upper_arm_parent.L", "upper_arm_parent.R", "thigh_parent.L",
+                 "thigh_parent.R"):
+        path = f'pose.bones["{limb}"]["IK_FK"]'
+        assert path in keyed, limb
+        assert controls["switches"][f"{limb}[IK_FK]"] == 1.0
+    assert not controls["unmatched"]
+
+    after = {a.name: action_fingerprint(a) for a in bpy.data.actions}
+    assert {name: after[name] for name in before} == before
+    show_animation(rig)
+    scene.frame_set(END)
+    assert rig.pose.bones["thigh_parent.L"]["IK_FK"] == 0.0, "the animation's legs are IK"
+    assert rig.pose.bones["upper_arm_parent.L"]["IK_FK"] == 1.0
