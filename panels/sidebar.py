@@ -34,7 +34,9 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
         row.operator("ragdoll.bake", icon="REC").armature = source.name
         row.prop(settings, "bake_to", text="")
         if settings.bake_to == "SOURCE":
-            layout.prop(settings, "keep_previous_bakes")
+            row = layout.row(align=True)
+            row.prop(settings, "keep_previous_bakes")
+            row.prop(settings, "skip_locked_channels")
         if len(ragdoll_sources(context.scene)) > 1:
             row = layout.row(align=True)
             row.label(text="Together:", icon="COMMUNITY")
@@ -97,6 +99,8 @@ class RAGDOLL_UL_bone_roles(bpy.types.UIList):
         row.label(text=item.name, icon="BONE_DATA")
         row.label(text=summary.labels.get(item.name, ""))
         row.prop(item.active_ragdoll, "role", text="")
+        row.prop_search(item.active_ragdoll, "bake_to_bone", data, "bones", text="",
+                        icon="CON_ARMATURE")
 
     def filter_items(self, context, data, propname):
         bones = getattr(data, propname)

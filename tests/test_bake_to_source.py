@@ -192,6 +192,20 @@ def test_driven_and_locked_bones_are_named(walk_scene):
     assert curves.find('pose.bones["forearm.L"].rotation_quaternion', index=1) is not None
 
 
+def test_skip_locked_channels_leaves_them_unkeyed(walk_scene):
+    source = bpy.data.objects["Humanoid"]
+    source.pose.bones["forearm.L"].lock_rotation[0] = True
+    source.active_ragdoll.skip_locked_channels = True
+    report = bake(source, walk_scene, 1, 20)
+    locked = [w for w in report["warnings"] if "Locked channels" in w]
+    assert len(locked) == 1 and "not keyed on forearm.L" in locked[0]
+    curves = source.animation_data.nla_tracks[TRACK].strips[0].action.layers[0].strips[0] \
+        .channelbags[0].fcurves
+    path = 'pose.bones["forearm.L"].rotation_quaternion'
+    assert curves.find(path, index=1) is None
+    assert curves.find(path, index=0) is not None and curves.find(path, index=2) is not None
+
+
 @pytest.mark.parametrize("keep", [False, True])
 def test_rebake_replaces_the_strip_or_keeps_it_muted(walk_scene, keep):
     source = bpy.data.objects["Humanoid"]

@@ -127,3 +127,48 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
     scene.frame_set(END)
     assert rig.pose.bones["thigh_parent.L"]["IK_FK"] == 0.0, "the animation's legs are IK"
     assert rig.pose.bones["upper_arm_parent.L"]["IK_FK"] == 1.0
+
+
+def add_bone_like(obj, name, like, parent):
+    """Add bone ``name`` to ``obj`` with the rest pose of bone ``like``, under ``parent``."""
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    bones = obj.data.edit_bones
+    bone = bones.new(name)
+    bone.head, bone.tail, bone.roll = bones[like].head, bones[like].tail, bones[like].roll
+    bone.parent = bones[parent]
+    bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def test_bake_to_overrides_are_honoured_and_unmatched_bones_named(walk_scene):
+    """The sample walker with a control for its left forearm (the forearm copies it), a hand
+    turned by a constraint and a Bake To naming no bone: the forearm's physics goes onto its
+    control, the other two are named in one warning and not keyed."""
+    source = bpy.data.objects["Humanoid"]
+    add_bone_like(source, "forearm_ctrl.L", "forearm.L", "upper_arm.L")
+    bones = source.pose.bones
+    bones["forearm_ctrl.L"].active_ragdoll.role = "none"
+    copy = bones["forearm.L"].constraints.new("COPY_TRANSFORMS")
+    copy.target, copy.subtarget = source, "forearm_ctrl.L"
+    bones["forearm.L"].active_ragdoll.bake_to_bone = "forearm_ctrl.L"
+    turn = bones["hand.L"].constraints.new("COPY_ROTATION")
+    turn.target, turn.subtarget = source, "forearm_ctrl.L"
+    bones["shin.R"].active_ragdoll.bake_to_bone = "no_such_bone"
+
+    report = bake(source, walk_scene, 1, 30)
+    unmatched = [w for w in report["warnings"] if "no control to bake to" in w]
+    assert len(unmatched) == 1
+    assert "hand.L" in unmatched[0] and "shin.R" in unmatched[0] and "no_such_bone" in unmatched[0]
+    assert report["control_rig"]["unmatched"] == ["hand.L", "shin.R"]
+    keyed = {path.split('"')[1] for path in
+             action_keys(source.animation_data.nla_tracks[TRACK].strips[0].action)}
+    assert "forearm_ctrl.L" in keyed and "thigh.L" in keyed
+    assert not keyed & {"forearm.L", "hand.L", "shin.R"}
+
+    rig = bpy.data.objects["Humanoid_ragdoll"]
+    names = ["forearm.L", "upper_arm.L", "thigh.L"]
+    shown, physics = (world_matrices(obj, walk_scene, names, (1, 15, 30)) for obj in (source, rig))
+    assert np.abs(shown[..., :3, 3] - physics[..., :3, 3]).max() < 1e-4
+    assert rotation_angle(shown, physics).max() < 1e-3
+    assert report["control_rig"]["max_rotation_error_rad"] < 1e-3, "the foot under the " \
+        "unkeyed shin.R is where the animation's shin puts it, turned as the physics"
