@@ -172,3 +172,15 @@ def test_bake_to_overrides_are_honoured_and_unmatched_bones_named(walk_scene):
     assert rotation_angle(shown, physics).max() < 1e-3
     assert report["control_rig"]["max_rotation_error_rad"] < 1e-3, "the foot under the " \
         "unkeyed shin.R is where the animation's shin puts it, turned as the physics"
+
+
+def test_bake_to_and_skip_locked_save_with_the_blend(walk_scene, tmp_path):
+    source = bpy.data.objects["Humanoid"]
+    source.pose.bones["forearm.L"].active_ragdoll.bake_to_bone = "hand.L"
+    source.active_ragdoll.skip_locked_channels = True
+    path = str(tmp_path / "controls.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    source = bpy.data.objects["Humanoid"]
+    assert source.pose.bones["forearm.L"].active_ragdoll.bake_to_bone == "hand.L"
+    assert source.active_ragdoll.skip_locked_channels
