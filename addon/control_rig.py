@@ -22,6 +22,8 @@ import bpy
 import mathutils
 import numpy as np
 
+from .armature_io import orthonormal_frames
+
 MECHANISM_PREFIXES = ("DEF-", "ORG-", "MCH-")
 DEFORM_PREFIX = "DEF-"
 FOLLOWED_CONSTRAINTS = {"COPY_TRANSFORMS", "COPY_LOCATION", "COPY_ROTATION", "CHILD_OF"}
@@ -29,8 +31,8 @@ SECONDARY_COLLECTION = "tweak"
 SWITCH_VALUES = (1.0, 0.0)
 MAX_WALK = 64
 MAX_PASSES = 24
-TOLERANCE_M = 1e-5
-TOLERANCE_RAD = 1e-5
+TOLERANCE_M = 1e-4
+TOLERANCE_RAD = 1e-4
 
 
 @dataclass
@@ -310,7 +312,7 @@ class ControlSolver:
             if score < best_score:
                 best_score = score
                 best = np.array([np.array(b.matrix_basis) for b in pose_bones])
-            if score < 1.0 or score > 0.98 * previous:
+            if score < 1.0 or score > 0.9 * previous:
                 break
             previous = score
             for level, members in enumerate(self.levels):
@@ -318,7 +320,8 @@ class ControlSolver:
                     pose = self._evaluate()
                 current = pose[self.control_index[members]]
                 reached = pose[self.anchor_index[members]]
-                desired = targets[members] @ np.linalg.solve(reached, current)
+                desired = _keep_scale(targets[members] @ np.linalg.solve(reached, current),
+                                      current)
                 parent = self.parent_index[members]
                 parents = np.where(parent[:, None, None] >= 0, pose[parent], np.eye(4))
                 basis = self.rest_relative_inv[members] @ np.linalg.solve(parents, desired)
@@ -333,10 +336,22 @@ class ControlSolver:
         return _pose(self.source, self.buffer)
 
     def _set(self, pose_bones, basis, held):
+        """Set matrix_basis of ``pose_bones``; with ``held`` (their animated channels) the
+        scale, and with hold_locked the locked channels, stay as animated."""
         for index, (pose_bone, matrix) in enumerate(zip(pose_bones, basis)):
             pose_bone.matrix_basis = mathutils.Matrix(matrix.tolist())
-            if self.hold_locked and held is not None:
-                _hold_locked(pose_bone, held[index])
+            if held is not None:
+                pose_bone.scale = held[index][4]
+                if self.hold_locked:
+                    _hold_locked(pose_bone, held[index])
+
+
+def _keep_scale(desired, current):
+    """``desired`` (..., 4, 4) made rigid, then given the scale of ``current``: a deform bone
+    stretched by its constraints must not put the inverse stretch on its control."""
+    rigid = orthonormal_frames(desired)
+    rigid[..., :3, :3] *= np.linalg.norm(current[..., :3, :3], axis=-2)[..., None, :]
+    return rigid
 
 
 def _controls_above(source, bone, position):
@@ -423,13 +438,13 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False):
 
 
 def control_channels(source, plan, basis):
-    """{bone: [(data path, (F, k) values)]} of the controls' location, rotation (own mode)
-    and scale (only where it is not 1), and the switches (held at FK).
+    """{bone: [(data path, (F, k) values)]} of the controls' location and rotation (own
+    mode), and the switches (held at FK). Scale is not keyed: the solve keeps the animation's.
 
     Args:
         basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
     """
-    from .source_bake import SCALE_NOISE, rotation_channels
+    from .source_bake import rotation_channels
 
     location = basis[..., :3, 3]
     scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
@@ -440,8 +455,6 @@ def control_channels(source, plan, basis):
         path, values = rotation_channels(rotation[:, index],
                                          source.pose.bones[name].rotation_mode)
         channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
-        if np.abs(scale[:, index] - 1.0).max() > SCALE_NOISE:
-            channels[name].append((f"{prefix}scale", scale[:, index]))
     frames = len(basis)
     for (bone, key), value in sorted(plan.switches.items()):
         path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'
