@@ -295,13 +295,13 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     try:
         with ragdoll_tracks_muted([source]):
             plan = plan_controls(source, simulated, scene)
+            if not plan.controls:
+                return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
             targets = pose[:, [position[name] for name in plan.anchors]]
             solved, passes = solve_controls(source, scene, plan, frames, targets, skip)
         warnings = source_warnings(source, plan.controls, skip)
         if plan.unmatched:
-            warnings.append("Bones with no control to bake to were not keyed: " + "; ".join(
-                f"{bone} ({why})" for bone, why in sorted(plan.unmatched.items()))
-                + ". Name their controls in the Bone Roles' Bake To column")
+            warnings.append(_unmatched_warning(plan))
         action = write_source_track(source, frames, control_channels(source, plan, solved),
                                     keep, skip)
         measured = plan.measured
@@ -316,6 +316,12 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
               "unmatched": sorted(plan.unmatched), "solver_passes_max": max(passes),
               **error}
     return action.name, warnings, report
+
+
+def _unmatched_warning(plan):
+    return ("Bones with no control to bake to were not keyed: " + "; ".join(
+        f"{bone} ({why})" for bone, why in sorted(plan.unmatched.items()))
+        + ". Name their controls in the Bone Roles' Bake To column")
 
 
 def _push_down(animation):

@@ -24,4 +24,14 @@ def summary_line(report):
             f"-> action '{report['output_action']}'"
             + (f" and track 'Ragdoll' on '{report['armature']}'"
                if report.get("source_action") else "")
+            + _controls(report.get("control_rig"))
             + "".join(f"; warning: {warning}" for warning in report["warnings"]))
+
+
+def _controls(controls):
+    """' (its N controls; deform bones within x cm, y rad)' of a bake onto a control rig."""
+    if not controls:
+        return ""
+    return (f" (on its {len(controls['controls'])} controls; deform bones within "
+            f"{controls['max_position_error_m'] * 100:.2f} cm, "
+            f"{controls['max_rotation_error_rad']:.3f} rad of the physics)")

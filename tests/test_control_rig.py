@@ -9,6 +9,7 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.source_bake import TRACK, show_animation
+from active_ragdoll.addon.summary import summary_line
 from key_hashes import action_fingerprint
 
 END = 16
@@ -93,7 +94,6 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
     report = bake(rig, scene, 1, END)
     controls = report["control_rig"]
     simulated = report["simulated_bones"]
-    print({key: value for key, value in controls.items() if key not in ("controls", "anchors")})
 
     physics = world_matrices(bpy.data.objects["rig_ragdoll"], scene, simulated, CHECKED)
     shown = world_matrices(rig, scene, simulated, CHECKED)
@@ -120,6 +120,7 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
         assert path in keyed, limb
         assert controls["switches"][f"{limb}[IK_FK]"] == 1.0
     assert not controls["unmatched"]
+    assert f"on its {len(controls['controls'])} controls" in summary_line(report)
 
     after = {a.name: action_fingerprint(a) for a in bpy.data.actions}
     assert {name: after[name] for name in before} == before
