@@ -40,10 +40,12 @@ def source_warnings(source, bone_names, skip_locked=False):
     ``skip_locked``) leave a locked channel out."""
     warnings = []
     driven = set()
+    keyed = set(bone_names)
     animation = source.animation_data
     for driver in (animation.drivers if animation else ()):
         path = driver.data_path
-        if path.startswith('pose.bones["') and ".rotation" in path:
+        if (path.startswith('pose.bones["') and ".rotation" in path
+                and path.split('"')[1] in keyed):
             driven.add(path.split('"')[1])
     if driven:
         warnings.append(f"Bones with rotation drivers ({', '.join(sorted(driven))}) do not "
