@@ -31,8 +31,8 @@ SECONDARY_COLLECTION = "tweak"
 SWITCH_VALUES = (1.0, 0.0)
 MAX_WALK = 64
 MAX_PASSES = 24
-TOLERANCE_M = 1e-4
-TOLERANCE_RAD = 1e-4
+TOLERANCE_M = 5e-4
+TOLERANCE_RAD = 1e-3
 
 
 @dataclass
@@ -268,18 +268,26 @@ class ControlSolver:
                                 else np.eye(4) for name in plan.controls])
         self.rest_relative_inv = np.linalg.inv(np.linalg.solve(parent_rest, rest))
         position = {name: i for i, name in enumerate(plan.controls)}
-        above = [_controls_above(source, bones[name].parent, position)
-                 for name in plan.controls]
+        parents = [bones[name].parent for name in plan.controls]
+        above = [_controls_above(source, parent, position) for parent in parents]
+        self.rigid = np.array([_rigid_driver(source, parent, position) for parent in parents],
+                              dtype=int)
         depth = [None] * len(above)
 
         def level(index, seen=()):
             if depth[index] is None:
-                depth[index] = 1 + max((level(other, seen + (index,)) for other in above[index]
-                                        if other not in seen and other != index), default=-1)
+                seen = seen + (index,)
+                rigid = self.rigid[index]
+                depth[index] = max(
+                    [level(rigid, seen) if rigid >= 0 and rigid not in seen else 0]
+                    + [level(other, seen) + 1 for other in above[index]
+                       if other not in seen and other != rigid])
             return depth[index]
 
         levels = np.array([level(index) for index in range(len(above))])
-        # Controls solved together, each group after every control its parents depend on.
+        # Controls solved together, each group after the controls its parents depend on but
+        # for one that moves the parent rigidly: that one is in the same group, and the
+        # parent's pose is predicted from its correction.
         self.levels = [np.flatnonzero(levels == k) for k in range(levels.max() + 1)]
         self.buffer = np.empty(len(bones) * 16, dtype=np.float32)
         self.passes = []
@@ -324,6 +332,14 @@ class ControlSolver:
                                       current)
                 parent = self.parent_index[members]
                 parents = np.where(parent[:, None, None] >= 0, pose[parent], np.eye(4))
+                slot = np.full(len(self.rigid), -1)
+                slot[members] = np.arange(len(members))
+                rigid = self.rigid[members]
+                moved = np.flatnonzero((rigid >= 0) & (slot[np.maximum(rigid, 0)] >= 0))
+                if len(moved):
+                    source_slots = slot[rigid[moved]]
+                    correction = desired[source_slots] @ np.linalg.inv(current[source_slots])
+                    parents[moved] = correction @ parents[moved]
                 basis = self.rest_relative_inv[members] @ np.linalg.solve(parents, desired)
                 self._set([pose_bones[i] for i in members], basis,
                           [held[i] for i in members])
@@ -354,9 +370,41 @@ def _keep_scale(desired, current):
     return rigid
 
 
+def _acting(pose_bone):
+    """The bone's constraints that move it: enabled, some influence, not Copy Scale (the
+    solve keeps scale as animated)."""
+    return [constraint for constraint in pose_bone.constraints
+            if not constraint.mute and constraint.influence > 0
+            and constraint.type != "COPY_SCALE"]
+
+
+def _rigid_driver(source, bone, position):
+    """Index in ``position`` of the control that moves ``bone`` (a control's parent) rigidly,
+    through parents and full world-space Copy Transforms only; -1 if none does."""
+    name, visited = (bone.name if bone else None), set()
+    while name is not None and name not in visited:
+        if name in position:
+            return position[name]
+        visited.add(name)
+        pose_bone = source.pose.bones[name]
+        acting = _acting(pose_bone)
+        if not acting:
+            name = pose_bone.parent.name if pose_bone.parent else None
+            continue
+        last = acting[-1]
+        if not (last.type == "COPY_TRANSFORMS" and last.influence >= 1.0
+                and last.mix_mode == "REPLACE" and last.target == source
+                and last.target_space == last.owner_space == "WORLD"
+                and last.subtarget in source.pose.bones):
+            return -1
+        name = last.subtarget
+    return -1
+
+
 def _controls_above(source, bone, position):
     """Indices in ``position`` of the controls the pose of ``bone`` (a control's parent)
-    depends on, through its parents and constraint targets (the search stops at them)."""
+    depends on, through its parents and acting constraints' targets (the search stops at
+    them)."""
     found, stack, visited = set(), [bone.name] if bone else [], set()
     while stack:
         name = stack.pop()
@@ -369,7 +417,7 @@ def _controls_above(source, bone, position):
         pose_bone = source.pose.bones[name]
         if pose_bone.parent is not None:
             stack.append(pose_bone.parent.name)
-        stack += [constraint.subtarget for constraint in pose_bone.constraints
+        stack += [constraint.subtarget for constraint in _acting(pose_bone)
                   if getattr(constraint, "target", None) == source
                   and constraint.subtarget in source.pose.bones]
     return found
@@ -416,7 +464,7 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False):
     Args:
         targets: (F, len(plan.anchors), 4, 4) armature-space pose of the anchors.
     """
-    solver = ControlSolver(source, plan, hold_locked)
+    solver = None
     pose_bones = source.pose.bones
     saved = [(name, pose_bones[name].matrix_basis.copy()) for name in plan.controls]
     switches = {prop: pose_bones[prop[0]][prop[1]] for prop in plan.switches}
@@ -427,6 +475,9 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False):
             for (bone, key), value in plan.switches.items():
                 pose_bones[bone][key] = type(switches[(bone, key)])(value)
             source.update_tag()
+            if solver is None:
+                bpy.context.view_layer.update()
+                solver = ControlSolver(source, plan, hold_locked)
             result[index] = solver.solve_frame(targets[index],
                                                result[index - 1] if index else None)
     finally:
