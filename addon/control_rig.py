@@ -522,7 +522,8 @@ def measure(source, scene, names, frames, targets, object_matrices):
         object_matrices: (F, 4, 4) the source's world matrix at each frame.
 
     Returns:
-        {"max_position_error_m", "max_rotation_error_rad", "worst_bone", "worst_frame"}.
+        {"max_position_error_m", "max_rotation_error_rad", "worst_bone", "worst_frame",
+        "bone_errors": {bone: [max m, max rad]}}.
     """
     bones = source.data.bones
     index = np.array([list(bones.keys()).index(name) for name in names], dtype=int)
@@ -538,5 +539,7 @@ def measure(source, scene, names, frames, targets, object_matrices):
     worst = np.unravel_index(np.argmax(moved / 0.01 + turned / 0.02), moved.shape)
     return {"max_position_error_m": float(moved.max()),
             "max_rotation_error_rad": float(turned.max()),
-            "worst_bone": names[worst[1]], "worst_frame": int(frames[worst[0]])}
+            "worst_bone": names[worst[1]], "worst_frame": int(frames[worst[0]]),
+            "bone_errors": {name: [float(moved[:, bone].max()), float(turned[:, bone].max())]
+                            for bone, name in enumerate(names)}}
 

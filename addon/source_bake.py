@@ -24,6 +24,10 @@ TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
 SCALE_NOISE = 1e-5
 STATIC_KEY = "active_ragdoll_static_channels"
+# A bake onto a control rig warns when its deform bones end farther than this from the
+# physics pose.
+WARN_POSITION_M = 0.01
+WARN_ROTATION_RAD = 0.02
 
 
 def source_writable(source):
@@ -309,6 +313,13 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
         measured = plan.measured
         error = measure(source, scene, measured, frames,
                         pose[:, [position[name] for name in measured]], object_matrices)
+        if (error["max_position_error_m"] > WARN_POSITION_M
+                or error["max_rotation_error_rad"] > WARN_ROTATION_RAD):
+            warnings.append(
+                f"The deform bones are up to {error['max_position_error_m'] * 100:.2g} cm and "
+                f"{error['max_rotation_error_rad']:.2g} rad from the physics pose (worst: "
+                f"{error['worst_bone']} at frame {error['worst_frame']}): its controls cannot "
+                "show all of it; Bake To: Physics Rig has the exact pose")
     finally:
         scene.frame_set(original_frame)
     report = {"controls": list(plan.controls), "anchors": list(plan.anchors),

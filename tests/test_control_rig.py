@@ -106,6 +106,8 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
     assert turned.max() < MAX_ROTATION_RAD
     assert controls["max_position_error_m"] < MAX_POSITION_M
     assert controls["max_rotation_error_rad"] < MAX_ROTATION_RAD
+    assert set(controls["bone_errors"]) == set(simulated)
+    assert not [w for w in report["warnings"] if "from the physics pose" in w]
 
     track = rig.animation_data.nla_tracks[TRACK]
     keyed = action_keys(track.strips[0].action)
@@ -185,3 +187,18 @@ def test_bake_to_and_skip_locked_save_with_the_blend(walk_scene, tmp_path):
     source = bpy.data.objects["Humanoid"]
     assert source.pose.bones["forearm.L"].active_ragdoll.bake_to_bone == "hand.L"
     assert source.active_ragdoll.skip_locked_channels
+
+
+def test_a_control_that_cannot_move_its_bone_is_reported(walk_scene):
+    """Bake To naming a child (the right hand for the right forearm): the hand is solved for
+    the forearm, which it cannot move, and is left far from its own physics pose; the
+    warning says how far and names it."""
+    source = bpy.data.objects["Humanoid"]
+    source.pose.bones["forearm.R"].active_ragdoll.bake_to_bone = "hand.R"
+    report = bake(source, walk_scene, 1, 40)
+    controls = report["control_rig"]
+    assert controls["followers"] == {"hand.R": "hand.R"}
+    assert controls["bone_errors"]["hand.R"][1] > 0.02
+    assert controls["bone_errors"]["thigh.L"][1] < 1e-4
+    far = [w for w in report["warnings"] if "from the physics pose" in w]
+    assert len(far) == 1 and "worst: hand.R" in far[0]
