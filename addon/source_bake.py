@@ -19,6 +19,7 @@ from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
 from .control_rig import (control_channels, locked_components, measure, plan_controls,
                           solve_controls, uses_controls)
+from .source_checks import evaluable
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -299,7 +300,7 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     position = {name: index for index, name in enumerate(bridge.names)}
     original_frame = scene.frame_current
     try:
-        with ragdoll_tracks_muted([source]):
+        with evaluable([source], scene, {source.name: []}), ragdoll_tracks_muted([source]):
             plan = plan_controls(source, simulated, scene)
             if not plan.controls:
                 return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
@@ -311,8 +312,9 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
         action = write_source_track(source, frames, control_channels(source, plan, solved),
                                     keep, skip)
         measured = plan.measured
-        error = measure(source, scene, measured, frames,
-                        pose[:, [position[name] for name in measured]], object_matrices)
+        with evaluable([source], scene, {source.name: []}):
+            error = measure(source, scene, measured, frames,
+                            pose[:, [position[name] for name in measured]], object_matrices)
         if (error["max_position_error_m"] > WARN_POSITION_M
                 or error["max_rotation_error_rad"] > WARN_ROTATION_RAD):
             warnings.append(

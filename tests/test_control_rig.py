@@ -177,6 +177,23 @@ def test_bake_to_overrides_are_honoured_and_unmatched_bones_named(walk_scene):
         "unkeyed shin.R is where the animation's shin puts it, turned as the physics"
 
 
+def test_an_excluded_control_rig_is_solved_and_put_back(walk_scene):
+    """An armature in a collection excluded from the view layer is not evaluated by
+    Blender: the solve includes it as the bake's reading does, and puts it back."""
+    source = bpy.data.objects["Humanoid"]
+    source.pose.bones["thigh.L"].active_ragdoll.bake_to_bone = "thigh.L"
+    collection = bpy.data.collections.new("Excluded")
+    walk_scene.collection.children.link(collection)
+    walk_scene.collection.objects.unlink(source)
+    collection.objects.link(source)
+    layer = bpy.context.view_layer.layer_collection.children["Excluded"]
+    layer.exclude = True
+    report = bake(source, walk_scene, 1, 20)
+    assert layer.exclude and [c.name for c in source.users_collection] == ["Excluded"]
+    assert report["control_rig"]["max_position_error_m"] < 1e-4
+    assert report["control_rig"]["max_rotation_error_rad"] < 1e-3
+
+
 def test_bake_to_and_skip_locked_save_with_the_blend(walk_scene, tmp_path):
     source = bpy.data.objects["Humanoid"]
     source.pose.bones["forearm.L"].active_ragdoll.bake_to_bone = "hand.L"
