@@ -114,7 +114,8 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
-    reports = [_key_character(session, source, record, reader.object_matrices[index], scene)
+    reports = [_key_character(session, source, record, reader.object_matrices[index], scene,
+                              progress)
                for index, (session, source, record)
                in enumerate(zip(sessions, sources, run.records))]
     keys_s = time.perf_counter() - keys_started
@@ -150,7 +151,7 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, object_matrices, scene):
+def _key_character(session, source, record, object_matrices, scene, progress):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
     Ragdoll track; returns its report (no timing).
 
@@ -177,7 +178,7 @@ def _key_character(session, source, record, object_matrices, scene):
             source_action, warnings, controls = bake_onto_source(
                 source, scene, session.bridge, source_basis(
                     session.bridge, basis, np.array(rig.matrix_world), object_matrices),
-                frames, session.layout.names, object_matrices)
+                frames, session.layout.names, object_matrices, progress)
             session.warnings += warnings
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])

@@ -456,13 +456,14 @@ def locked_components(pose_bone):
             for channel, flags in locks.items() if any(flags)}
 
 
-def solve_controls(source, scene, plan, frames, targets, hold_locked=False):
-    """The controls' matrix_basis at every frame (F, c, 4, 4).
+def solve_controls(source, scene, plan, frames, targets, hold_locked=False, progress=None):
+    """The controls' matrix_basis at every frame (F, c, 4, 4), and the passes each took.
 
     The source's channels that the solve sets are put back afterwards.
 
     Args:
         targets: (F, len(plan.anchors), 4, 4) armature-space pose of the anchors.
+        progress: optional callable(fraction 0..1, text), told 0.95 to 1 over the frames.
     """
     solver = None
     pose_bones = source.pose.bones
@@ -480,6 +481,8 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False):
                 solver = ControlSolver(source, plan, hold_locked)
             result[index] = solver.solve_frame(targets[index],
                                                result[index - 1] if index else None)
+            if progress is not None:
+                progress(0.95 + 0.05 * (index + 1) / len(frames), "keying the controls")
     finally:
         for name, matrix in saved:
             pose_bones[name].matrix_basis = matrix

@@ -273,7 +273,8 @@ def _drop_locked(source, channelbag):
             channelbag.fcurves.remove(curve)
 
 
-def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_matrices):
+def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_matrices,
+                     progress=None):
     """Key the physics on ``source`` as its Ragdoll track: on its own bones, or on a control
     rig's controls (addon/control_rig.py).
 
@@ -283,6 +284,8 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
         frames: (F,) frame numbers.
         simulated: names of the simulated bones.
         object_matrices: (F, 4, 4) the source's world matrix at each frame.
+        progress: optional callable(fraction 0..1, text), told 0.95 to 1 while a control
+            rig is solved.
 
     Returns:
         (the new action's name, warnings, control report or None). The control report
@@ -305,7 +308,8 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
             if not plan.controls:
                 return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
             targets = pose[:, [position[name] for name in plan.anchors]]
-            solved, passes = solve_controls(source, scene, plan, frames, targets, skip)
+            solved, passes = solve_controls(source, scene, plan, frames, targets, skip,
+                                            progress)
         warnings = source_warnings(source, plan.controls, skip)
         if plan.unmatched:
             warnings.append(_unmatched_warning(plan))

@@ -91,8 +91,12 @@ def generated_rig(rigify):
 def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig):
     rig, scene, action = generated_rig
     before = {a.name: action_fingerprint(a) for a in bpy.data.actions}
-    report = bake(rig, scene, 1, END)
+    told = []
+    report = bake(rig, scene, 1, END, progress=lambda fraction, text: told.append(
+        (fraction, text)))
     controls = report["control_rig"]
+    keying = [fraction for fraction, text in told if text == "keying the controls"]
+    assert len(keying) == END and keying == sorted(keying) and keying[-1] == 1.0
     simulated = report["simulated_bones"]
 
     physics = world_matrices(bpy.data.objects["rig_ragdoll"], scene, simulated, CHECKED)
