@@ -8,10 +8,11 @@ land on the simulated pose; IK/FK switches are set to FK while solving and keyed
 
 Matching: a bone's "Bake To" (``pose_bone.active_ragdoll.bake_to_bone``) names its control;
 in a generated Rigify rig the rest are found by walking from the deform bone along the bones
-its pose comes from (copy-constraint targets, else the parent) to the first control, a bone
-without the ``DEF-``/``ORG-``/``MCH-`` prefix; tweak controls (in a "Tweak" bone collection)
-are walked through, never keyed. A control is solved for its nearest deform bone; others on
-it (Rigify's limb segments ``DEF-upper_arm.L.001``...) follow it. The switches are the
+its pose comes from (the target of a full-influence copy constraint, else the parent) to the
+first control, a bone without the ``DEF-``/``ORG-``/``MCH-`` prefix; tweak controls (in a
+"Tweak" bone collection, unless named ``*_fk*`` as Rigify's FK spine is) are walked through,
+never keyed. A control is solved for its nearest deform bone; others on it (Rigify's limb
+segments ``DEF-upper_arm.L.001``...) follow it. The switches are the
 custom properties whose drivers blend in the copy constraints after the one walked along
 (Rigify's ``IK_FK``); their FK value is the one that makes those constraints' influence 0.
 """
@@ -28,9 +29,11 @@ MECHANISM_PREFIXES = ("DEF-", "ORG-", "MCH-")
 DEFORM_PREFIX = "DEF-"
 FOLLOWED_CONSTRAINTS = {"COPY_TRANSFORMS", "COPY_LOCATION", "COPY_ROTATION", "CHILD_OF"}
 SECONDARY_COLLECTION = "tweak"
+FK_MARK = "_fk"
 SWITCH_VALUES = (1.0, 0.0)
 MAX_WALK = 64
 MAX_PASSES = 24
+MIN_STEP = 1 / 16
 TOLERANCE_M = 5e-4
 TOLERANCE_RAD = 1e-3
 
@@ -85,11 +88,11 @@ def _driven_paths(source):
 
 def _followed(source, pose_bone, driven):
     """(constraint index or None, bone name) the pose of ``pose_bone`` comes from: the first
-    enabled copy constraint on a bone of the same armature with a fixed influence, else the
-    parent (None at a root)."""
+    enabled copy constraint on a bone of the same armature with a fixed, full influence, else
+    the parent (None at a root). A half-influence copy (Rigify's spine pivots) only blends."""
     for index, constraint in enumerate(pose_bone.constraints):
         if (constraint.type in FOLLOWED_CONSTRAINTS and not constraint.mute
-                and constraint.influence > 0 and getattr(constraint, "target", None) == source
+                and constraint.influence >= 1.0 and getattr(constraint, "target", None) == source
                 and constraint.subtarget in source.pose.bones
                 and constraint.path_from_id("influence") not in driven):
             return index, constraint.subtarget
@@ -123,8 +126,8 @@ def _is_control(name):
 
 
 def _is_secondary(bone):
-    return any(SECONDARY_COLLECTION in collection.name.lower()
-               for collection in bone.collections)
+    return FK_MARK not in bone.name and any(SECONDARY_COLLECTION in collection.name.lower()
+                                            for collection in bone.collections)
 
 
 def walk_to_control(source, name, driven):
@@ -297,7 +300,8 @@ class ControlSolver:
 
         Passes end when the anchors are within TOLERANCE_M and TOLERANCE_RAD or a pass gains
         less than a tenth (targets a rig cannot reach exactly, such as a simulated joint
-        that drifts apart by a fraction of a millimetre); the best pass is kept.
+        that drifts apart by a fraction of a millimetre); a pass that makes them worse is
+        undone and tried again with half the step (down to MIN_STEP). The best pass is kept.
 
         Args:
             targets: (len(anchors), 4, 4) armature-space pose of each anchor.
@@ -311,41 +315,53 @@ class ControlSolver:
                  tuple(b.rotation_axis_angle), tuple(b.scale)) for b in pose_bones]
         if start is not None:
             self._set(pose_bones, start, held)
-        best_score, best, previous = np.inf, None, np.inf
+        best_score, best, step, retry = np.inf, None, 1.0, False
         for done in range(MAX_PASSES):
             pose = self._evaluate()
-            reached = pose[self.anchor_index]
-            score = max(np.abs(reached[:, :3, 3] - targets[:, :3, 3]).max() / TOLERANCE_M,
-                        _rotation_error(reached, targets).max() / TOLERANCE_RAD)
-            if score < best_score:
-                best_score = score
+            if not retry:
+                reached = pose[self.anchor_index]
+                score = max(np.abs(reached[:, :3, 3] - targets[:, :3, 3]).max() / TOLERANCE_M,
+                            _rotation_error(reached, targets).max() / TOLERANCE_RAD)
+                if score >= best_score:
+                    if step <= MIN_STEP:
+                        break
+                    step, retry = step / 2, True
+                    self._set(pose_bones, best, held)
+                    continue
+                gain, best_score = score / best_score, score
                 best = np.array([np.array(b.matrix_basis) for b in pose_bones])
-            if score < 1.0 or score > 0.9 * previous:
-                break
-            previous = score
+                if score < 1.0 or gain > 0.9:
+                    break
+            retry = False
             for level, members in enumerate(self.levels):
                 if level:
                     pose = self._evaluate()
-                current = pose[self.control_index[members]]
-                reached = pose[self.anchor_index[members]]
-                desired = _keep_scale(targets[members] @ np.linalg.solve(reached, current),
-                                      current)
-                parent = self.parent_index[members]
-                parents = np.where(parent[:, None, None] >= 0, pose[parent], np.eye(4))
-                slot = np.full(len(self.rigid), -1)
-                slot[members] = np.arange(len(members))
-                rigid = self.rigid[members]
-                moved = np.flatnonzero((rigid >= 0) & (slot[np.maximum(rigid, 0)] >= 0))
-                if len(moved):
-                    source_slots = slot[rigid[moved]]
-                    correction = desired[source_slots] @ np.linalg.inv(current[source_slots])
-                    parents[moved] = correction @ parents[moved]
-                basis = self.rest_relative_inv[members] @ np.linalg.solve(parents, desired)
-                self._set([pose_bones[i] for i in members], basis,
-                          [held[i] for i in members])
+                self._solve_level(pose, targets, members, step, pose_bones, held)
         self.passes.append(done + 1)
         self._set(pose_bones, best, None)
         return best
+
+    def _solve_level(self, pose, targets, members, step, pose_bones, held):
+        """Move the controls ``members`` ``step`` of the way to where their anchors land on
+        their targets, given the evaluated ``pose`` (n, 4, 4)."""
+        current = pose[self.control_index[members]]
+        reached = pose[self.anchor_index[members]]
+        desired = _keep_scale(targets[members] @ np.linalg.solve(reached, current), current)
+        if step < 1.0:
+            desired = np.array([np.array(mathutils.Matrix(now.tolist()).lerp(
+                mathutils.Matrix(goal.tolist()), step)) for now, goal in zip(current, desired)])
+        parent = self.parent_index[members]
+        parents = np.where(parent[:, None, None] >= 0, pose[parent], np.eye(4))
+        slot = np.full(len(self.rigid), -1)
+        slot[members] = np.arange(len(members))
+        rigid = self.rigid[members]
+        moved = np.flatnonzero((rigid >= 0) & (slot[np.maximum(rigid, 0)] >= 0))
+        if len(moved):
+            carried = slot[rigid[moved]]
+            parents[moved] = desired[carried] @ np.linalg.solve(current[carried],
+                                                                parents[moved])
+        basis = self.rest_relative_inv[members] @ np.linalg.solve(parents, desired)
+        self._set([pose_bones[i] for i in members], basis, [held[i] for i in members])
 
     def _evaluate(self):
         bpy.context.view_layer.update()
