@@ -34,8 +34,11 @@ SWITCH_VALUES = (1.0, 0.0)
 MAX_WALK = 64
 MAX_PASSES = 24
 MIN_STEP = 1 / 16
-TOLERANCE_M = 5e-4
-TOLERANCE_RAD = 1e-3
+# A pass that ends this much worse than the best overshot (retried at half the step); less
+# is the floor of a target the rig cannot reach exactly.
+OVERSHOT = 1.5
+TOLERANCE_M = 1e-3
+TOLERANCE_RAD = 2e-3
 
 
 @dataclass
@@ -300,8 +303,9 @@ class ControlSolver:
 
         Passes end when the anchors are within TOLERANCE_M and TOLERANCE_RAD or a pass gains
         less than a tenth (targets a rig cannot reach exactly, such as a simulated joint
-        that drifts apart by a fraction of a millimetre); a pass that makes them worse is
-        undone and tried again with half the step (down to MIN_STEP). The best pass is kept.
+        that drifts apart by a fraction of a millimetre); a pass that makes them OVERSHOT
+        times worse is undone and tried again with half the step (down to MIN_STEP). The
+        best pass is kept.
 
         Args:
             targets: (len(anchors), 4, 4) armature-space pose of each anchor.
@@ -323,7 +327,7 @@ class ControlSolver:
                 score = max(np.abs(reached[:, :3, 3] - targets[:, :3, 3]).max() / TOLERANCE_M,
                             _rotation_error(reached, targets).max() / TOLERANCE_RAD)
                 if score >= best_score:
-                    if step <= MIN_STEP:
+                    if step <= MIN_STEP or score < OVERSHOT * best_score:
                         break
                     step, retry = step / 2, True
                     self._set(pose_bones, best, held)
