@@ -52,6 +52,8 @@ class ControlPlan:
             (they follow their control and are measured, not solved for).
         switches: {(bone, custom property): FK value}.
         unmatched: {bone: why} simulated bones with no control (not keyed).
+        stuck_switches: [(bone, custom property)] switches no value of which turns their
+            constraints off (their limbs may keep some IK).
     """
 
     controls: tuple
@@ -59,6 +61,7 @@ class ControlPlan:
     followers: dict = field(default_factory=dict)
     switches: dict = field(default_factory=dict)
     unmatched: dict = field(default_factory=dict)
+    stuck_switches: list = field(default_factory=list)
 
     @property
     def measured(self):
@@ -162,14 +165,12 @@ def _overridden(pose_bone):
                for constraint in pose_bone.constraints)
 
 
-def plan_controls(source, simulated, scene):
+def plan_controls(source, simulated):
     """ControlPlan of the simulated bones of ``source`` (names, any order).
 
     Each control is solved for the matched bone nearest to it along the walk (the first in
-    ``simulated`` on a tie); the others matched to it follow it.
-
-    Args:
-        scene: the scene whose view layer evaluates ``source`` (to find switch values).
+    ``simulated`` on a tie); the others matched to it follow it. The switches' FK values are
+    found by evaluating ``source`` in the current view layer.
     """
     overrides = bake_to_overrides(source)
     rigify = is_generated_rigify(source)
@@ -203,17 +204,17 @@ def plan_controls(source, simulated, scene):
     order = {bone.name: index for index, bone in enumerate(source.data.bones)}
     depth = {name: len(source.data.bones[name].parent_recursive) for name in anchor_of}
     controls = tuple(sorted(anchor_of, key=lambda c: (depth[c], order[c])))
-    plan = ControlPlan(controls, tuple(anchor_of[c][0] for c in controls), followers,
-                       unmatched=unmatched)
-    plan.switches = fk_values(source, scene, switch_paths, plan.unmatched)
-    return plan
+    switches, stuck = fk_values(source, switch_paths)
+    return ControlPlan(controls, tuple(anchor_of[c][0] for c in controls), followers,
+                       switches, unmatched, stuck)
 
 
-def fk_values(source, scene, switch_paths, problems):
-    """{(bone, property): value} that turns every constraint in ``switch_paths`` off.
+def fk_values(source, switch_paths):
+    """({(bone, property): value} that turns every constraint in ``switch_paths`` off,
+    [(bone, property)] that no value turns off).
 
-    Each property is set to 1 and 0 in turn and the driven influence read back; one that no
-    value turns off goes into ``problems``. The properties are put back afterwards.
+    Each property is set to 1 and 0 in turn and the driven influence read back; the
+    properties are put back afterwards.
     """
     props = set(switch_paths.values())
     pose_bones = source.pose.bones
@@ -235,9 +236,7 @@ def fk_values(source, scene, switch_paths, problems):
             pose_bones[bone][key] = value
         source.update_tag()
         bpy.context.view_layer.update()
-    for prop in sorted(props - set(found)):
-        problems[prop[0]] = f"no value of its property '{prop[1]}' turns its IK off"
-    return found
+    return found, sorted(props - set(found))
 
 
 def _pose(source, buffer):

@@ -304,7 +304,7 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     original_frame = scene.frame_current
     try:
         with evaluable([source], scene, {source.name: []}), ragdoll_tracks_muted([source]):
-            plan = plan_controls(source, simulated, scene)
+            plan = plan_controls(source, simulated)
             if not plan.controls:
                 return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
             targets = pose[:, [position[name] for name in plan.anchors]]
@@ -313,6 +313,10 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
         warnings = source_warnings(source, plan.controls, skip)
         if plan.unmatched:
             warnings.append(_unmatched_warning(plan))
+        if plan.stuck_switches:
+            warnings.append("No value of the IK/FK switches " + ", ".join(
+                f"{bone}['{key}']" for bone, key in plan.stuck_switches) + " turns their IK "
+                "constraints off: those limbs may not show the physics")
         action = write_source_track(source, frames, control_channels(source, plan, solved),
                                     keep, skip)
         measured = plan.measured
