@@ -510,31 +510,6 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False, prog
     return result, solver.passes
 
 
-def control_channels(source, plan, basis):
-    """{bone: [(data path, (F, k) values)]} of the controls' location and rotation (own
-    mode), and the switches (held at FK). Scale is not keyed: the solve keeps the animation's.
-
-    Args:
-        basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
-    """
-    from .source_bake import rotation_channels
-
-    location = basis[..., :3, 3]
-    scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
-    rotation = basis[..., :3, :3] / scale[..., None, :]
-    channels = {}
-    for index, name in enumerate(plan.controls):
-        prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
-        path, values = rotation_channels(rotation[:, index],
-                                         source.pose.bones[name].rotation_mode)
-        channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
-    frames = len(basis)
-    for (bone, key), value in sorted(plan.switches.items()):
-        path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'
-        channels.setdefault(bone, []).append((path, np.full((frames, 1), value)))
-    return channels
-
-
 def measure(source, scene, names, frames, targets, object_matrices):
     """Worst distance of the evaluated deform bones from their targets, in the world.
 

@@ -17,8 +17,8 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
-from .control_rig import (control_channels, locked_components, measure, plan_controls,
-                          solve_controls, uses_controls)
+from .control_rig import (locked_components, measure, plan_controls, solve_controls,
+                          uses_controls)
 from .source_checks import evaluable
 
 TRACK = "Ragdoll"
@@ -207,6 +207,29 @@ def source_channels(source, bridge, basis):
         channels[name] = [(f"{prefix}location", location[:, bone]), (f"{prefix}{path}", values)]
         if np.abs(scale[:, bone] - 1.0).max() > SCALE_NOISE:
             channels[name].append((f"{prefix}scale", scale[:, bone]))
+    return channels
+
+
+def control_channels(source, plan, basis):
+    """{bone: [(data path, (F, k) values)]} of the controls' location and rotation (own
+    mode), and the switches (held at FK). Scale is not keyed: the solve keeps the animation's.
+
+    Args:
+        basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
+    """
+    location = basis[..., :3, 3]
+    scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
+    rotation = basis[..., :3, :3] / scale[..., None, :]
+    channels = {}
+    for index, name in enumerate(plan.controls):
+        prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
+        path, values = rotation_channels(rotation[:, index],
+                                         source.pose.bones[name].rotation_mode)
+        channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
+    frames = len(basis)
+    for (bone, key), value in sorted(plan.switches.items()):
+        path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'
+        channels.setdefault(bone, []).append((path, np.full((frames, 1), value)))
     return channels
 
 
