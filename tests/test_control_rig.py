@@ -62,6 +62,19 @@ def key_rotations(obj, keys, name):
     return action
 
 
+def key_values(action):
+    """{(data path, index): (K,) key values} of ``action``."""
+    values = {}
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                for curve in bag.fcurves:
+                    co = np.empty(len(curve.keyframe_points) * 2)
+                    curve.keyframe_points.foreach_get("co", co)
+                    values[(curve.data_path, curve.array_index)] = co[1::2]
+    return values
+
+
 def action_keys(action):
     """{data path} keyed by ``action`` (every layer, strip and slot)."""
     return {curve.data_path for layer in action.layers for strip in layer.strips
@@ -132,6 +145,12 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
 
     after = {a.name: action_fingerprint(a) for a in bpy.data.actions}
     assert {name: after[name] for name in before} == before
+    first = key_values(track.strips[0].action)
+    bake(rig, scene, 1, END)
+    again = key_values(rig.animation_data.nla_tracks[TRACK].strips[0].action)
+    assert again.keys() == first.keys()
+    assert max(np.abs(again[key] - first[key]).max() for key in first) < 1e-4, \
+        "a re-bake reads the animation (legs in IK), not the first bake's keys"
     show_animation(rig)
     scene.frame_set(END)
     assert rig.pose.bones["thigh_parent.L"]["IK_FK"] == 0.0, "the animation's legs are IK"
