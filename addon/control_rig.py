@@ -11,8 +11,9 @@ in a generated Rigify rig the rest are found by walking from the deform bone alo
 its pose comes from (the target of a full-influence copy constraint, else the parent) to the
 first control, a bone without the ``DEF-``/``ORG-``/``MCH-`` prefix; tweak controls (in a
 "Tweak" bone collection, unless named ``*_fk*`` as Rigify's FK spine is) are walked through,
-never keyed. A control is solved for its nearest deform bone; others on it (Rigify's limb
-segments ``DEF-upper_arm.L.001``...) follow it. The switches are the
+never keyed. A control is solved for its nearest deform bone; another on it takes the next
+free control along its walk, or follows it (Rigify's limb segments ``DEF-upper_arm.L.001``
+...: the next control is taken). The switches are the
 custom properties whose drivers blend in the copy constraints after the one walked along
 (Rigify's ``IK_FK``); their FK value is the one that makes those constraints' influence 0.
 """
@@ -169,13 +170,15 @@ def plan_controls(source, simulated):
     """ControlPlan of the simulated bones of ``source`` (names, any order).
 
     Each control is solved for the matched bone nearest to it along the walk (the first in
-    ``simulated`` on a tie); the others matched to it follow it. The switches' FK values are
-    found by evaluating ``source`` in the current view layer.
+    ``simulated`` on a tie). Another bone matched to it takes the next control along its walk
+    if that one is free (Rigify's ``DEF-spine.001``: ``spine_fk`` taken, ``spine_fk.001``),
+    else follows it. The switches' FK values are found by evaluating ``source`` in the
+    current view layer.
     """
     overrides = bake_to_overrides(source)
     rigify = is_generated_rigify(source)
     driven = _driven_paths(source)
-    matched, unmatched, switch_paths = {}, {}, {}
+    matched, unmatched, switch_paths, beyond = {}, {}, {}, {}
     for name in simulated:
         override = overrides.get(name)
         if override:
@@ -190,6 +193,7 @@ def plan_controls(source, simulated):
                 unmatched[name] = "no control found along its constraints and parents"
             else:
                 matched[name] = (control, steps)
+                beyond[name] = walk_to_control(source, control, driven)[0]
         elif _overridden(source.pose.bones[name]):
             unmatched[name] = "its constraints override its own channels; set its Bake To"
         else:
@@ -199,8 +203,14 @@ def plan_controls(source, simulated):
         if control not in anchor_of or steps < anchor_of[control][1]:
             anchor_of[control] = (name, steps)
     anchors = {anchor for anchor, _ in anchor_of.values()}
-    followers = {name: control for name, (control, _) in matched.items()
-                 if name not in anchors}
+    followers = {}
+    for name, (control, _) in matched.items():
+        if name in anchors:
+            continue
+        if beyond.get(name) is not None and beyond[name] not in anchor_of:
+            anchor_of[beyond[name]] = (name, 0)
+        else:
+            followers[name] = control
     order = {bone.name: index for index, bone in enumerate(source.data.bones)}
     depth = {name: len(source.data.bones[name].parent_recursive) for name in anchor_of}
     controls = tuple(sorted(anchor_of, key=lambda c: (depth[c], order[c])))

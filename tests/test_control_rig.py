@@ -131,7 +131,8 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
     bones = {path.split('"')[1] for path in keyed}
     assert not [bone for bone in bones if bone.startswith(MECHANISM)]
     for control in ("upper_arm_fk.L", "forearm_fk.L", "hand_fk.R", "thigh_fk.L", "shin_fk.R",
-                    "foot_fk.L", "shoulder.L", "spine_fk", "spine_fk.002", "spine_fk.003",
+                    "foot_fk.L", "shoulder.L", "spine_fk", "spine_fk.001", "spine_fk.002",
+                    "spine_fk.003",
                     "neck", "head"):
         assert f'pose.bones["{control}"].location' in keyed, control
     assert not bones & {"torso", "hips", "chest"}, "the FK spine carries the trunk"
