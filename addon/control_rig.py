@@ -40,6 +40,10 @@ MIN_STEP = 1 / 16
 OVERSHOT = 1.5
 TOLERANCE_M = 1e-3
 TOLERANCE_RAD = 2e-3
+# A bake onto a control rig warns when its deform bones end farther than this from the
+# physics pose (the worst bone is the one farthest in these units).
+WARN_POSITION_M = 0.01
+WARN_ROTATION_RAD = 0.02
 
 
 @dataclass
@@ -453,6 +457,8 @@ def _controls_above(source, bone, position):
 
 
 def _hold_locked(pose_bone, before):
+    """Put the locked channels of ``pose_bone`` back to ``before`` (location, quaternion,
+    Euler, axis-angle, scale)."""
     location, quaternion, euler, axis_angle, scale = before
     for axis in range(3):
         if pose_bone.lock_location[axis]:
@@ -543,7 +549,8 @@ def measure(source, scene, names, frames, targets, object_matrices):
         want = object_matrices[row] @ targets[row]
         moved[row] = np.linalg.norm(got[:, :3, 3] - want[:, :3, 3], axis=-1)
         turned[row] = _rotation_error(got, want)
-    worst = np.unravel_index(np.argmax(moved / 0.01 + turned / 0.02), moved.shape)
+    worst = np.unravel_index(np.argmax(moved / WARN_POSITION_M + turned / WARN_ROTATION_RAD),
+                             moved.shape)
     return {"max_position_error_m": float(moved.max()),
             "max_rotation_error_rad": float(turned.max()),
             "worst_bone": names[worst[1]], "worst_frame": int(frames[worst[0]]),

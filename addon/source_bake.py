@@ -17,18 +17,14 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
-from .control_rig import (locked_components, measure, plan_controls, solve_controls,
-                          uses_controls)
+from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
+                          plan_controls, solve_controls, uses_controls)
 from .source_checks import evaluable
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
 SCALE_NOISE = 1e-5
 STATIC_KEY = "active_ragdoll_static_channels"
-# A bake onto a control rig warns when its deform bones end farther than this from the
-# physics pose.
-WARN_POSITION_M = 0.01
-WARN_ROTATION_RAD = 0.02
 
 
 def source_writable(source):
