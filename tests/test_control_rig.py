@@ -102,8 +102,13 @@ def generated_rig(rigify):
 
 
 def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig):
+    """Every simulated DEF bone, through the rig's constraints, lands on the simulated pose
+    (1 cm, 0.02 rad) that leaves the animation by more; only controls and IK/FK switches
+    (at FK) are keyed; the source's actions are unchanged; a re-bake reads the animation."""
     rig, scene, action = generated_rig
     before = {a.name: action_fingerprint(a) for a in bpy.data.actions}
+    deform = [bone.name for bone in rig.data.bones if bone.name.startswith("DEF-")]
+    animated = world_matrices(rig, scene, deform, CHECKED)
     told = []
     report = bake(rig, scene, 1, END, progress=lambda fraction, text: told.append(
         (fraction, text)))
@@ -114,6 +119,10 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
 
     physics = world_matrices(bpy.data.objects["rig_ragdoll"], scene, simulated, CHECKED)
     shown = world_matrices(rig, scene, simulated, CHECKED)
+    away = animated[:, [deform.index(name) for name in simulated]]
+    assert np.linalg.norm(away[..., :3, 3] - physics[..., :3, 3], axis=-1).max() > \
+        2 * MAX_POSITION_M, "the physics leaves the animation: matching it means something"
+    assert rotation_angle(away, physics).max() > MAX_ROTATION_RAD
     moved = np.linalg.norm(shown[..., :3, 3] - physics[..., :3, 3], axis=-1)
     turned = rotation_angle(shown, physics)
     worst = np.unravel_index(np.argmax(moved), moved.shape)
