@@ -224,8 +224,8 @@ def plan_controls(source, simulated):
 
 
 def fk_values(source, switch_paths):
-    """({(bone, property): value} that turns every constraint in ``switch_paths`` off,
-    [(bone, property)] that no value turns off).
+    """({(bone, property): value} that turns all the constraints it drives in
+    ``switch_paths`` off, [(bone, property)] that no value turns all off).
 
     Each property is set to 1 and 0 in turn and the driven influence read back; the
     properties are put back afterwards.
@@ -242,8 +242,11 @@ def fk_values(source, switch_paths):
             depsgraph = bpy.context.evaluated_depsgraph_get()
             depsgraph.update()
             evaluated = source.evaluated_get(depsgraph)
+            off = {}
             for path, prop in switch_paths.items():
-                if prop not in found and abs(evaluated.path_resolve(path)) < 1e-6:
+                off[prop] = off.get(prop, True) and abs(evaluated.path_resolve(path)) < 1e-6
+            for prop, every in off.items():
+                if every and prop not in found:
                     found[prop] = value
     finally:
         for (bone, key), value in original.items():

@@ -254,3 +254,18 @@ def test_a_control_that_cannot_move_its_bone_is_reported(walk_scene):
     assert controls["bone_errors"]["thigh.L"][1] < 1e-4
     far = [w for w in report["warnings"] if "from the physics pose" in w]
     assert len(far) == 1 and "worst: hand.R" in far[0]
+
+
+def test_a_switch_that_cannot_reach_fk_is_named(generated_rig):
+    """A right-leg IK/FK driver made constant: no value of its switch turns the IK off, and
+    the warning names the switch."""
+    rig, scene, _ = generated_rig
+    driver = rig.animation_data.drivers.find(
+        'pose.bones["ORG-thigh.R"].constraints["Copy Transforms.001"].influence')
+    driver.modifiers.remove(driver.modifiers[0])
+    driver.driver.type = "SCRIPTED"
+    driver.driver.expression = "1.0"
+    report = bake(rig, scene, 1, 4)
+    stuck = [w for w in report["warnings"] if "IK/FK switches" in w]
+    assert len(stuck) == 1 and "thigh_parent.R['IK_FK']" in stuck[0]
+    assert "thigh_parent.L[IK_FK]" in report["control_rig"]["switches"]
