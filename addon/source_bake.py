@@ -17,6 +17,9 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
+from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
+                          plan_controls, solve_controls, uses_controls)
+from .source_checks import evaluable
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -33,22 +36,28 @@ def source_writable(source):
     return None
 
 
-def source_warnings(source, bone_names):
-    """Warnings about bones whose keys on the source will not show or override a lock."""
+def source_warnings(source, bone_names, skip_locked=False):
+    """Warnings about bones whose keys on the source will not show, override a lock or (with
+    ``skip_locked``) leave a locked channel out."""
     warnings = []
     driven = set()
+    keyed = set(bone_names)
     animation = source.animation_data
     for driver in (animation.drivers if animation else ()):
         path = driver.data_path
-        if path.startswith('pose.bones["') and ".rotation" in path:
+        if (path.startswith('pose.bones["') and ".rotation" in path
+                and path.split('"')[1] in keyed):
             driven.add(path.split('"')[1])
     if driven:
         warnings.append(f"Bones with rotation drivers ({', '.join(sorted(driven))}) do not "
                         "show the physics on the source rig: drivers override the NLA")
     locked = [name for name in bone_names if _locked(source.pose.bones[name])]
     if locked:
-        warnings.append(f"Locked channels were keyed anyway on {', '.join(locked[:6])}"
-                        f"{', ...' if len(locked) > 6 else ''}: the physics needs them")
+        names = f"{', '.join(locked[:6])}{', ...' if len(locked) > 6 else ''}"
+        warnings.append(f"Locked channels were not keyed on {names} (Skip Locked Channels): "
+                        "the pose there is the animation's, not the physics'" if skip_locked
+                        else f"Locked channels were keyed anyway on {names}: the physics "
+                        "needs them (turn on Skip Locked Channels to leave them out)")
     return warnings
 
 
@@ -69,7 +78,7 @@ def ragdoll_tracks_muted(sources):
             track.mute = True
             muted.append(track)
         for path, values in json.loads(source.get(STATIC_KEY, "{}")).items():
-            channels.append((source, path, tuple(source.path_resolve(path))))
+            channels.append((source, path, read_channel(source, path)))
             _set_channel(source, path, values)
     try:
         yield
@@ -90,7 +99,18 @@ def show_animation(source):
         _set_channel(source, path, values)
 
 
+def read_channel(source, path):
+    """Values (a list) of the channel at ``path``: a property or a custom property."""
+    value = source.path_resolve(path)
+    return list(value) if hasattr(value, "__len__") else [value]
+
+
 def _set_channel(source, path, values):
+    if path.endswith('"]'):
+        owner, key = path[:-2].rsplit('["', 1)
+        holder = source.path_resolve(owner)
+        holder[key] = type(holder[key])(values[0])
+        return
     owner, attribute = path.rsplit(".", 1)
     setattr(source.path_resolve(owner), attribute, values)
 
@@ -121,7 +141,7 @@ def remember_static_channels(source, channels):
     last evaluated value, and re-bakes read them from here."""
     animated = animated_paths(source)
     stored = json.loads(source.get(STATIC_KEY, "{}"))
-    static = {path: stored.get(path, list(source.path_resolve(path)))
+    static = {path: stored.get(path, read_channel(source, path))
               for group in channels.values() for path, _ in group if path not in animated}
     source[STATIC_KEY] = json.dumps(static)
 
@@ -186,15 +206,41 @@ def source_channels(source, bridge, basis):
     return channels
 
 
-def write_source_track(source, frames, channels, keep_previous=False):
+def control_channels(source, plan, basis):
+    """{bone: [(data path, (F, k) values)]} of the controls' location and rotation (own
+    mode), and the switches (held at FK). Scale is not keyed: the solve keeps the animation's.
+
+    Args:
+        basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
+    """
+    location = basis[..., :3, 3]
+    scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
+    rotation = basis[..., :3, :3] / scale[..., None, :]
+    channels = {}
+    for index, name in enumerate(plan.controls):
+        prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
+        path, values = rotation_channels(rotation[:, index],
+                                         source.pose.bones[name].rotation_mode)
+        channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
+    frames = len(basis)
+    for (bone, key), value in sorted(plan.switches.items()):
+        path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'
+        channels.setdefault(bone, []).append((path, np.full((frames, 1), value)))
+    return channels
+
+
+def write_source_track(source, frames, channels, keep_previous=False, skip_locked=False):
     """Key ``channels`` on a new action and show it as the top "Ragdoll" track of ``source``.
 
     The action is written whole before anything of the source changes. A previous Ragdoll
     strip is replaced, or kept muted in a numbered track ("Ragdoll 1", ...) with
-    ``keep_previous``. Returns the new action.
+    ``keep_previous``; ``skip_locked`` leaves the bones' locked channels unkeyed. Returns
+    the new action.
     """
     name = f"{source.name}{SOURCE_ACTION_SUFFIX}"
     action, slot = build_action(source.name, frames, channels, f"{name}.baking")
+    if skip_locked:
+        _drop_locked(source, action.layers[0].strips[0].channelbag(slot))
     remember_static_channels(source, channels)
     animation = source.animation_data or source.animation_data_create()
     if animation.action is not None:
@@ -229,6 +275,95 @@ def write_source_track(source, frames, channels, keep_previous=False):
     strip.influence = 1.0
     strip.extrapolation = "HOLD"
     return action
+
+
+def _drop_locked(source, channelbag):
+    """Remove the F-curves of locked channels of ``source``'s pose bones."""
+    locks = {}
+    for curve in list(channelbag.fcurves):
+        path = curve.data_path
+        if not path.startswith('pose.bones["') or path.endswith('"]'):
+            continue
+        bone, channel = path[len('pose.bones["'):].split('"].')
+        bone = bone.replace('\\"', '"').replace("\\\\", "\\")
+        if bone not in locks:
+            locks[bone] = locked_components(source.pose.bones[bone])
+        if curve.array_index in locks[bone].get(channel, ()):
+            channelbag.fcurves.remove(curve)
+
+
+def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_matrices,
+                     progress=None):
+    """Key the physics on ``source`` as its Ragdoll track: on its own bones, or on a control
+    rig's controls (addon/control_rig.py).
+
+    Args:
+        bridge: the source's ArmatureBridge.
+        basis: (F, n, 4, 4) matrix_basis of the source's bones that gives the physics pose.
+        frames: (F,) frame numbers.
+        simulated: names of the simulated bones.
+        object_matrices: (F, 4, 4) the source's world matrix at each frame.
+        progress: optional callable(fraction 0..1, text), told 0.95 to 1 while a control
+            rig is solved.
+
+    Returns:
+        (the new action's name, warnings, control report or None). The control report
+        names the controls and switches keyed and the worst distance of the deform bones,
+        evaluated through the rig's constraints, from the physics pose (m, rad).
+    """
+    settings = source.active_ragdoll
+    skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
+    if not uses_controls(source):
+        warnings = source_warnings(source, bridge.names, skip)
+        action = write_source_track(source, frames, source_channels(source, bridge, basis),
+                                    keep, skip)
+        return action.name, warnings, None
+    pose = bridge.pose_from_basis(basis)
+    position = {name: index for index, name in enumerate(bridge.names)}
+    original_frame = scene.frame_current
+    try:
+        with evaluable([source], scene, {source.name: []}), ragdoll_tracks_muted([source]):
+            plan = plan_controls(source, simulated)
+            if not plan.controls:
+                return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
+            targets = pose[:, [position[name] for name in plan.anchors]]
+            solved, passes = solve_controls(source, scene, plan, frames, targets, skip,
+                                            progress)
+        warnings = source_warnings(source, plan.controls, skip)
+        if plan.unmatched:
+            warnings.append(_unmatched_warning(plan))
+        if plan.stuck_switches:
+            warnings.append("No value of the IK/FK switches " + ", ".join(
+                f"{bone}['{key}']" for bone, key in plan.stuck_switches) + " turns their IK "
+                "constraints off: those limbs may not show the physics")
+        action = write_source_track(source, frames, control_channels(source, plan, solved),
+                                    keep, skip)
+        measured = plan.measured
+        with evaluable([source], scene, {source.name: []}):
+            error = measure(source, scene, measured, frames,
+                            pose[:, [position[name] for name in measured]], object_matrices)
+        if (error["max_position_error_m"] > WARN_POSITION_M
+                or error["max_rotation_error_rad"] > WARN_ROTATION_RAD):
+            warnings.append(
+                f"The deform bones are up to {error['max_position_error_m'] * 100:.2g} cm and "
+                f"{error['max_rotation_error_rad']:.2g} rad from the physics pose (worst: "
+                f"{error['worst_bone']} at frame {error['worst_frame']}): its controls cannot "
+                "show all of it; Bake To: Physics Rig has the exact pose")
+    finally:
+        scene.frame_set(original_frame)
+    report = {"controls": list(plan.controls), "anchors": list(plan.anchors),
+              "followers": dict(plan.followers),
+              "switches": {f"{bone}[{key}]": value for (bone, key), value
+                           in sorted(plan.switches.items())},
+              "unmatched": sorted(plan.unmatched), "solver_passes_max": max(passes),
+              **error}
+    return action.name, warnings, report
+
+
+def _unmatched_warning(plan):
+    return ("Bones with no control to bake to were not keyed: " + "; ".join(
+        f"{bone} ({why})" for bone, why in sorted(plan.unmatched.items()))
+        + ". Name their controls in the Bone Roles' Bake To column")
 
 
 def _push_down(animation):
