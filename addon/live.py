@@ -10,6 +10,7 @@ import contextlib
 import sys
 
 import bpy
+import numpy as np
 from bpy.app.handlers import persistent
 from mathutils import Matrix
 
@@ -19,8 +20,12 @@ from .load.io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
 from .session import build_sessions, scene_fps
 from .settings_io import config_from_object
-from .source_bake import show_animation
+from .source_bake import show_animation, source_basis
 
+# The pose bone channels Preview on Character writes (through matrix_basis), put back as they
+# were: a matrix put back would round the scale and the rotation in float32.
+POSE_CHANNELS = ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle",
+                 "scale")
 _sessions = {}
 _live_names = set()
 _state = {"suspended": 0, "running": False}
@@ -44,15 +49,13 @@ def refresh_live_set():
             _live_names.add(obj.name)
     for name in list(_sessions):
         if name not in _live_names:
-            del _sessions[name]
+            release_character(_sessions.pop(name), bpy.data.objects.get(name))
 
 
 def forget(name=None):
     """Drop the cached session of one armature (or all), so the next frame rebuilds it."""
-    if name is None:
-        _sessions.clear()
-    else:
-        _sessions.pop(name, None)
+    for dropped in (list(_sessions) if name is None else [name]):
+        release_character(_sessions.pop(dropped, None), bpy.data.objects.get(dropped))
 
 
 def live_session(name):
@@ -77,7 +80,10 @@ def sessions_for(sources, scene):
         len(sessions[0].simulation.world.simulations) == len(sessions))
     if not together or not all(session.matches(source, fps, config)
                                for session, source, config in zip(sessions, sources, configs)):
+        old = [_sessions.get(source.name) for source in sources]
         sessions = build_sessions(sources, scene, configs)
+        for session, previous in zip(sessions, old):
+            session.character_base = previous.character_base if previous else None
         _sessions.update((source.name, session) for source, session in zip(sources, sessions))
         return sessions
     for session, source, config in zip(sessions, sources, configs):
@@ -110,6 +116,12 @@ def step_together(sources, scene, depsgraph, reset=False):
     rigs = [_rig_of(session, source) for session, source in zip(sessions, sources)]
     world = sessions[0].simulation.world
     frame = scene.frame_current
+    if any(session.character_base is not None for session in sessions):
+        for session, source in zip(sessions, sources):
+            _put_back_pose(session, source)
+        with suspended():
+            scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
     reads = [session.read_target(source, depsgraph)
              for session, source in zip(sessions, sources)]
     targets = [target for _, target, _ in reads]
@@ -123,6 +135,10 @@ def step_together(sources, scene, depsgraph, reset=False):
     for session, source, rig, (pose, target, grab) in zip(sessions, sources, rigs, reads):
         session.last_target, session.last_grab = target, grab
         _show(session, source, rig, pose)
+        if source.active_ragdoll.live_on_character:
+            _show_on_character(session, source, rig)
+        else:
+            release_character(session, source)
 
 
 def _rig_of(session, source):
@@ -152,6 +168,43 @@ def _show(session, source, rig, pose):
         if copy.animation_data and copy.animation_data.action:
             copy.animation_data.action = None
         copy.matrix_world = Matrix(load_matrices(session.load, simulation.load_pose()).tolist())
+
+
+def _show_on_character(session, source, rig):
+    """Pose ``source`` itself as the physics rig (Preview on Character), remembering its own
+    pose the first time (release_character puts it back)."""
+    if session.character_base is None:
+        session.character_base = {bone.name: [tuple(getattr(bone, channel))
+                                              for channel in POSE_CHANNELS]
+                                  for bone in source.pose.bones}
+    names = session.bridge.names
+    rig_basis = np.array([np.array(rig.pose.bones[name].matrix_basis) for name in names])
+    basis = source_basis(session.bridge, rig_basis[None], np.array(rig.matrix_world),
+                         np.array(source.matrix_world)[None])[0]
+    for name, matrix in zip(names, basis):
+        source.pose.bones[name].matrix_basis = Matrix(matrix.tolist())
+
+
+def _put_back_pose(session, source):
+    """Give ``source``'s pose bones the channel values they had before the preview wrote to
+    them (the animation then re-poses the animated channels)."""
+    base = session.character_base
+    if base is None or source is None:
+        return
+    for bone in source.pose.bones:
+        for channel, values in zip(POSE_CHANNELS, base.get(bone.name, ())):
+            setattr(bone, channel, values)
+
+
+def release_character(session, source):
+    """End Preview on Character for ``source``: its pose is its own again, re-evaluated from
+    its animation at the current frame."""
+    if session is None or session.character_base is None:
+        return
+    _put_back_pose(session, source)
+    session.character_base = None
+    with suspended():
+        bpy.context.scene.frame_set(bpy.context.scene.frame_current)
 
 
 def _detach_baked_action(rig):
@@ -195,7 +248,7 @@ def stop(sources, error):
         settings.status = ""
         settings.live = False
         _live_names.discard(source.name)
-        _sessions.pop(source.name, None)
+        release_character(_sessions.pop(source.name, None), source)
     names = ", ".join(f"'{source.name}'" for source in sources)
     print(f"Active Ragdoll: live preview of {names} stopped: {text}", file=sys.stderr)
 

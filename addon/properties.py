@@ -40,6 +40,11 @@ class RagdollSettings(bpy.types.PropertyGroup):
             name="Live Preview",
             description="Simulate while the timeline plays; any jump resets to the animation",
             default=False, update=_on_live_toggle),
+        live_on_character=bpy.props.BoolProperty(
+            name="Preview on Character",
+            description="While live preview runs, show the physics on this armature itself, "
+                        "so the meshes it deforms move with it; stopping puts its pose back",
+            default=False),
         bake_to=bpy.props.EnumProperty(
             name="Bake To",
             items=[("SOURCE", "Source Rig", "Key the physics on this armature as a 'Ragdoll' "

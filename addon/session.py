@@ -102,6 +102,8 @@ class RagdollSession:
         self.last_grab = False
         self._live_frames = None
         self.live_rig = None
+        # Preview on Character: each pose bone's channels before the preview wrote to them.
+        self.character_base = None
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
         self._neutral_signature = neutral_signature(source)

@@ -30,6 +30,7 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
                      icon="PAUSE" if settings.live else "PLAY",
                      depress=settings.live).armature = source.name
         row.operator("ragdoll.reset", text="", icon="LOOP_BACK").armature = source.name
+        row.prop(settings, "live_on_character", text="", icon="ARMATURE_DATA")
         row = layout.row(align=True)
         row.operator("ragdoll.bake", icon="REC").armature = source.name
         row.prop(settings, "bake_to", text="")

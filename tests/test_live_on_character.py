@@ -1,0 +1,61 @@
+"""Live preview on the artist's own character: the armature itself shows the physics while
+the timeline plays, and stopping gives back a file identical to the one before."""
+
+import bpy
+import numpy as np
+
+from active_ragdoll.addon import live
+from conftest import WALK_BLEND
+
+FRAMES = range(2, 41)
+
+
+def heads(obj):
+    """(n, 3) world position of every pose bone's head, in bone order."""
+    return np.array([np.array(obj.matrix_world @ bone.head) for bone in obj.pose.bones])
+
+
+def snapshot(source):
+    """What Preview on Character must leave as it was: every action's keys, every object's
+    modifiers, and the armature's pose (matrix_basis of every bone)."""
+    actions = {}
+    for action in bpy.data.actions:
+        curves = [curve for layer in action.layers for strip in layer.strips
+                  for bag in strip.channelbags for curve in bag.fcurves]
+        for curve in curves:
+            co = np.empty(len(curve.keyframe_points) * 2, dtype=np.float32)
+            curve.keyframe_points.foreach_get("co", co)
+            actions[(action.name, curve.data_path, curve.array_index)] = co.tolist()
+    modifiers = {(obj.name, modifier.name): (modifier.type, getattr(modifier, "object", None)
+                                             and modifier.object.name)
+                 for obj in bpy.data.objects for modifier in obj.modifiers}
+    pose = {bone.name: [list(row) for row in bone.matrix_basis] for bone in source.pose.bones}
+    return actions, modifiers, pose
+
+
+def test_preview_on_character_poses_the_armature_and_leaves_the_file_as_it_was(tmp_path):
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    scene.frame_set(FRAMES[-1])
+    animated = heads(source)
+    scene.frame_set(1)
+    before = snapshot(source)
+    source.active_ragdoll.live_on_character = True
+    live.start(source, scene)
+    for frame in FRAMES:
+        scene.frame_set(frame)
+    rig = bpy.data.objects[f"{source.name}_ragdoll"]
+    shown = heads(source)
+    assert np.abs(shown - heads(rig)).max() < 1e-4, "the armature shows the physics rig's pose"
+    assert np.abs(shown - animated).max() > 0.005, "which is not the animation's"
+    source.active_ragdoll.live = False
+    scene.frame_set(FRAMES[-1])
+    assert np.abs(heads(source) - animated).max() < 1e-5, "the animation is back"
+    scene.frame_set(1)
+    path = str(tmp_path / "after.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    after = snapshot(bpy.data.objects["Humanoid"])
+    assert after[0] == before[0], "every action's keys as before"
+    assert after[1] == before[1], "every modifier as before"
+    assert after[2] == before[2], "the pose as before"
