@@ -254,6 +254,19 @@ def stop(sources, error):
 
 
 @persistent
+def on_save(*_args):
+    """save_pre handler: a file saved during Preview on Character holds each armature's own
+    pose, as it was before the preview (the next live frame shows the physics again)."""
+    held = [(session, bpy.data.objects.get(name)) for name, session in _sessions.items()
+            if session.character_base is not None]
+    for session, source in held:
+        _put_back_pose(session, source)
+    if held:
+        with suspended():
+            bpy.context.scene.frame_set(bpy.context.scene.frame_current)
+
+
+@persistent
 def on_load(*_args):
     """load_post handler: sessions hold objects of the old file; start afresh."""
     _sessions.clear()
@@ -283,7 +296,8 @@ def start(source, scene):
 
 
 _HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),
-             (bpy.app.handlers.load_post, on_load))
+             (bpy.app.handlers.load_post, on_load),
+             (bpy.app.handlers.save_pre, on_save))
 
 
 def register():

@@ -272,9 +272,22 @@ def write_source_track(source, frames, channels, keep_previous=False, skip_locke
     strip = track.strips.new(TRACK, int(frames[0]), action)
     strip.action_slot = slot
     strip.blend_type = "REPLACE"
-    strip.influence = 1.0
     strip.extrapolation = "HOLD"
+    _animatable_influence(strip)
     return action
+
+
+def _animatable_influence(strip):
+    """Let the artist key the strip's influence (blend the physics in and out): an influence
+    F-curve with one key of 1 at the strip's start. Blender's own key, made as the F-curve
+    appears, holds 0."""
+    strip.use_animated_influence = True
+    curve = strip.fcurves.find("influence")
+    for key in curve.keyframe_points:
+        key.co = (strip.frame_start, 1.0)
+        key.handle_left = key.handle_right = key.co
+    curve.update()
+    strip.influence = 1.0
 
 
 def _drop_locked(source, channelbag):

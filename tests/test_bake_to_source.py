@@ -326,3 +326,28 @@ def test_the_ball_hit_shows_on_the_sample_body():
                       for f in frames])
     before, after = apart[:47].max(), apart[55:].max()
     assert after > 0.025 and after > 2 * before, (before, after)
+
+
+def test_the_ragdoll_strips_influence_is_keyed_and_blends_halfway(walk_scene):
+    """The strip's influence is animatable (an F-curve keyed at 1): keying 0.5 puts the pose
+    halfway between the animation and the physics, channel by channel."""
+    source = bpy.data.objects["Humanoid"]
+    source.active_ragdoll.bake_to = "SOURCE"
+    bake(source, walk_scene, 1, 40)
+    strip = source.animation_data.nla_tracks[TRACK].strips[0]
+    curve = strip.fcurves.find("influence")
+    assert strip.use_animated_influence and curve is not None
+    assert [tuple(key.co) for key in curve.keyframe_points] == [(strip.frame_start, 1.0)]
+
+    def hips_location(frame):
+        walk_scene.frame_set(frame)
+        return np.array(source.pose.bones["hips"].location)
+
+    physics = hips_location(20)
+    source.animation_data.nla_tracks[TRACK].mute = True
+    animation = hips_location(20)
+    source.animation_data.nla_tracks[TRACK].mute = False
+    assert np.abs(physics - animation).max() > 1e-3
+    curve.keyframe_points[0].co = (strip.frame_start, 0.5)
+    curve.update()
+    assert hips_location(20) == pytest.approx(0.5 * (physics + animation), abs=1e-5)

@@ -37,7 +37,7 @@ def test_preview_on_character_poses_the_armature_and_leaves_the_file_as_it_was(t
     bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
     scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
     scene.frame_set(FRAMES[-1])
-    animated = heads(source)
+    animated, animated_pose = heads(source), snapshot(source)[2]
     scene.frame_set(1)
     before = snapshot(source)
     source.active_ragdoll.live_on_character = True
@@ -48,6 +48,8 @@ def test_preview_on_character_poses_the_armature_and_leaves_the_file_as_it_was(t
     shown = heads(source)
     assert np.abs(shown - heads(rig)).max() < 1e-4, "the armature shows the physics rig's pose"
     assert np.abs(shown - animated).max() > 0.005, "which is not the animation's"
+    during = str(tmp_path / "during.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=during, copy=True)
     source.active_ragdoll.live = False
     scene.frame_set(FRAMES[-1])
     assert np.abs(heads(source) - animated).max() < 1e-5, "the animation is back"
@@ -59,3 +61,7 @@ def test_preview_on_character_poses_the_armature_and_leaves_the_file_as_it_was(t
     assert after[0] == before[0], "every action's keys as before"
     assert after[1] == before[1], "every modifier as before"
     assert after[2] == before[2], "the pose as before"
+    bpy.ops.wm.open_mainfile(filepath=during)
+    saved = snapshot(bpy.data.objects["Humanoid"])
+    assert saved[0] == before[0] and saved[1] == before[1]
+    assert saved[2] == animated_pose, "saved during the preview: the animation's own pose"
