@@ -7,6 +7,7 @@ cluster worker needs only the project's environment, and the scene travels as by
 
 import itertools
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -18,6 +19,7 @@ from ..physics import RagdollError
 from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 
 MAX_VARIANTS_UNASKED = 1000
+FOLDER_PREFIX = "ragdoll-variant-"
 TOP_PACKAGE = __package__.rpartition(".")[0]
 CLI_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cli.py")
 _running = set()
@@ -113,7 +115,8 @@ def bake_variant(scene, arguments, scene_bytes=None):
         RagdollError: the bake failed; the message is its ``error:`` line.
     """
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="ragdoll-variant-") as folder:
+    remove_orphaned_folders()
+    with tempfile.TemporaryDirectory(prefix=f"{FOLDER_PREFIX}{os.getpid()}-") as folder:
         if scene_bytes is not None:
             scene = os.path.join(folder, os.path.basename(scene))
             with open(scene, "wb") as stream:
@@ -143,6 +146,29 @@ def bake_variant(scene, arguments, scene_bytes=None):
         with open(report, "rb") as stream:
             content = stream.read()
     return {"blend": blend, "report": content, "seconds": time.perf_counter() - started}
+
+
+def remove_orphaned_folders(root=None):
+    """Remove the temporary folders of variant bakes whose process is gone (a worker killed
+    mid-bake cannot remove its own); their names carry the pid that made them."""
+    root = root or tempfile.gettempdir()
+    for name in os.listdir(root):
+        if not name.startswith(FOLDER_PREFIX):
+            continue
+        pid = name[len(FOLDER_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+
+
+def _alive(pid):
+    """Whether a process ``pid`` exists (one we may not signal counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def bake_with_retry(scene, arguments, scene_bytes=None):

@@ -1,6 +1,7 @@
 """A variant whose bake process dies is baked again, once (variants.run_local)."""
 
 import json
+import os
 import signal
 import threading
 import time
@@ -45,3 +46,24 @@ def test_a_variant_whose_bake_process_is_killed_is_baked_again():
     report = json.loads(result["report"])
     assert report["settings"]["kp"] == 700.0 and report["frames"] == 12
     assert result["blend"][:4] in (b"BLEN", b"\x28\xb5\x2f\xfd"), "a .blend (or zstd-packed one)"
+
+
+def test_a_dead_bakes_temporary_folder_is_removed_by_the_next(tmp_path):
+    """A worker killed mid-bake leaves its temporary folder; the next bake on the machine
+    removes it (its name carries the dead process's pid), and leaves the living ones."""
+    import subprocess
+    import sys
+
+    from active_ragdoll.addon.variants import FOLDER_PREFIX, remove_orphaned_folders
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    dead = tmp_path / f"{FOLDER_PREFIX}{gone.pid}-abc"
+    living = tmp_path / f"{FOLDER_PREFIX}{os.getpid()}-def"
+    other = tmp_path / "something-else"
+    for folder in (dead, living, other):
+        folder.mkdir()
+        (folder / "variant.blend").write_bytes(b"x")
+    remove_orphaned_folders(str(tmp_path))
+    assert not dead.exists()
+    assert living.exists() and other.exists()
