@@ -7,7 +7,9 @@ number of steps) <= TARGET_RATIO, the default bake (legs carry the body) / the s
 with the root pin doing it all (assist 1) <= LEGS_TARGET_RATIO, live handler median <= LIVE_TARGET_MS, peer / bake >=
 PEER_TARGET_RATIO, 4000-frame cost per frame within SCALING_TOLERANCE of 1000-frame, and
 time per character-frame of CHARACTER_COUNTS walkers in one world growing by at most
-CHARACTER_GROWTH from the first count to the last. Numbers are medians of several runs in
+CHARACTER_GROWTH from the first count to the last, and a 4-variant sweep on the local pool
+at most SWEEP_TARGET_RATIO x (one bake) x ceil(4 / cores), both command lines timed side by
+side. Numbers are medians of several runs in
 this process; machines are noisy, so the ratio of two figures measured side by side is
 what to compare, not absolute times.
 
@@ -23,8 +25,10 @@ Run: ``make bench`` (or ``.venv/bin/python bench/bench_bake.py [--frames N] [--r
 """
 
 import argparse
+import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -51,6 +55,8 @@ from bench_scaling import run_json, run_scaling  # noqa: E402
 
 TARGET_RATIO = 1.3
 LEGS_TARGET_RATIO = 1.3  # the legs carrying the body / the root pin doing it all (assist 1)
+SWEEP_VARIANTS = ("kp=600,700,800,900",)  # 4 variants
+SWEEP_TARGET_RATIO = 1.2  # sweep / (one bake x ceil(variants / cores)), at most
 LIVE_TARGET_MS = 2.0
 PEER_TARGET_RATIO = 10.0  # Blender's rigid-body bake + bake_to_keyframes / our bake, at least
 SCALING_FRAMES = (250, 1000, 4000)
@@ -103,6 +109,25 @@ def side_rows(peer, scaling, ours_s, pure_s):
                      + (f"; Python allocations peak {traced:.0f} MiB (tracemalloc)"
                         if traced is not None else "")))
     return rows
+
+
+def sweep_seconds(runs):
+    """(one bake, a 4-variant sweep) in seconds: the command line on the sample walk, each
+    in its own process (start-up included), medians of ``runs``; the sweep on the local
+    pool, one bake per core."""
+    scene = os.path.join(REPO, "sample_scenes", "walk.blend")
+    command = [sys.executable, "-m", "active_ragdoll", "bake", scene, "--bake-to", "physics"]
+    with tempfile.TemporaryDirectory(prefix="ragdoll-bench-sweep-") as folder:
+        def timed(extra):
+            started = time.perf_counter()
+            subprocess.run(command + ["--out", os.path.join(folder, "out.blend")] + extra,
+                           cwd=REPO, check=True, capture_output=True)
+            return time.perf_counter() - started
+        one = statistics.median(timed([]) for _ in range(runs))
+        sweep = statistics.median(
+            timed([arg for value in SWEEP_VARIANTS for arg in ("--sweep", value)])
+            for _ in range(runs))
+    return one, sweep
 
 
 def many_characters(counts, frames, runs):
@@ -190,6 +215,8 @@ def main():
                         help="skip the 250/1000/4000-frame bakes (bench/bench_scaling.py)")
     parser.add_argument("--no-characters", action="store_true",
                         help="skip the 1/4/8-character bakes")
+    parser.add_argument("--no-sweep", action="store_true",
+                        help="skip the one-bake / 4-variant-sweep command lines")
     args = parser.parse_args()
 
     # Separate processes first, one at a time, so nothing else runs while they are timed.
@@ -197,6 +224,7 @@ def main():
         [os.path.join(REPO, "bench", "peer_rigidbody.py"), "--frames", str(args.frames)],
         "PEER_JSON")
     scaling = None if args.no_scaling else run_scaling(SCALING_FRAMES, trace_largest=True)
+    sweep = None if args.no_sweep else sweep_seconds(args.runs)
 
     active_ragdoll.register()
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
@@ -246,6 +274,15 @@ def main():
          "fell" if reports[0]["fell"] else "did not fall"),
     ]
     rows += side_rows(peer, scaling, timing["total"], pure)
+    if sweep is not None:
+        one, swept = sweep
+        variants = 4
+        allowed = SWEEP_TARGET_RATIO * one * math.ceil(variants / (os.cpu_count() or 1))
+        rows += [("one bake, command line", f"{one:.3f} s", "the sample walk, own process"),
+                 (f"{variants}-variant sweep", f"{swept:.3f} s",
+                  f"{swept / allowed * SWEEP_TARGET_RATIO:.2f}x of one bake x "
+                  f"ceil({variants}/{os.cpu_count()} cores); target <= {SWEEP_TARGET_RATIO}x"
+                  + ("" if swept <= allowed else "  target missed"))]
     if characters:
         extra, growth = character_rows(characters)
         rows += extra
@@ -268,6 +305,9 @@ def main():
         if abs(drift) > SCALING_TOLERANCE:
             missed.append(f"{max(scaling)}-frame cost per frame {drift * 100:+.1f}% of "
                           "1000-frame")
+    if sweep is not None and sweep[1] > SWEEP_TARGET_RATIO * sweep[0] * math.ceil(
+            4 / (os.cpu_count() or 1)):
+        missed.append("4-variant sweep slower than its target")
     if characters and growth > CHARACTER_GROWTH:
         missed.append(f"per character-frame +{growth * 100:.1f}% from "
                       f"{min(characters)} to {max(characters)} characters")
