@@ -2,16 +2,21 @@
 frame-count scaling and several characters in one world.
 
 Prints one table and exits non-zero when any target is missed ("target missed" is printed
-next to it): bake / pure physics (the floor: ``mj_step`` on the same model for the same
-number of steps) <= TARGET_RATIO, the default bake (legs carry the body) / the same bake
-with the root pin doing it all (assist 1) <= LEGS_TARGET_RATIO, live handler median <= LIVE_TARGET_MS, peer / bake >=
-PEER_TARGET_RATIO, 4000-frame cost per frame within SCALING_TOLERANCE of 1000-frame, and
-time per character-frame of CHARACTER_COUNTS walkers in one world growing by at most
-CHARACTER_GROWTH from the first count to the last, and a 4-variant sweep on the local pool
-at most SWEEP_TARGET_RATIO x (one bake) x ceil(4 / cores), both command lines timed side by
-side. Numbers are medians of several runs in
-this process; machines are noisy, so the ratio of two figures measured side by side is
-what to compare, not absolute times.
+next to it):
+
+* bake / pure physics (the floor: ``mj_step`` on the same model for the same number of
+  steps) <= TARGET_RATIO;
+* the default bake (the legs carry the body) / the same bake with the root pin doing it all
+  (assist 1) <= LEGS_TARGET_RATIO;
+* live handler median <= LIVE_TARGET_MS; peer / bake >= PEER_TARGET_RATIO;
+* 4000-frame cost per frame within SCALING_TOLERANCE of 1000-frame;
+* time per character-frame of CHARACTER_COUNTS walkers in one world growing by at most
+  CHARACTER_GROWTH from the first count to the last;
+* a 4-variant sweep on the local pool at most SWEEP_TARGET_RATIO x (one bake) x
+  ceil(4 / cores), both command lines timed side by side.
+
+Numbers are medians of several runs in this process; machines are noisy, so the ratio of two
+figures measured side by side is what to compare, not absolute times.
 
 Measured in their own processes:
   * the peer: Blender's own rigid-body ragdoll of the same bodies (bench/peer_rigidbody.py):
