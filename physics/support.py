@@ -119,13 +119,6 @@ class LegSupport:
         return (self._sole_owner[sole[keep]], self._sole_rank[sole[keep]],
                 data.contact.pos[:count][keep])
 
-    def stance_legs(self):
-        """(legs,) whether each leg's foot or toe touches a ground or collider geom now."""
-        legs, _, _ = self._ground_contacts()
-        stance = np.zeros(len(self.legs), dtype=bool)
-        stance[legs] = True
-        return stance
-
     def update(self, target, next_target):
         """Set the stance legs' springs for the coming frame from the state now, and return
         the joint torques (nb-1, 3) that turn the pelvis toward its target (zeros in the air).

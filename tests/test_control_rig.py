@@ -10,7 +10,9 @@ import pytest
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.source_bake import TRACK, show_animation
 from active_ragdoll.addon.summary import summary_line
+from blender_rigs import action_keys as key_coordinates
 from key_hashes import action_fingerprint
+from test_bake_to_source import rotation_angle
 
 END = 16
 CHECKED = (1, 6, 11, 16)
@@ -27,14 +29,6 @@ def world_matrices(obj, scene, names, frames):
         result.append([np.array(obj.matrix_world @ obj.pose.bones[name].matrix)
                        for name in names])
     return np.array(result)
-
-
-def rotation_angle(a, b):
-    """(...) angle between the rotation parts of matrices a and b (scale divided out)."""
-    ra = a[..., :3, :3] / np.linalg.norm(a[..., :3, :3], axis=-2)[..., None, :]
-    rb = b[..., :3, :3] / np.linalg.norm(b[..., :3, :3], axis=-2)[..., None, :]
-    cosine = (np.trace(np.swapaxes(ra, -1, -2) @ rb, axis1=-2, axis2=-1) - 1) / 2
-    return np.arccos(np.clip(cosine, -1, 1))
 
 
 def key_rotations(obj, keys, name):
@@ -60,19 +54,6 @@ def key_rotations(obj, keys, name):
     obj.animation_data.action = action
     obj.animation_data.action_slot = slot
     return action
-
-
-def key_values(action):
-    """{(data path, index): (K,) key values} of ``action``."""
-    values = {}
-    for layer in action.layers:
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                for curve in bag.fcurves:
-                    co = np.empty(len(curve.keyframe_points) * 2)
-                    curve.keyframe_points.foreach_get("co", co)
-                    values[(curve.data_path, curve.array_index)] = co[1::2]
-    return values
 
 
 def action_keys(action):
@@ -155,9 +136,10 @@ def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig
 
     after = {a.name: action_fingerprint(a) for a in bpy.data.actions}
     assert {name: after[name] for name in before} == before
-    first = key_values(track.strips[0].action)
+    first = {key: co[1::2] for key, co in key_coordinates(track.strips[0].action).items()}
     bake(rig, scene, 1, END)
-    again = key_values(rig.animation_data.nla_tracks[TRACK].strips[0].action)
+    again = {key: co[1::2] for key, co in key_coordinates(
+        rig.animation_data.nla_tracks[TRACK].strips[0].action).items()}
     assert again.keys() == first.keys()
     assert max(np.abs(again[key] - first[key]).max() for key in first) < 1e-4, \
         "a re-bake reads the animation (legs in IK), not the first bake's keys"
