@@ -177,6 +177,7 @@ def _show_on_character(session, source, rig):
         session.character_base = {bone.name: [tuple(getattr(bone, channel))
                                               for channel in POSE_CHANNELS]
                                   for bone in source.pose.bones}
+        _watch_saves(True)
     names = session.bridge.names
     rig_basis = np.array([np.array(rig.pose.bones[name].matrix_basis) for name in names])
     basis = source_basis(session.bridge, rig_basis[None], np.array(rig.matrix_world),
@@ -203,8 +204,20 @@ def release_character(session, source):
         return
     _put_back_pose(session, source)
     session.character_base = None
+    _watch_saves(any(other.character_base is not None for other in _sessions.values()))
     with suspended():
         bpy.context.scene.frame_set(bpy.context.scene.frame_current)
+
+
+def _watch_saves(on):
+    """Have on_save run before every save only while some armature shows the physics on
+    itself: a Python handler inside every save would catch a Ctrl+C that a command-line save
+    must end with (Blender reports a handler's exception and saves on)."""
+    handlers = bpy.app.handlers.save_pre
+    if on and on_save not in handlers:
+        handlers.append(on_save)
+    while not on and on_save in handlers:
+        handlers.remove(on_save)
 
 
 def _detach_baked_action(rig):
@@ -270,6 +283,7 @@ def on_save(*_args):
 def on_load(*_args):
     """load_post handler: sessions hold objects of the old file; start afresh."""
     _sessions.clear()
+    _watch_saves(False)
     refresh_live_set()
 
 
@@ -296,8 +310,7 @@ def start(source, scene):
 
 
 _HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),
-             (bpy.app.handlers.load_post, on_load),
-             (bpy.app.handlers.save_pre, on_save))
+             (bpy.app.handlers.load_post, on_load))
 
 
 def register():
@@ -307,7 +320,7 @@ def register():
 
 
 def unregister():
-    for handlers, function in _HANDLERS:
+    for handlers, function in _HANDLERS + ((bpy.app.handlers.save_pre, on_save),):
         while function in handlers:
             handlers.remove(function)
     _sessions.clear()
