@@ -192,18 +192,27 @@ def source_channels(source, bridge, basis):
     A scale that is 1 but for rounding is not keyed: a channel keyed only by the Ragdoll
     strip keeps its last value when the track is muted, and the bone's own scale stays.
     """
+    channels, scale = _pose_channels(source, bridge.names, basis)
+    for bone, name in enumerate(bridge.names):
+        if np.abs(scale[:, bone] - 1.0).max() > SCALE_NOISE:
+            prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
+            channels[name].append((f"{prefix}scale", scale[:, bone]))
+    return channels
+
+
+def _pose_channels(source, names, basis):
+    """({bone: [(location path, (F, 3)), (rotation path in the bone's own mode, (F, k))]},
+    (F, n) scale) of the matrix_basis ``basis`` (F, n, 4, 4) of bones ``names``."""
     location = basis[..., :3, 3]
     scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
     rotation = basis[..., :3, :3] / scale[..., None, :]
     channels = {}
-    for bone, name in enumerate(bridge.names):
+    for index, name in enumerate(names):
         prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
-        path, values = rotation_channels(rotation[:, bone],
+        path, values = rotation_channels(rotation[:, index],
                                          source.pose.bones[name].rotation_mode)
-        channels[name] = [(f"{prefix}location", location[:, bone]), (f"{prefix}{path}", values)]
-        if np.abs(scale[:, bone] - 1.0).max() > SCALE_NOISE:
-            channels[name].append((f"{prefix}scale", scale[:, bone]))
-    return channels
+        channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
+    return channels, scale
 
 
 def control_channels(source, plan, basis):
@@ -213,15 +222,7 @@ def control_channels(source, plan, basis):
     Args:
         basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
     """
-    location = basis[..., :3, 3]
-    scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
-    rotation = basis[..., :3, :3] / scale[..., None, :]
-    channels = {}
-    for index, name in enumerate(plan.controls):
-        prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
-        path, values = rotation_channels(rotation[:, index],
-                                         source.pose.bones[name].rotation_mode)
-        channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
+    channels, _ = _pose_channels(source, plan.controls, basis)
     frames = len(basis)
     for (bone, key), value in sorted(plan.switches.items()):
         path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'

@@ -5,6 +5,7 @@ import bpy
 import numpy as np
 
 from active_ragdoll.addon import live
+from blender_rigs import action_keys
 from conftest import WALK_BLEND
 
 FRAMES = range(2, 41)
@@ -18,14 +19,8 @@ def heads(obj):
 def snapshot(source):
     """What Preview on Character must leave as it was: every action's keys, every object's
     modifiers, and the armature's pose (matrix_basis of every bone)."""
-    actions = {}
-    for action in bpy.data.actions:
-        curves = [curve for layer in action.layers for strip in layer.strips
-                  for bag in strip.channelbags for curve in bag.fcurves]
-        for curve in curves:
-            co = np.empty(len(curve.keyframe_points) * 2, dtype=np.float32)
-            curve.keyframe_points.foreach_get("co", co)
-            actions[(action.name, curve.data_path, curve.array_index)] = co.tolist()
+    actions = {(action.name, *key): co.tolist() for action in bpy.data.actions
+               for key, co in action_keys(action).items()}
     modifiers = {(obj.name, modifier.name): (modifier.type, getattr(modifier, "object", None)
                                              and modifier.object.name)
                  for obj in bpy.data.objects for modifier in obj.modifiers}
