@@ -16,7 +16,7 @@ _BLENDER_UNITS = {"kg": ("MASS", "NONE"), "m": ("LENGTH", "NONE"), "m/s": ("VELO
                   "s": ("TIME_ABSOLUTE", "NONE"), "fraction": ("NONE", "FACTOR")}
 # The property group of ``object.active_ragdoll`` that holds a feature's settings ("": itself).
 GROUP_OF_FEATURE = {"ragdoll": "", "load": "load", "ball": "ball", "balance": "world",
-                    "drag": "world", "feet": "world"}
+                    "get_up": "world", "drag": "world", "feet": "world"}
 AUTO_ROLE = "AUTO"
 # Settings a file saved under their group's old names, before each setting had one name:
 # {group: {old name: name}}.

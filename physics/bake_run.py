@@ -349,6 +349,9 @@ def physics_report(record, config):
         report["per_frame"][key] = [round(float(v), 3)
                                     for v in np.linalg.norm(values, axis=-1)]
     report.update(record.feature_reports())
+    get_up = simulation.balance.get_up if simulation.balance is not None else None
+    if get_up is not None:
+        warnings += get_up.warnings
     carry = report.get("load")
     if carry is not None and carry["grab_frames"] and not carry["held_frames"]:
         warnings.append(f"The hands never reached the load '{carry['object']}' while grab "

@@ -8,12 +8,12 @@ to a limp fraction, so the character falls. Strengths come back over the recover
 unless "stay down" is set.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from .errors import RagdollError
+from .get_up import GetUpSettings
 from .settings import Setting, by_name
 
 RAGDOLL_GROUP = 1
@@ -51,13 +51,16 @@ STAY_DOWN = False
 
 @dataclass(frozen=True)
 class BalanceSettings:
-    """Weak-balance settings: impulse threshold (N*s), limp strength fraction, times (s)."""
+    """Weak-balance settings: impulse threshold (N*s), limp strength fraction, times (s), and
+    what follows a fall: stay down, or get up (physics.get_up; a rig without two legs and a
+    trunk recovers its strength over ``recovery_s`` instead)."""
 
     balance_threshold_ns: float = BALANCE_SETTINGS_BY_NAME["balance_threshold_ns"].default
     limp_fraction: float = BALANCE_SETTINGS_BY_NAME["limp_fraction"].default
     limp_time_s: float = BALANCE_SETTINGS_BY_NAME["limp_time_s"].default
     recovery_s: float = BALANCE_SETTINGS_BY_NAME["recovery_s"].default
     stay_down: bool = STAY_DOWN
+    get_up: GetUpSettings = field(default_factory=GetUpSettings)
 
     def __post_init__(self):
         for setting in BALANCE_SETTINGS:
@@ -91,7 +94,15 @@ class WeakBalance:
         self._recover_from = None
         self.fallen = False
         self.time_s = 0.0
-        self.rejoin = None  # physics.rejoin.Rejoin, set by physics.features.BalanceFeature
+        # physics.rejoin.Rejoin and physics.get_up.GetUp (or None), set by
+        # physics.features.BalanceFeature.
+        self.rejoin = None
+        self.get_up = None
+
+    @property
+    def limp_until_s(self):
+        """Balance-clock time (s) the limp phase of the last fall lasts until (None: none)."""
+        return self._limp_until
 
     @property
     def watching(self):
@@ -138,12 +149,22 @@ class WeakBalance:
                                  "speed_ms": round(self._speed.get(body, 0.0), 3),
                                  "broke_balance": bool(broke)})
             if broke:
-                self._limp_until = self.time_s + self.settings.limp_time_s
-                self.fallen = True
+                self.knock_down(frame)
             if impulse >= STAGGER_IMPULSE_NS:
                 self._stagger_until = max(self._stagger_until or 0.0,
                                           self.time_s + STAGGER_TIME_S)
         self._frame_impulse, self._speed, self._hit_by = {}, {}, {}
+        if self.get_up is not None and not self.settings.stay_down:
+            self.get_up.after_frame(self.time_s, frame, frame_dt)
+        self._schedule()
+
+    def knock_down(self, frame):
+        """Go limp from now, as a hit above the threshold does (``frame``: the frame just
+        stepped); a push that is no contact (Simulation.apply_impulse) knocks down this way."""
+        self._limp_until = self.time_s + self.settings.limp_time_s
+        self.fallen = True
+        if self.get_up is not None:
+            self.get_up.fell(frame)
         self._schedule()
 
     def _schedule(self):
@@ -157,7 +178,15 @@ class WeakBalance:
                 pin = STAGGER_PIN_FRACTION + (1 - STAGGER_PIN_FRACTION) * ramp
                 if ramp >= 1.0:
                     self._stagger_until = None
-        if self._limp_until is not None:
+        getting_up = (self._limp_until is not None and self.get_up is not None
+                      and not settings.stay_down and now >= self._limp_until)
+        if getting_up:
+            fractions = self.get_up.strengths(now, self._limp_until)
+            if fractions is None:
+                self._limp_until = None
+            else:
+                strength, pin, support = fractions
+        elif self._limp_until is not None:
             if now < self._limp_until or settings.stay_down:
                 strength, pin, support = settings.limp_fraction, 0.0, 0.0
             else:

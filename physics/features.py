@@ -25,6 +25,7 @@ import numpy as np
 from .balance import WeakBalance
 from .config import AIR_DENSITY_KG_M3
 from .foot_placement import FootPlacer
+from .get_up import GetUp
 from .load import LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
@@ -334,11 +335,23 @@ class BalanceFeature(Feature):
         hitters += [int(g) for other in simulation.others() for g in other.ragdoll.geoms]
         self.balance = WeakBalance(simulation, self.settings, hitters)
         self.balance.rejoin = Rejoin(simulation, self.balance)
+        layout = simulation.ragdoll.layout
+        if (self.settings.get_up.enabled and layout.humanoid and find_legs(layout)
+                and any(role in ("spine", "chest") for role in layout.roles)):
+            self.balance.get_up = GetUp(simulation, self.balance, self.settings.get_up)
 
     def before_frame(self, simulation, target, next_target, inputs):
-        rejoin = self.balance.rejoin
-        rejoin.update(target)
+        balance = self.balance
+        rejoin, get_up = balance.rejoin, balance.get_up
+        if get_up is None:
+            rejoin.update(target)
+        elif get_up.steering:
+            return get_up.targets(rejoin, target, next_target, balance.time_s,
+                                  simulation.ragdoll.frame_dt_s)
         return rejoin.apply(target), rejoin.apply(next_target)
+
+    def recorder(self, simulation, frames):
+        return GetUpRecorder(self.balance.get_up) if self.balance.get_up else None
 
     def substep_watcher(self, simulation):
         launched = any(feature.thrower.launched for feature in simulation.features
@@ -349,6 +362,18 @@ class BalanceFeature(Feature):
 
     def after_frame(self, simulation):
         self.balance.after_frame(simulation.frame, simulation.ragdoll.frame_dt_s)
+
+
+class GetUpRecorder(Recorder):
+    """The get-ups for the report (physics.get_up records them as they happen)."""
+
+    name = "get_up"
+
+    def __init__(self, get_up):
+        self.get_up = get_up
+
+    def report(self, grabs):
+        return self.get_up.report()
 
 
 class FootPlacementFeature(Feature):

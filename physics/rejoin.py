@@ -47,7 +47,7 @@ class Rejoin:
         frame's one-frame TargetPose, before any offset)."""
         limp = self.balance.support == 0.0
         if self._was_limp and not limp and self.legs:
-            self._set_offset(target)
+            self.set_offset(target)
         self._was_limp = limp
 
     def apply(self, target):
@@ -60,7 +60,9 @@ class Rejoin:
         return replace(target, root_pos=moved_root, com_pos=moved_com,
                        root_quat=quat_multiply(self._quat, target.root_quat))
 
-    def _set_offset(self, target):
+    def set_offset(self, target):
+        """Move the rest of the animation so it continues from where the feet are and the
+        way the hips face now (``target``: this frame's one-frame TargetPose, unmoved)."""
         simulation = self.simulation
         facing = simulation.facing_xy()
         lateral = (target.com_pos[self.legs[0]["thigh"]] - target.com_pos[self.legs[1]["thigh"]])

@@ -3,6 +3,7 @@
 from .balance import BALANCE_SETTINGS
 from .config import SETTINGS
 from .foot_placement import FOOT_SETTINGS
+from .get_up import GET_UP_SETTINGS
 from .load import LOAD_SETTINGS
 from .model_builder import DRAG_SETTINGS
 from .projectile import BALL_SETTINGS
@@ -13,6 +14,7 @@ FEATURE_SETTINGS = (
     ("ragdoll", SETTINGS),
     ("load", LOAD_SETTINGS),
     ("balance", BALANCE_SETTINGS),
+    ("get_up", GET_UP_SETTINGS),
     ("drag", DRAG_SETTINGS),
     ("feet", FOOT_SETTINGS),
     ("ball", BALL_SETTINGS),

@@ -12,7 +12,7 @@ from .posture import DEFAULT_POSTURE
 from .support import (ASSIST_SETTLE_PER_S, LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST,
                       LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
-                         quat_log, quat_multiply, rigid, rigid_inverse)
+                         quat_log, quat_multiply, quat_nlerp, rigid, rigid_inverse)
 from .world import World
 
 
@@ -56,8 +56,13 @@ def target_from_world(ragdoll, bone_world):
         bone_world: (..., n_bones, 4, 4) rigid world transform of every skeleton bone (not
             only the simulated ones), metres; a leading frame axis gives a many-frame target.
     """
+    return target_from_bodies(ragdoll, bone_world[..., ragdoll.layout.bones, :, :])
+
+
+def target_from_bodies(ragdoll, world):
+    """TargetPose from the world frames (..., nb, 4, 4) of the ragdoll's bodies (bone rest
+    frames, metres), as Simulation.body_world gives them."""
     layout = ragdoll.layout
-    world = bone_world[..., layout.bones, :, :]
     child = np.arange(1, len(layout.bones))
     relative = rigid_inverse(world[..., layout.parents[child], :, :]) @ world[..., child, :, :]
     rest_rot_t = np.swapaxes(layout.rest_local()[child, :3, :3], -1, -2)
@@ -65,13 +70,6 @@ def target_from_world(ragdoll, bone_world):
     com = np.einsum("...bij,bj->...bi", world[..., :3, :3], ragdoll.com_local) + world[..., :3, 3]
     return TargetPose(quat_from_matrix(joint_rot), world[..., 0, :3, 3].copy(),
                       quat_from_matrix(world[..., 0, :3, :3]), com)
-
-
-def _nlerp(q0, q1, fraction):
-    """Normalised linear blend of unit quaternions q0 -> q1 (..., 4); ``fraction`` broadcasts."""
-    q1 = np.where((q0 * q1).sum(-1, keepdims=True) < 0.0, -q1, q1)
-    blend = q0 + fraction * (q1 - q0)
-    return blend / np.sqrt((blend * blend).sum(-1, keepdims=True))
 
 
 def simulate_world(world_model, configs):
@@ -114,6 +112,9 @@ class Simulation:
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
         self.features = []
+        # While set (a get-up), the root pin's share (0..1) whatever the contacts; see
+        # physics.get_up.
+        self.help_limit = None
         self._reach_m = None
         legs = find_legs(ragdoll.layout) if ragdoll.layout.humanoid else []
         self.support = LegSupport(self, legs) if legs else None
@@ -181,8 +182,8 @@ class Simulation:
         if self.support is not None:
             self.support.set_share(balance * (1.0 - config.assist),
                                    balance * (1.0 - max(config.assist, config.turn_assist)))
-        self._root_assist = None
-        self.write_root_pin(config.assist)
+        self._root_assist = self._root_assist_key = None
+        self.write_root_pin(config.assist if self.help_limit is None else self.help_limit)
 
         omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
         weights = np.array([config.bone_pin.get(names[b], 0.0) for b in ragdoll.pin_bodies])
@@ -197,16 +198,20 @@ class Simulation:
 
     def write_root_pin(self, assist):
         """Write the root pin's gains for the share ``assist`` (0..1) of the root wrench it
-        applies from outside (the stance legs produce the rest; physics.support)."""
-        if assist == self._root_assist:
+        applies from outside (the stance legs produce the rest; physics.support). During a
+        get-up (``help_limit`` set) the orientation servo gets the same share, not the turn
+        assist."""
+        if (assist, self.help_limit) == self._root_assist_key:
             return
+        self._root_assist_key = (assist, self.help_limit)
         self._root_assist = assist
         ragdoll, model = self.ragdoll, self.model
         strength, balance = self._pin_strengths
         mass = ragdoll.layout.subtree_mass_kg[0]
         omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
         pin = strength * assist
-        turn = strength * max(assist, self.config.turn_assist)
+        turn = strength * (assist if self.help_limit is not None
+                           else max(assist, self.config.turn_assist))
         k_rot = turn * ragdoll.root_inertia_kgm2 * omega**2
         c_rot = turn * 2.0 * cfg.PIN_DAMPING_RATIO * ragdoll.root_inertia_kgm2 * omega
         self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,
@@ -366,6 +371,9 @@ class Simulation:
         the balance; see physics.support."""
         if self.legs_carry:
             rows[:, self._motor_ctrl] += self.support.update(target, next_target)
+            if self.help_limit is not None:
+                self.write_root_pin(self.help_limit)
+                return
             wanted = self.config.assist if self.support.stance.any() else max(
                 self.config.assist, LOST_CONTACT_ASSIST)
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
@@ -433,7 +441,7 @@ class Simulation:
         quats = np.concatenate([target.joint_quat, target.root_quat[..., None, :],
                                 next_target.joint_quat, next_target.root_quat[..., None, :]], -2)
         q0, q1 = quats[..., :count, :], quats[..., count:, :]
-        blend = _nlerp(q0[..., None, :, :], q1[..., None, :, :], fractions)
+        blend = quat_nlerp(q0[..., None, :, :], q1[..., None, :, :], fractions)
         omega = quat_log(quat_multiply(quat_conjugate(q0), q1))
         rows[..., self._joint_ctrl] = blend[..., :-1, :]
         rows[..., self._motor_ctrl] = (self.joint_kd[:, None] * omega[..., :-1, :]

@@ -137,3 +137,10 @@ def rigid_inverse(transform):
     transform = np.asarray(transform, dtype=float)
     rot_t = np.swapaxes(transform[..., :3, :3], -1, -2)
     return rigid(rot_t, -np.einsum("...ij,...j->...i", rot_t, transform[..., :3, 3]))
+
+
+def quat_nlerp(q0, q1, fraction):
+    """Normalised linear blend of unit quaternions q0 -> q1 (..., 4); ``fraction`` broadcasts."""
+    q1 = np.where((q0 * q1).sum(-1, keepdims=True) < 0.0, -q1, q1)
+    blend = q0 + fraction * (q1 - q0)
+    return blend / np.sqrt((blend * blend).sum(-1, keepdims=True))

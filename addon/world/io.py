@@ -4,6 +4,7 @@ import numpy as np
 
 from ...physics import RagdollError
 from ...physics.balance import BALANCE_SETTINGS, BalanceSettings
+from ...physics.get_up import GET_UP_SETTINGS, GetUpSettings
 from ...physics.environment import HULL_VERTEX_LIMIT, ColliderSpec, check_collider_mesh
 from ...physics.foot_placement import FOOT_SETTINGS, FootPlacementSettings
 from ...physics.model_builder import DRAG_SETTINGS
@@ -118,8 +119,10 @@ def read_colliders(scene, sources, warnings):
 
 def balance_settings(source):
     """BalanceSettings of the armature (validated)."""
+    world = source.active_ragdoll.world
+    get_up = GetUpSettings(bool(world.get_up), **read_settings(source, GET_UP_SETTINGS))
     return BalanceSettings(**read_settings(source, BALANCE_SETTINGS),
-                           stay_down=bool(source.active_ragdoll.world.stay_down))
+                           stay_down=bool(world.stay_down), get_up=get_up)
 
 
 def foot_settings(source):

@@ -5,6 +5,7 @@ import bpy
 from ..operator_base import active_source
 from ...physics.balance import BALANCE_SETTINGS
 from ...physics.foot_placement import FOOT_SETTINGS
+from ...physics.get_up import GET_UP_SETTINGS
 from ...physics.model_builder import DRAG_SETTINGS
 from ..ball.panel import draw_ball
 from ..panel_base import RagdollPanelMixin, RagdollSubpanelMixin, draw_settings
@@ -21,6 +22,13 @@ class VIEW3D_PT_active_ragdoll_world(RagdollSubpanelMixin, bpy.types.Panel):
         column = layout.column(heading="Balance")
         draw_settings(column, world, BALANCE_SETTINGS)
         column.prop(world, "stay_down")
+        column = layout.column(heading="Get Up")
+        column.active = not world.stay_down
+        column.prop(world, "get_up")
+        sub = column.column()
+        sub.active = world.get_up and not world.stay_down
+        draw_settings(sub, world, GET_UP_SETTINGS)
+        column = layout.column()
         draw_settings(column, world, DRAG_SETTINGS)
         column = layout.column(heading="Feet")
         column.prop(world, "foot_placement")

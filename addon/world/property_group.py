@@ -6,18 +6,25 @@ import bpy
 
 from ...physics.balance import BALANCE_SETTINGS, STAY_DOWN
 from ...physics.foot_placement import FOOT_PLACEMENT_ENABLED, FOOT_SETTINGS
+from ...physics.get_up import GET_UP_ENABLED, GET_UP_SETTINGS
 from ...physics.model_builder import DRAG_SETTINGS
 from ..settings_io import setting_properties
 
 
 class RagdollWorldSettings(bpy.types.PropertyGroup):
-    """Balance, drag and foot placement (numbers: BALANCE_, DRAG_ and FOOT_SETTINGS)."""
+    """Balance, get-up, drag and foot placement (numbers: BALANCE_, GET_UP_, DRAG_ and
+    FOOT_SETTINGS)."""
 
-    __annotations__ = setting_properties(BALANCE_SETTINGS + DRAG_SETTINGS + FOOT_SETTINGS)
+    __annotations__ = setting_properties(BALANCE_SETTINGS + GET_UP_SETTINGS + DRAG_SETTINGS
+                                         + FOOT_SETTINGS)
     __annotations__.update(
         stay_down=bpy.props.BoolProperty(
             name="Stay Down", default=STAY_DOWN,
             description="After a fall the character stays limp instead of recovering"),
+        get_up=bpy.props.BoolProperty(
+            name="Get Up", default=GET_UP_ENABLED,
+            description="After a fall a humanoid gets up through a get-up motion done by its "
+                        "limbs (off: it recovers where it lies, lifted by the root pin)"),
         foot_placement=bpy.props.BoolProperty(
             name="Foot Placement", default=FOOT_PLACEMENT_ENABLED,
             description="Place the feet on colliders (stairs, terrain) by ray casts and leg IK"),

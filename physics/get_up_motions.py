@@ -1,0 +1,201 @@
+"""Built-in get-up motions, as data in bone roles, and the poses they give any humanoid ragdoll.
+
+A motion is a list of key poses. Each key gives, in the get-up's own frame (x forward: the way
+the character faces once standing; y to its left; z up), the direction of the trunk (pelvis
+to chest), the way the pelvis faces, and the direction of the segments that matter (thighs,
+shins, upper arms, forearms, spine, chest, head), from head to tail. A segment without a key
+turns with its parent; a key for a role without a side applies to both, mirrored (y -> -y on
+the right). The pelvis's height is set so the lowest capsule touches the ground.
+
+Every rig gets the same motion: a segment's pose is its neutral pose (the pose its ragdoll is
+built in) swung, with the least rotation, from where its parent carried it to the keyed
+direction. So the motion depends on bone roles, never on bone names, rolls or rest axes.
+
+The two motions were written for this project from the phases of human get-ups described by
+VanSant ("Age differences in movement patterns used by children to rise from a supine position
+to erect stance", Physical Therapy 68, 1988): from the front, push up onto hands and knees,
+bring one foot forward into a half kneel, and stand; from the back, sit up, turn onto hands and
+knees, and go on as from the front.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .segments import bone_side
+
+
+@dataclass(frozen=True)
+class KeyPose:
+    """One key of a get-up motion.
+
+    Attributes:
+        trunk: (3,) direction from the pelvis to the chest, get-up frame.
+        facing: (3,) direction the pelvis's front faces, get-up frame.
+        segments: {role or "role.L"/"role.R": (3,) direction head to tail, get-up frame}.
+    """
+
+    trunk: tuple
+    facing: tuple
+    segments: dict
+
+
+def _unit(*vector):
+    vector = np.asarray(vector, dtype=float)
+    return tuple(vector / np.linalg.norm(vector))
+
+
+_DOWN, _UP, _FORWARD, _BACK = (0, 0, -1), (0, 0, 1), (1, 0, 0), (-1, 0, 0)
+
+# Lying face down, the head forward: the get-up frame's x is where the head points.
+PRONE = KeyPose(_FORWARD, _DOWN, {
+    "spine": _FORWARD, "chest": _FORWARD, "neck": _FORWARD, "head": _FORWARD,
+    "upper_arm": _unit(-0.2, 0.6, -0.3), "forearm": _unit(0.8, -0.1, -0.2),
+    "thigh": _BACK, "shin": _BACK, "foot": _BACK})
+# On hands and knees: thighs and arms straight down, shins flat behind.
+HANDS_AND_KNEES = KeyPose(_unit(1, 0, 0.55), _DOWN, {
+    "spine": _FORWARD, "chest": _FORWARD, "neck": _unit(1, 0, 0.3), "head": _unit(1, 0, 0.3),
+    "upper_arm": _unit(0, 0.1, -1), "forearm": _unit(0, 0, -1),
+    "thigh": _unit(-0.1, 0, -1), "shin": _BACK, "foot": _BACK})
+# Kneeling up: both knees down, thighs and trunk upright, hands off the ground.
+TALL_KNEEL = KeyPose(_unit(0.15, 0, 1), _FORWARD, {
+    "spine": _unit(0.1, 0, 1), "chest": _UP, "neck": _UP, "head": _UP,
+    "upper_arm": _unit(0.4, 0.15, -1), "forearm": _unit(0.8, 0, -0.6),
+    "thigh": _unit(0.05, 0, -1), "shin": _BACK, "foot": _BACK})
+# Half kneel: the trunk upright, the left foot forward (thigh level, shin down), the right
+# knee on the ground, hands coming off it.
+HALF_KNEEL = KeyPose(_unit(0.25, 0, 1), _FORWARD, {
+    "spine": _unit(0.2, 0, 1), "chest": _unit(0.1, 0, 1), "neck": _UP, "head": _UP,
+    "upper_arm": _unit(0.5, 0.15, -1), "forearm": _unit(0.6, 0, -1),
+    "thigh.L": _unit(1, 0, -0.1), "shin.L": _unit(-0.05, 0, -1),
+    "thigh.R": _unit(0.05, 0, -1), "shin.R": _BACK, "foot.L": _unit(1, 0, -0.3),
+    "foot.R": _unit(-1, 0, -0.3)})
+STAND = KeyPose(_UP, _FORWARD, {
+    "spine": _UP, "chest": _UP, "neck": _UP, "head": _UP,
+    "upper_arm": _unit(0, 0.1, -1), "forearm": _unit(0.1, 0, -1),
+    "thigh": _DOWN, "shin": _DOWN, "foot": _unit(1, 0, -0.3)})
+
+# Lying on the back, the feet forward: the get-up frame's x is where the feet point.
+SUPINE = KeyPose(_BACK, _UP, {
+    "spine": _BACK, "chest": _BACK, "neck": _BACK, "head": _BACK,
+    "upper_arm": _unit(0.3, 0.5, -0.1), "forearm": _unit(1, 0, 0),
+    "thigh": _FORWARD, "shin": _FORWARD})
+# Sitting up, knees bent, the right hand reaching across the body to the floor.
+SIT_UP = KeyPose(_unit(-0.1, 0, 1), _FORWARD, {
+    "spine": _unit(0, 0, 1), "chest": _unit(0.1, 0, 1), "neck": _unit(0.2, 0, 1),
+    "head": _unit(0.2, 0, 1),
+    "upper_arm.L": _unit(-0.3, 0.4, -1), "forearm.L": _unit(0, 0, -1),
+    "upper_arm.R": _unit(0.6, 0.3, -1), "forearm.R": _unit(0.3, 0.6, -1),
+    "thigh": _unit(1, 0, 0.5), "shin": _unit(0.5, 0, -1)})
+# Each motion: (time s at speed 1, key, turn in rad about z from the frame the body lies in
+# to the key's frame). From the back the body sits up and turns a quarter to its left onto
+# hands and knees, then goes on as from the front.
+GET_UP_MOTIONS = {
+    "front": ((0.0, PRONE, 0.0), (0.5, HANDS_AND_KNEES, 0.0), (1.05, TALL_KNEEL, 0.0),
+              (1.6, HALF_KNEEL, 0.0), (2.3, STAND, 0.0)),
+    "back": ((0.0, SUPINE, 0.0), (0.5, SIT_UP, 0.0), (1.05, HANDS_AND_KNEES, np.pi / 2),
+             (1.6, TALL_KNEEL, np.pi / 2), (2.15, HALF_KNEEL, np.pi / 2),
+             (2.85, STAND, np.pi / 2)),
+}
+
+
+def _rotation_between(a, b):
+    """(3, 3) least rotation taking unit vector ``a`` to unit vector ``b``."""
+    axis = np.cross(a, b)
+    sine, cosine = np.linalg.norm(axis), float(np.dot(a, b))
+    if sine < 1e-9:
+        if cosine > 0.0:
+            return np.eye(3)
+        helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        axis = np.cross(a, helper)
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    axis = axis / sine
+    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                     [-axis[1], axis[0], 0.0]])
+    angle = np.arctan2(sine, cosine)
+    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+
+
+def _frame(forward, up):
+    """(3, 3) columns: forward, left, up, orthonormal (up kept, forward made level to it)."""
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    forward = np.asarray(forward, float) - np.dot(forward, up) * up
+    forward /= np.linalg.norm(forward)
+    return np.column_stack([forward, np.cross(up, forward), up])
+
+
+class GetUpPoser:
+    """Key poses of the built-in get-ups for one ragdoll, as its bodies' world frames.
+
+    Args:
+        layout: physics.layout.BodyLayout (a humanoid, with two legs and a trunk).
+        radii_m: (nb,) capsule radius of each body.
+    """
+
+    def __init__(self, layout, radii_m):
+        self.layout = layout
+        self.radii_m = np.asarray(radii_m, float)
+        neutral = layout.skeleton.rest_world[layout.bones]
+        self.neutral = neutral
+        roles, names = layout.roles, layout.names
+        thighs = {bone_side(n): b for b, (n, r) in enumerate(zip(names, roles)) if r == "thigh"}
+        feet = [b for b, r in enumerate(roles) if r == "foot"]
+        trunk = [b for b, r in enumerate(roles) if r in ("chest", "spine")]
+        up = neutral[0, :3, 3] - neutral[feet, :3, 3].mean(axis=0)
+        lateral = neutral[thighs["L"], :3, 3] - neutral[thighs["R"], :3, 3]
+        # Columns forward, left, up of the neutral pose (the character's own frame).
+        self.character = _frame(np.cross(lateral, up), up)
+        self.trunk_body = trunk[-1]
+        self.keys = [self._key_name(b) for b in range(len(roles))]
+        self.lengths = layout.lengths_m
+
+    def _key_name(self, body):
+        name, role = self.layout.names[body], self.layout.roles[body]
+        return role, bone_side(name)
+
+    def _direction(self, key, body):
+        role, side = self.keys[body]
+        if f"{role}.{side}" in key.segments:
+            return np.array(key.segments[f"{role}.{side}"])
+        if role in key.segments:
+            direction = np.array(key.segments[role])
+            return direction * (1, -1, 1) if side == "R" else direction
+        return None
+
+    def pose(self, key, frame, ground_z, root_xy):
+        """(nb, 4, 4) world frames of the bodies in ``key``.
+
+        Args:
+            key: KeyPose.
+            frame: (3, 3) the get-up frame in the world (columns forward, left, up).
+            ground_z: height of the ground under the body, m.
+            root_xy: (2,) where the pelvis is over the ground, m.
+        """
+        layout, neutral = self.layout, self.neutral
+        count = len(layout.bones)
+        pelvis = frame @ _frame(key.facing, key.trunk)
+        # The pelvis's neutral frame has the character's forward as its facing, up as trunk.
+        delta = np.empty((count, 3, 3))
+        delta[0] = pelvis @ self.character.T
+        heads = np.empty((count, 3))
+        heads[0] = 0.0
+        for body in range(1, count):
+            parent = layout.parents[body]
+            carried = delta[parent]
+            wanted = self._direction(key, body)
+            if wanted is not None:
+                current = carried @ neutral[body, :3, 1]
+                carried = _rotation_between(current, frame @ (wanted / np.linalg.norm(wanted))) \
+                    @ carried
+            delta[body] = carried
+            heads[body] = heads[parent] + delta[parent] @ (neutral[body, :3, 3]
+                                                          - neutral[parent, :3, 3])
+        rotation = delta @ neutral[:, :3, :3]
+        tails = heads + rotation[:, :, 1] * self.lengths[:, None]
+        lowest = np.minimum(heads[:, 2], tails[:, 2]) - self.radii_m
+        offset = np.array([root_xy[0], root_xy[1], ground_z - lowest.min()])
+        world = np.tile(np.eye(4), (count, 1, 1))
+        world[:, :3, :3] = rotation
+        world[:, :3, 3] = heads + offset
+        return world
