@@ -20,15 +20,16 @@ from .fallen import LYING_FACING_SINE, REST_SPEED_MS, REST_TIME_S, REST_TURN_RAD
 from .get_up_motions import GET_UP_MOTIONS, GetUpPoser, _frame
 from .settings import Setting, by_name
 from .support import find_legs
+from .targets import TargetPose, target_from_bodies
 from .transforms import matrix_from_quat, quat_from_matrix, quat_nlerp, rigid
 
 GET_UP_SETTINGS = (
-    Setting("get_up_delay_s", 0.5, 0.0, 30.0, "s", "Get-Up Delay",
+    Setting("get_up_delay_s", 0.25, 0.0, 30.0, "s", "Get-Up Delay",
             "How long the fallen character lies still before it starts to get up",
             source="project default: a beat of stillness, as PuppetMaster's get-up delay",
             soft_maximum=5.0),
     Setting("get_up_speed", 1.0, 0.25, 4.0, "factor", "Get-Up Speed",
-            "Speed of the get-up motion (1 = as written: 2.3 s from the front, 2.85 s from the back)",
+            "Speed of the get-up motion (1 = as written: 2.3 s from the front, 3 s from the back)",
             source="the built-in motions' timing (physics/get_up_motions.py)"),
     Setting("blend_back_s", 0.5, 0.0, 10.0, "s", "Blend Back",
             "Time over which the targets blend from the get-up back into the animation",
@@ -263,7 +264,6 @@ class GetUp:
     def targets(self, rejoin, target, next_target, now, frame_dt):
         """This frame's (target, next_target) during a get-up and its blend back into the
         animation (one-frame TargetPoses, before any offset)."""
-        from .simulation import target_from_bodies
         ragdoll = self.simulation.ragdoll
         if self.state == "standing":
             rejoin.set_offset(target)
@@ -307,7 +307,6 @@ class GetUp:
 
 def _blend_targets(start, end, fraction):
     """TargetPose blended from ``start`` to ``end`` by ``fraction`` (0..1)."""
-    from .simulation import TargetPose
     return TargetPose(quat_nlerp(start.joint_quat, end.joint_quat, fraction),
                       start.root_pos + fraction * (end.root_pos - start.root_pos),
                       quat_nlerp(start.root_quat, end.root_quat, fraction),

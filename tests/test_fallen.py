@@ -44,9 +44,9 @@ def test_a_standing_body_has_no_fallen_state():
     assert fallen_state(run.log, run.targets, None) is None
 
 
-def test_the_heavy_ball_lays_the_sample_on_its_back_until_it_is_hoisted():
-    """ball_hit with a 10 kg ball at 10 m/s, hit in the chest from the front: on its back at
-    the lowest, and (without 'stay down') up again before it ever lies still."""
+def heavy_ball_bake(end=300, **world):
+    """ball_hit with a 10 kg ball at 10 m/s, baked to ``end`` onto the physics rig; returns
+    (report, physics rig)."""
     import os
 
     import bpy
@@ -58,21 +58,61 @@ def test_the_heavy_ball_lays_the_sample_on_its_back_until_it_is_hoisted():
     source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
     source.active_ragdoll.bake_to = "PHYSICS"
     source.active_ragdoll.ball.ball_mass_kg, source.active_ragdoll.ball.ball_speed_ms = 10.0, 10.0
-    fallen = bake(source, scene, 1, 240)["fallen"]
+    for name, value in world.items():
+        setattr(source.active_ragdoll.world, name, value)
+    report = bake(source, scene, 1, end)
+    return report, bpy.data.objects[report["physics_rig"]]
+
+
+def baked_heads(rig, frames):
+    """(F, bones, 3) world head of every bone of the baked rig at ``frames``."""
+    import bpy
+
+    heads = []
+    for frame in frames:
+        bpy.context.scene.frame_set(int(frame))
+        heads.append([np.array(rig.matrix_world @ bone.head) for bone in rig.pose.bones])
+    return np.array(heads)
+
+
+@pytest.mark.slow
+def test_the_heavy_ball_fells_the_sample_which_lies_still_then_gets_up_and_walks_on():
+    """Measured on the baked physics rig's bones, frame by frame. (The sample's walk ends at
+    frame 120, so from then on the animation is its last pose.)"""
+    report, rig = heavy_ball_bake()
+    fallen, (event,) = report["fallen"], report["get_up"]
     assert fallen["lying"] == "back" and fallen["pelvis_height_m"] < 0.2
-    assert fallen["rest_frame"] is None, "the root pin lifts it after the limp time"
-    source.active_ragdoll.world.stay_down = True
-    fallen = bake(source, scene, 1, 240)["fallen"]
-    assert fallen["lying"] == "back" and fallen["rest_frame"] is not None
+    assert event["lying"] == "back" and event["source"] == "built-in"
+    fps, dt = 24.0, 1.0 / 24.0
+    assert event["standing_frame"] is not None
+    assert (event["standing_frame"] - event["rest_frame"]) / fps <= 4.0
+    frames = np.arange(event["start_frame"] - 1, event["standing_frame"] + 1)
+    heads = baked_heads(rig, frames)
+    pelvis = [bone.name for bone in rig.pose.bones].index(report["simulated_bones"][0])
+    assert (np.diff(heads[:, pelvis, 2]) / dt).max() <= 1.5
+    assert (np.linalg.norm(np.diff(heads, axis=0), axis=-1) / dt).max() <= 8.0
+    tail = baked_heads(rig, range(report["frame_end"] - 24, report["frame_end"] + 1))
+    assert tail[:, pelvis, 2].min() >= 0.9 * report["root_rest_height_m"], "standing"
+    recovered = report["recovered_frame"]  # the first frame with joint error < 0.1 rad
+    assert recovered is not None and recovered <= event["standing_frame"] + 24
+    assert not any("get-up" in warning for warning in report["warnings"])
+
+
+def test_stay_down_on_the_sample_lies_still_and_never_gets_up():
+    report, _ = heavy_ball_bake(240, stay_down=True)
+    assert report["fallen"]["lying"] == "back" and report["fallen"]["rest_frame"] is not None
+    assert report["get_up"] == []
 
 
 def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path():
-    """A standing target hit by a 10 kg ball: the body falls back about a third of a metre,
-    and the animation it recovers into is moved there (feet where they lie), so the pin does
-    not drag it back to the spot it was hit on."""
+    """A standing target hit by a 10 kg ball, with the old recovery (get-up off): the body
+    falls back about a third of a metre, and the animation it recovers into is moved there
+    (feet where they lie), so the pin does not drag it back to the spot it was hit on."""
+    from active_ragdoll.physics.get_up import GetUpSettings
     from test_world import throw
 
-    simulation, _, root, _, target = throw(10.0, 10.0, frames=200)
+    simulation, _, root, _, target = throw(10.0, 10.0, frames=200,
+                                           get_up=GetUpSettings(enabled=False))
     events = simulation.balance.rejoin.events
     assert len(events) == 1 and simulation.balance.fallen
     offset = np.array(events[0]["offset_m"])
