@@ -18,7 +18,7 @@ from ..physics.setting_tables import ALL_SETTINGS_BY_NAME
 from .bake import REPORT_VERSION
 from .command_base import UsageError, end_progress_line
 from .report_json import strict_json
-from .safe_output import OutputFiles
+from .safe_output import OutputFiles, find_clash
 from .sweep import Progress, output_paths, print_table, write_sweep
 from .variants import (check_count, default_jobs, expand, label, parse_sweeps, run_local, set_arguments,
                        variant_count)
@@ -153,10 +153,10 @@ def run_batch(args):
     folder = args.out
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise UsageError(f"--out '{folder}' is a file: give a folder")
-    os.makedirs(folder, exist_ok=True)
     version = extension_version()
     manifest = read_manifest(folder)
     outcome, planned, tasks = {}, {}, []
+    written = [("the manifest", os.path.join(folder, MANIFEST))]
     for job in jobs:
         name = job["name"]
         try:
@@ -168,6 +168,7 @@ def run_batch(args):
         outputs = job_outputs(folder, name, swept, len(variants))
         previous = manifest.get(name, {})
         paths = [outputs[0], outputs[1]] + outputs[2]
+        written += [(f"an output of job '{name}'", path) for path in paths]
         if (previous.get("status") == "ok" and previous.get("inputs") == digest
                 and all(os.path.isfile(path) for path in paths)):
             outcome[name] = dict(previous, status="skipped")
@@ -176,6 +177,8 @@ def run_batch(args):
         tasks += [(job["scene"], common + set_arguments(values)) for values in variants]
         planned[name] = (job, variants, swept, outputs, digest, first)
 
+    refuse_inputs_as_outputs(args.jobs_file, jobs, written)
+    os.makedirs(folder, exist_ok=True)
     results = run_tasks(tasks, args)
     for name, (job, variants, swept, outputs, digest, first) in planned.items():
         found = results[first:first + len(variants)]
@@ -200,6 +203,19 @@ def run_batch(args):
                      if entry["status"] == "failed"})
     write_manifest(folder, manifest)
     return print_summary(jobs, outcome, folder)
+
+
+def refuse_inputs_as_outputs(jobs_file, jobs, outputs):
+    """UsageError, before anything bakes, when one of the ``(label, path)`` outputs is the
+    jobs file, any job's scene (a scene kept under --out as NAME/NAME.blend would be baked
+    over) or another output."""
+    inputs = [("the jobs file", jobs_file)] + [
+        (f"the scene of job '{job['name']}'", job["scene"]) for job in jobs]
+    clash = find_clash(inputs, outputs)
+    if clash:
+        (label, path), (other_label, other) = clash
+        raise UsageError(f"{label} '{path}' is the same file as {other_label} '{other}': it "
+                         "would be overwritten; choose another --out folder or job name")
 
 
 def run_tasks(tasks, args):

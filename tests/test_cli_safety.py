@@ -75,6 +75,8 @@ def same_path_cases(tmp_path, scene):
         "bake hard link": (["bake", str(scene), "--out", str(tmp_path / "hard.blend")],
                            scene, tmp_path / "hard.blend"),
         "bake relative": (["bake", "IN.blend", "--out", "./sub/../IN.blend"], scene, None),
+        "bake --sweep": (["bake", str(scene), "--sweep", "kp=500,900", "--out", str(scene)],
+                         scene, scene),
         "export-mjcf": (["export-mjcf", str(scene), "--out", str(scene)], scene, scene),
         "render": (["render", "IN.blend", "--out", str(scene)], scene, scene),
         "plot": (["plot", str(report), "--out", "R.json"], report, report),
@@ -84,7 +86,7 @@ def same_path_cases(tmp_path, scene):
 @pytest.mark.parametrize("case", ["bake --out", "bake symlink", *(
     pytest.param(case, marks=pytest.mark.slow) for case in (
         "bake --report", "bake --report is --out", "bake hard link", "bake relative",
-        "export-mjcf", "render", "plot"))])
+        "bake --sweep", "export-mjcf", "render", "plot"))])
 def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path, scene, case):
     (tmp_path / "sub").mkdir()
     args, kept, named = same_path_cases(tmp_path, scene)[case]
@@ -99,6 +101,35 @@ def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path, scene
             if path.is_file()} == before, "nothing was written or changed"
     if kept is not None:
         assert kept.read_bytes() == before[kept.name]
+
+
+def _tree(folder):
+    """{relative path: bytes} of every file under ``folder``."""
+    return {os.path.relpath(os.path.join(root, name), folder):
+            open(os.path.join(root, name), "rb").read()
+            for root, _, names in os.walk(folder) for name in names}
+
+
+@pytest.mark.parametrize("layout", ["own scene", "another job's scene"])
+def test_batch_refuses_an_output_that_is_a_scene_before_baking(tmp_path, layout):
+    """A scene kept under --out as NAME/NAME.blend is where the job NAME writes its bake:
+    the batch once baked over it (exit 0)."""
+    (tmp_path / "out" / "walk").mkdir(parents=True)
+    shutil.copy(WALK_BLEND, tmp_path / "out" / "walk" / "walk.blend")
+    jobs = '[[job]]\nscene = "out/walk/walk.blend"\nend = 5\n'
+    if layout == "another job's scene":
+        shutil.copy(WALK_BLEND, tmp_path / "other.blend")
+        jobs = ('[[job]]\nname = "walk"\nscene = "other.blend"\nend = 5\n\n'
+                '[[job]]\nname = "second"\nscene = "out/walk/walk.blend"\nend = 5\n')
+    (tmp_path / "jobs.toml").write_text(jobs)
+    before = _tree(tmp_path)
+    result = cli("batch", str(tmp_path / "jobs.toml"), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2, result.stdout + result.stderr
+    [line] = error_lines(result.stderr)
+    scene_of = "walk" if layout == "own scene" else "second"
+    assert (f"an output of job 'walk' '{tmp_path / 'out' / 'walk' / 'walk.blend'}' is the "
+            f"same file as the scene of job '{scene_of}'") in line
+    assert _tree(tmp_path) == before, "nothing was baked, written or changed"
 
 
 def test_a_scene_named_like_a_temporary_file_survives_its_bake(tmp_path):
