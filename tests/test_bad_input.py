@@ -257,6 +257,24 @@ def test_root_leaving_the_animation_is_reported(axis, diverged):
     assert ("diverged at frame 7" in summary_line(report)) == diverged
 
 
+def test_animation_jumping_away_is_warned_in_report_and_summary(empty_scene):
+    """The animated root jumps 4 m aside at frame 13 (constant keys): the physics stays put,
+    and the bake says so instead of "did not fall" alone."""
+    source = arm_raiser(empty_scene)
+    curve = _key_curve(source, 'pose.bones["hips"].location', 0)
+    curve.keyframe_points.add(1)
+    curve.keyframe_points.foreach_set("co", [1, 0.0, 12, 0.0, 13, 4.0])
+    for point in curve.keyframe_points:
+        point.interpolation = "CONSTANT"
+    curve.update()
+    report = bake(source, empty_scene, 1, 24)
+    assert report["tracking"]["max_root_position_error_m"] > 3.0, "the physics did not jump"
+    assert not report["diverged"] and report["left_animation_frame"] == 13
+    said = [w for w in report["warnings"] if "root left the animation" in w]
+    assert len(said) == 1 and "at frame 13" in said[0]
+    assert said[0] in summary_line(report)
+
+
 @pytest.mark.parametrize("speed_ms, warned", [(100_000.0, True), (8.0, False)])
 def test_ball_faster_than_its_radius_per_step_is_warned(empty_scene, speed_ms, warned):
     source = arm_raiser(empty_scene)
