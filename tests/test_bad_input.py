@@ -4,6 +4,7 @@ too simple, huge ranges, settings at the ends of their ranges, and balls too fas
 
 import json
 import math
+import os
 
 import bpy
 import numpy as np
@@ -12,14 +13,15 @@ import pytest
 from active_ragdoll.addon import live
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.compat import new_fcurve
-from active_ragdoll.addon.settings_io import config_from_object
+from active_ragdoll.addon.settings_io import config_from_object, write_setting
 from active_ragdoll.addon.report_json import strict_json
 from active_ragdoll.addon.summary import summary_line
 from active_ragdoll.physics import RagdollConfig, RagdollError
 from active_ragdoll.physics.config import SETTINGS
+from active_ragdoll.physics.setting_tables import ALL_SETTINGS
 from active_ragdoll.physics.tracking import TrackingLog
 from blender_rigs import action_keys, axis_angle, key_action, make_armature
-from conftest import WALK_BLEND
+from conftest import REPO, WALK_BLEND
 from physics_helpers import standing_simulation
 from test_cli import run_cli
 
@@ -229,6 +231,36 @@ def test_every_range_end_stays_with_the_animation(name, value):
         # With no assist nothing pulls the root back: the legs alone may leave the path.
         limit = 0.5 if (name, value) == ("assist", 0.0) else 0.25
         assert report["tracking"]["max_root_position_error_m"] < limit
+
+
+OTHER_ENDS = [(setting.name, value) for setting in ALL_SETTINGS if setting not in SETTINGS
+              for value in (setting.minimum, setting.maximum)]
+
+
+@pytest.mark.parametrize("name, value", OTHER_ENDS, ids=[f"{n}={v:g}" for n, v in OTHER_ENDS])
+def test_every_other_range_end_bakes_sanely_says_why_or_is_refused(name, value):
+    """The load, balance, world and ball settings at the ends of their ranges, each on the
+    sample that uses it: refused with a message, or baked without diverging or launching,
+    the root leaving the animation only with a warning, and the report strict JSON."""
+    sample = "lift_carry" if name.startswith("load") else (
+        "ball_hit" if name.startswith("ball") else "walk")
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", f"{sample}.blend"))
+    source = bpy.data.objects["Humanoid"]
+    try:
+        write_setting(source, name, value)
+        # The lift grabs its box after frame 72: its whole range.
+        end = bpy.context.scene.frame_end if sample == "lift_carry" else 72
+        report = bake(source, bpy.context.scene, 1, end)
+    except RagdollError as error:
+        assert str(error).strip() and "\n" not in str(error)
+        return
+    assert not report["diverged"], summary_line(report)
+    assert report["root_height_m"]["max"] < 1.5, "no launch"
+    if report["tracking"]["max_root_position_error_m"] > report["divergence_limit_m"]:
+        assert report["left_animation_frame"] is not None or report["fell"]
+    if report["left_animation_frame"] is not None:
+        assert any("root left the animation" in w for w in report["warnings"])
+    json.loads(strict_json(report), parse_constant=_refuse_constant)
 
 
 def test_top_damping_is_capped_and_said(walk_scene):
