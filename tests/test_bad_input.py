@@ -62,21 +62,62 @@ def _hide(scene, source, how):
         layer.exclude = True
         return lambda: (layer.exclude and [c.name for c in source.users_collection]
                         == ["Excluded"])
+    if how == "collection_disabled":
+        collection = bpy.data.collections.new("Disabled")
+        scene.collection.children.link(collection)
+        scene.collection.objects.unlink(source)
+        collection.objects.link(source)
+        collection.hide_viewport = True
+        return lambda: (collection.hide_viewport and [c.name for c in source.users_collection]
+                        == ["Disabled"])
     scene.collection.objects.unlink(source)
     return lambda: not source.users_collection and source.name not in scene.objects
 
 
-@pytest.mark.parametrize("how", ["hide_viewport", "excluded", "not_in_scene"])
+@pytest.mark.parametrize("how", ["hide_viewport", "excluded", "collection_disabled",
+                                 "not_in_scene"])
 def test_unevaluated_armature_bakes_its_animation_and_is_put_back(empty_scene, how):
     source = arm_raiser(empty_scene)
     rest = np.array([tuple(b.rotation_quaternion) for b in source.pose.bones])
     put_back = _hide(empty_scene, source, how)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    assert not source.evaluated_get(depsgraph).is_evaluated, "Blender would bake its rest pose"
     report = bake(source, empty_scene, 1, 24)
     assert baked_angle_deg(report, "upper_arm.L", 24) > 0.9 * ARM_DEG, "the animation, not rest"
     assert any("where Blender does not evaluate" in w for w in report["warnings"])
     assert put_back(), "links and flags are as they were"
     after = np.array([tuple(b.rotation_quaternion) for b in source.pose.bones])
     assert np.array_equal(after, rest), "the source's channels are as they were"
+
+
+def test_cli_armature_of_another_scene_bakes_its_animation(tmp_path):
+    """``bake --armature NAME`` where the character (the armature and its mesh, which would
+    pull it into the active scene's depsgraph) is only in another scene of the file: the
+    walk, not its rest pose, and a warning on the summary line."""
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    active = bpy.context.scene
+    source = bpy.data.objects["Humanoid"]
+    elsewhere = bpy.data.scenes.new("Elsewhere")
+    for obj in [source, *source.children]:
+        elsewhere.collection.objects.link(obj)
+        for collection in [c for c in obj.users_collection if c != elsewhere.collection]:
+            collection.objects.unlink(obj)
+    assert source.name not in active.objects
+    scene_path, out, report_path = (tmp_path / "two_scenes.blend", tmp_path / "baked.blend",
+                                    tmp_path / "report.json")
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene_path), copy=True)
+    result = run_cli("bake", str(scene_path), "--armature", "Humanoid", "--start", "1",
+                     "--end", "48", "--out", str(out), "--report", str(report_path))
+    assert result.returncode == 0, result.stderr
+    assert f"not in scene '{active.name}'" in result.stdout
+    report = json.loads(report_path.read_text(), parse_constant=_refuse_constant)
+    root = report["per_frame"]["root_position_error_m"]
+    assert report["tracking"]["mean_joint_error_rad"] < 0.05 and max(root) < 0.1
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    keys = action_keys(bpy.data.actions[report["output_action"]])
+    moved = max(np.ptp(keys[('pose.bones["hips"].location', axis)].reshape(-1, 2)[:, 1])
+                for axis in range(3))
+    assert moved > 0.5, "the baked hips walk, not stand at rest"
 
 
 def _no_animation(source):
