@@ -232,7 +232,7 @@ def test_huge_frame_range_is_refused_by_bake_operator_and_cli(empty_scene, tmp_p
     assert not out.exists()
 
 
-def test_live_preview_turns_off_and_says_why(empty_scene):
+def test_live_preview_turns_off_and_says_why(empty_scene, capfd):
     tiny = make_armature("Tiny", scale=(0.02 / 1.75,) * 3)
     with pytest.raises(RagdollError, match="real size"):
         live.start(tiny, empty_scene)
@@ -242,13 +242,19 @@ def test_live_preview_turns_off_and_says_why(empty_scene):
     empty_scene.frame_set(1)
     assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
     empty_scene.frame_set(2)
+    capfd.readouterr()
     source.scale = (0.02 / 1.75,) * 3
     empty_scene.frame_set(3)
     settings = source.active_ragdoll
     assert not settings.live, "the button is back to Live Preview"
     assert "real size" in settings.live_error
-    empty_scene.frame_set(4)
+    for frame in (4, 5, 6):
+        empty_scene.frame_set(frame)
     assert not settings.live
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, "the handler's exception is not printed at each frame"
+    stopped = [line for line in err.splitlines() if "live preview of 'Humanoid' stopped" in line]
+    assert len(stopped) == 1 and "real size" in stopped[0], err
     assert "unexpected ValueError: bad" in live.error_text(ValueError("bad"))
 
 
