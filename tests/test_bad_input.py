@@ -211,6 +211,23 @@ def test_single_bone_rig_bakes_as_one_body(empty_scene):
     assert 20.0 < baked_angle_deg(report, "stick", 24) < 40.0, "the pin follows the animation"
 
 
+def test_single_bone_rig_runs_in_live_preview(empty_scene):
+    source = make_armature("Stick", {"stick": (None, (0, 0, 1), (0, 0, 1.5))})
+    key_action(source, {"stick": [(1, (1, 0, 0, 0)), (12, axis_angle((1, 0, 0), 30))]})
+    empty_scene.frame_start, empty_scene.frame_end = 1, 24
+    empty_scene.frame_set(1)
+    assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
+    for frame in range(2, 13):
+        empty_scene.frame_set(frame)
+    settings = source.active_ragdoll
+    assert settings.live and not settings.live_error
+    rig = bpy.data.objects["Stick_ragdoll"].pose.bones["stick"]
+    turned = (rig.bone.matrix_local.to_quaternion().inverted()
+              @ rig.matrix.to_quaternion()).angle
+    assert 20.0 < math.degrees(turned) < 40.0, "the live rig follows the 30 degree turn"
+    settings.live = False
+
+
 def test_two_centimetre_character_is_refused(empty_scene):
     source = make_armature(scale=(0.02 / 1.75,) * 3)
     with pytest.raises(RagdollError, match=r"1\.97 cm across.*real size"):
