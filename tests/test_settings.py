@@ -81,6 +81,33 @@ def test_set_is_written_into_the_baked_file_and_the_report(tmp_path):
     assert settings.world.balance_threshold_ns == 33.0
 
 
+def _changed(setting):
+    """A value of ``setting`` in its range and unlike its default (a small step from it)."""
+    if setting.integer:
+        up = setting.default + 1
+        return up if up <= setting.maximum else setting.default - 1
+    up = setting.default * 1.1 if setting.default else 0.01
+    return up if up <= setting.maximum else setting.default * 0.9
+
+
+def test_set_writes_every_setting_into_the_baked_files_objects(tmp_path):
+    """The saved file says what was baked: every --set key, of every feature's group, is on
+    the armature of OUT.blend and in the report."""
+    values = {setting.name: _changed(setting) for setting in ALL_SETTINGS}
+    assert all(values[s.name] != s.default for s in ALL_SETTINGS)
+    out, report_path = tmp_path / "out.blend", tmp_path / "report.json"
+    sets = [part for name, value in values.items() for part in ("--set", f"{name}={value!r}")]
+    status = commands.run(["bake", WALK_BLEND, "--start", "1", "--end", "4", "--out", str(out),
+                           "--report", str(report_path)] + sets)
+    assert status == 0
+    report = json.loads(report_path.read_text())
+    assert report["settings"] == pytest.approx(values)
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    source = bpy.data.objects["Humanoid"]
+    saved = {name: getattr(settings_group(source, name), name) for name in values}
+    assert saved == pytest.approx(values)
+
+
 def test_set_refuses_an_old_name_and_lists_the_known_ones(capsys):
     assert commands.run(["bake", WALK_BLEND, "--set", "balance_threshold=20"]) == 2
     error = capsys.readouterr().err
