@@ -19,6 +19,8 @@ from blender_rigs import make_armature
 from conftest import REPO
 
 import active_ragdoll
+from active_ragdoll.addon.settings_io import settings_group
+from active_ragdoll.physics.setting_tables import ALL_SETTINGS
 
 PACKAGE = active_ragdoll.__name__
 LAYOUT_RNA = bpy.types.UILayout.bl_rna
@@ -248,6 +250,15 @@ def _draw_for_each_object():
     return results
 
 
+def _setting_rows(obj, drawn):
+    """Names of the settings tables' settings that ``drawn`` (panel: calls) shows as a
+    ``prop`` row on the property group of ``obj`` that holds them, in the tables' order."""
+    rows = {(arguments["data"].as_pointer(), arguments["property"])
+            for calls in drawn.values() for name, arguments in calls if name == "prop"}
+    return [setting.name for setting in ALL_SETTINGS
+            if (settings_group(obj, setting.name).as_pointer(), setting.name) in rows]
+
+
 def _labels(calls):
     return [arguments.get("text", "") for name, arguments in calls if name == "label"]
 
@@ -274,6 +285,8 @@ def test_every_panel_draws_for_every_object_of_a_sample_scene(path):
         listed = [arguments for name, arguments in roles if name == "list_items"]
         assert listed and listed[0], f"{obj.name}: the Bone Roles list shows its bones"
         assert "Humanoid: " in " ".join(_labels(roles)), obj.name
+        assert _setting_rows(obj, drawn) == [s.name for s in ALL_SETTINGS], (
+            f"{obj.name}: every setting has its panel row, on the group that holds it")
     for obj in bpy.context.scene.objects:
         if obj.type == "MESH":
             assert "VIEW3D_PT_ragdoll_collider" in results[obj.name]
