@@ -352,3 +352,33 @@ def test_the_stand_in_layout_refuses_what_blender_would(empty_scene, call):
     obj = make_armature("Tail", TAIL)
     with pytest.raises((AssertionError, AttributeError)):
         call(RecordingLayout(_context()), obj)
+
+
+def _live_button(drawn):
+    """The text of the main panel's live preview button."""
+    return next(arguments["text"] for name, arguments in drawn[ROOT_PANEL]
+                if name == "operator" and arguments["operator"] == "ragdoll.live")
+
+
+def test_live_preview_stopped_by_an_unexpected_error_is_off_and_its_button_says_so(empty_scene):
+    """Not only a RagdollError: any exception in a live frame turns live preview off."""
+    from active_ragdoll.addon import live
+
+    source = make_armature()
+    _select(source)
+    empty_scene.frame_set(1)
+    assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
+    empty_scene.frame_set(2)
+    assert _live_button(draw_panels(_context())) == "Stop Live"
+    rig = next(obj for obj in empty_scene.objects if obj.name.endswith("_ragdoll"))
+    # The rig's bones are gone: writing the pose raises TypeError, no RagdollError.
+    rig.data = bpy.data.armatures.new("Other")
+    empty_scene.frame_set(3)
+    settings = source.active_ragdoll
+    assert not settings.live and settings.live_error.startswith("unexpected TypeError")
+    assert live.live_session(source.name) is None
+    drawn = draw_panels(_context())
+    assert _live_button(drawn) == "Live Preview"
+    assert "Live preview stopped: unexpected TypeError" in " ".join(_labels(drawn[ROOT_PANEL]))
+    empty_scene.frame_set(4)
+    assert not settings.live and live.live_session(source.name) is None
