@@ -1,5 +1,5 @@
 """Layers point one way: no import circle, the CLI needs no operator, physics needs no bpy,
-and the bake and sessions use the scene they are given."""
+the bake and sessions use the scene they are given, and one helper writes output files."""
 
 import ast
 import os
@@ -92,3 +92,23 @@ def test_bake_and_session_use_the_scene_they_are_given():
     for name in ("bake.py", "session.py"):
         with open(os.path.join(REPO, "addon", name), encoding="utf-8") as stream:
             assert "bpy.context.scene" not in stream.read(), name
+
+
+def test_only_safe_output_moves_files_into_place():
+    """One atomic-write helper (addon/safe_output.OutputFiles): no other module of the
+    extension renames, moves or makes named temporary files of its own."""
+    moves = {("os", "replace"), ("os", "rename"), ("os", "renames"), ("shutil", "move"),
+             ("tempfile", "mkstemp"), ("tempfile", "NamedTemporaryFile")}
+    found = []
+    for module, path in _modules().items():
+        if module == "addon.safe_output":
+            continue
+        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and (node.value.id, node.attr) in moves):
+                found.append(f"{module}: {node.value.id}.{node.attr}")
+            if isinstance(node, ast.ImportFrom) and node.module in ("os", "shutil", "tempfile"):
+                found += [f"{module}: from {node.module} import {alias.name}"
+                          for alias in node.names if (node.module, alias.name) in moves]
+    assert not found, found
+    assert "OutputFiles" in open(os.path.join(REPO, "addon", "export.py"), encoding="utf-8").read()
