@@ -1,12 +1,11 @@
 """Blender's side of a bake's run: the frame source that evaluates the armatures."""
 
-import bpy
 import numpy as np
 
 from ..physics import TargetPose, target_from_world
 from ..physics.bake_run import CharacterFrames
 from .armature_io import orthonormal_frames
-from .source_checks import require_finite
+from .source_checks import evaluated_depsgraph, require_finite
 
 
 class FrameReader:
@@ -33,7 +32,7 @@ class FrameReader:
         self._load_settings = [source.active_ragdoll.load for source in sources]
         self._animated = sessions[0].animated_colliders
         self._collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in self._animated}
-        self._depsgraph = bpy.context.evaluated_depsgraph_get()
+        self._depsgraph = evaluated_depsgraph(scene)
         self._world = [np.empty_like(poses) for poses in self.poses]
         self._targets = []
         for session in sessions:

@@ -23,8 +23,24 @@ MAX_DISTANCE_M = 1e6
 _BONE_PATH = re.compile(r'pose\.bones\["(.+?)"\]\.(\w+)')
 
 
-def _is_evaluated(obj):
-    return obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).is_evaluated
+def view_layer(scene):
+    """The view layer that evaluates ``scene`` for a bake: the context's when ``scene`` is the
+    context's scene (what the artist sees), else the scene's first."""
+    return bpy.context.view_layer if scene == bpy.context.scene else scene.view_layers[0]
+
+
+def evaluated_depsgraph(scene):
+    """The depsgraph of ``scene``'s view_layer, brought up to date (``scene.frame_set``
+    evaluates it again for every frame)."""
+    if scene == bpy.context.scene:
+        return bpy.context.evaluated_depsgraph_get()
+    layer = view_layer(scene)
+    layer.update()
+    return layer.depsgraph
+
+
+def _is_evaluated(obj, scene):
+    return obj.evaluated_get(evaluated_depsgraph(scene)).is_evaluated
 
 
 class _Channels:
@@ -70,7 +86,7 @@ def evaluable(sources, scene, warnings):
     restores = []
     try:
         for source in sources:
-            if _is_evaluated(source):
+            if _is_evaluated(source, scene):
                 continue
             if source.name not in scene.objects:
                 reason = f"not in scene '{scene.name}'"
@@ -78,18 +94,18 @@ def evaluable(sources, scene, warnings):
                 reason = "disabled in viewports"
             else:
                 reason = (f"in a collection excluded from or disabled in view layer "
-                          f"'{bpy.context.view_layer.name}'")
+                          f"'{view_layer(scene).name}'")
             record = {"source": source, "channels": _Channels(source),
                       "hidden": source.hide_viewport, "linked": False}
             restores.append(record)
             source.hide_viewport = False
-            if not _is_evaluated(source) and source.name not in scene.collection.objects:
+            if not _is_evaluated(source, scene) and source.name not in scene.collection.objects:
                 scene.collection.objects.link(source)
                 record["linked"] = True
-            if not _is_evaluated(source):
+            if not _is_evaluated(source, scene):
                 raise RagdollError(
                     f"Armature '{source.name}' is not evaluated by view layer "
-                    f"'{bpy.context.view_layer.name}' ({reason}): enable it and its collection "
+                    f"'{view_layer(scene).name}' ({reason}): enable it and its collection "
                     "in the Outliner, then bake again")
             warnings[source.name].append(
                 f"Armature '{source.name}' is {reason}, where Blender does not evaluate its "

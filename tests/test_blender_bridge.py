@@ -206,3 +206,22 @@ def test_sessions_read_the_colliders_of_the_scene_they_are_given(walk_scene):
     assert bpy.context.scene is not other
     assert "Crate" in [c.name for c in build_sessions([source], other)[0].colliders]
     assert "Crate" not in [c.name for c in build_sessions([source], walk_scene)[0].colliders]
+
+
+def test_a_bake_reads_the_animation_of_the_scene_it_is_given(walk_scene):
+    """A scene that is not the context's: its own frames are evaluated, not the context's."""
+    source = bpy.data.objects["Humanoid"]
+    source.active_ragdoll.bake_to = "PHYSICS"
+    report = bake(source, walk_scene, 1, 12)
+    expected = action_keys(bpy.data.actions[report["output_action"]])
+    other = bpy.data.scenes.new("Other")
+    other.render.fps, other.render.fps_base = walk_scene.render.fps, walk_scene.render.fps_base
+    for obj in walk_scene.objects:
+        other.collection.objects.link(obj)
+    walk_scene.frame_set(30)  # the context's scene shows another pose
+    assert bpy.context.scene is not other
+    report = bake(source, other, 1, 12)
+    keys = action_keys(bpy.data.actions[report["output_action"]])
+    assert keys.keys() == expected.keys()
+    assert all(np.array_equal(keys[key], expected[key]) for key in expected)
+    assert walk_scene.frame_current == 30

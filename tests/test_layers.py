@@ -89,7 +89,7 @@ def test_physics_never_imports_blender():
 
 
 def test_bake_and_session_use_the_scene_they_are_given():
-    for name in ("bake.py", "session.py"):
+    for name in ("bake.py", "session.py", "frame_reader.py"):
         with open(os.path.join(REPO, "addon", name), encoding="utf-8") as stream:
             assert "bpy.context.scene" not in stream.read(), name
 
