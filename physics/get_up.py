@@ -49,22 +49,43 @@ STANDING_HEIGHT_FRACTION = 0.9
 # down this many times in a row (something in the way hits it each time it rises).
 GIVE_UP_S = 1.5
 MAX_ATTEMPTS = 2
+# An artist's get-up starts with a blend from the pose the body lies in to the action's first
+# frame, over this long (s, at speed 1); the strengths rise over at least STRENGTH_RISE_S.
+CLIP_BLEND_IN_S = 0.3
+STRENGTH_RISE_S = 0.5
 # Longest the body may lie before it gets up even if it never lies quite still (s after the
 # limp time): a body that rocks on a slope must still try.
 MAX_WAIT_S = 3.0
 
 
+@dataclass(frozen=True, eq=False)
+class GetUpClip:
+    """An artist's get-up action, sampled.
+
+    Attributes:
+        name: the action's name (the report's ``source``).
+        bone_world: (F, n, 4, 4) world frames of every skeleton bone's body at each frame of
+            the action, at the animation's frame rate (as the animation's frames are read):
+            where the action puts the character does not matter, only its first frame's
+            heading and height over its lowest point.
+    """
+
+    name: str
+    bone_world: np.ndarray
+
+
 @dataclass(frozen=True)
 class GetUpSettings:
     """Get-up settings: on/off, delay (s), speed factor, blend-back time (s), pin share, and
-    the artist's motions ({"back"/"front": (F, nb, 4, 4) body frames in the get-up frame at
-    the ragdoll's frame rate, name}), built-in where absent."""
+    the artist's get-up from the back and from the front (GetUpClip), built-in where None."""
 
     enabled: bool = GET_UP_ENABLED
     get_up_delay_s: float = GET_UP_SETTINGS_BY_NAME["get_up_delay_s"].default
     get_up_speed: float = GET_UP_SETTINGS_BY_NAME["get_up_speed"].default
     blend_back_s: float = GET_UP_SETTINGS_BY_NAME["blend_back_s"].default
     get_up_assist: float = GET_UP_SETTINGS_BY_NAME["get_up_assist"].default
+    back_clip: GetUpClip = None
+    front_clip: GetUpClip = None
 
     def __post_init__(self):
         for setting in GET_UP_SETTINGS:
@@ -142,8 +163,7 @@ class GetUp:
         if self.state in ("down", "failed"):
             return limp, 0.0, 0.0
         if self.state == "rising":
-            first_key = self._plan["times"][1]
-            ramp = _smooth((now - self._started_s) / first_key)
+            ramp = _smooth((now - self._started_s) / self._plan["rise_s"])
             return limp + (1.0 - limp) * ramp, 1.0, 1.0
         return None
 
@@ -211,15 +231,24 @@ class GetUp:
         ground_z = float(np.min(simulation.data.xipos[simulation.ragdoll.body_ids, 2] - radii))
         ground_z = max(ground_z - 0.02, float(np.min(bodies[:, 2, 3] - radii)))
         root_xy = bodies[0, :2, 3]
-        keys = GET_UP_MOTIONS[motion]
+        clip = self.settings.back_clip if motion == "back" else self.settings.front_clip
         speed = self.settings.get_up_speed
-        poses, times = [bodies], [0.0]
-        for time_s, key, turn in keys[1:]:
-            cosine, sine = np.cos(turn), np.sin(turn)
-            turned = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
-            poses.append(self.poser.pose(key, turned @ frame_world, ground_z, root_xy))
-            times.append(time_s / speed)
-        self._plan = {"poses": poses, "times": np.array(times), "ground_z": ground_z}
+        if clip is None:
+            poses, times = [bodies], [0.0]
+            for time_s, key, turn in GET_UP_MOTIONS[motion][1:]:
+                cosine, sine = np.cos(turn), np.sin(turn)
+                turned = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
+                poses.append(self.poser.pose(key, turned @ frame_world, ground_z, root_xy))
+                times.append(time_s / speed)
+        else:
+            placed = self._place_clip(clip, motion, frame_world, ground_z, root_xy)
+            frame_dt = simulation.ragdoll.frame_dt_s
+            poses = [bodies] + list(placed)
+            times = [0.0] + [(CLIP_BLEND_IN_S + index * frame_dt) / speed
+                             for index in range(len(placed))]
+        times = np.array(times)
+        self._plan = {"poses": poses, "times": times, "ground_z": ground_z,
+                      "rise_s": max(times[1], STRENGTH_RISE_S / speed)}
         self._started_s = now
         self._help = []
         self.state = "rising"
@@ -227,7 +256,8 @@ class GetUp:
         self.events.append({
             "fall_frame": self._fall_frame, "rest_frame": self._rest_frame, "lying": lying,
             "start_frame": int(frame) + 1, "standing_frame": None, "offset_m": None,
-            "heading_offset_rad": None, "source": BUILT_IN, "motion": motion,
+            "heading_offset_rad": None, "source": BUILT_IN if clip is None else clip.name,
+            "motion": motion,
             "help_fraction_of_weight": None, "failed": False})
 
     def _close_event(self, failed):
@@ -237,6 +267,26 @@ class GetUp:
         help_ = self._help or [0.0]
         event["help_fraction_of_weight"] = {"mean": round(float(np.mean(help_)), 4),
                                             "max": round(float(np.max(help_)), 4)}
+
+    def _place_clip(self, clip, motion, frame_world, ground_z, root_xy):
+        """(F, nb, 4, 4) the artist's clip turned and moved so its first frame lies as the
+        body lies: its heading onto ``frame_world``, its pelvis over ``root_xy``, its lowest
+        point on the ground."""
+        bodies = clip.bone_world[:, self.simulation.ragdoll.layout.bones]
+        first = bodies[0]
+        up = first[self.trunk, :3, 3] - first[0, :3, 3]
+        forward = up if motion == "front" else -up
+        forward = np.array([forward[0], forward[1], 0.0])
+        if np.linalg.norm(forward) < 1e-6:
+            forward = np.array([1.0, 0.0, 0.0])
+        turn = frame_world @ _frame(forward, [0.0, 0.0, 1.0]).T
+        lowest = float(self.poser.lowest_points(first)[:, 2].min())
+        placed = bodies.copy()
+        placed[..., :3, :3] = turn @ bodies[..., :3, :3]
+        origin = np.array([first[0, 0, 3], first[0, 1, 3], lowest])
+        placed[..., :3, 3] = (bodies[..., :3, 3] - origin) @ turn.T + np.array(
+            [root_xy[0], root_xy[1], ground_z])
+        return placed
 
     def _stand(self, now, frame):
         self.events[-1]["standing_frame"] = int(frame)

@@ -191,11 +191,16 @@ class GetUpPoser:
             delta[body] = carried
             heads[body] = heads[parent] + delta[parent] @ (neutral[body, :3, 3]
                                                           - neutral[parent, :3, 3])
-        rotation = delta @ neutral[:, :3, :3]
-        tails = heads + rotation[:, :, 1] * self.lengths[:, None]
-        lowest = np.minimum(heads[:, 2], tails[:, 2]) - self.radii_m
-        offset = np.array([root_xy[0], root_xy[1], ground_z - lowest.min()])
         world = np.tile(np.eye(4), (count, 1, 1))
-        world[:, :3, :3] = rotation
-        world[:, :3, 3] = heads + offset
+        world[:, :3, :3] = delta @ neutral[:, :3, :3]
+        world[:, :3, 3] = heads
+        lowest = self.lowest_points(world)[:, 2]
+        world[:, :3, 3] += np.array([root_xy[0], root_xy[1], ground_z - lowest.min()])
         return world
+
+    def lowest_points(self, world):
+        """(nb, 3) lowest point of each body's capsule (head to tail) in frames ``world``."""
+        heads = world[:, :3, 3]
+        tails = heads + world[:, :3, 1] * self.lengths[:, None]
+        points = np.where((tails[:, 2] < heads[:, 2])[:, None], tails, heads)
+        return points - np.outer(self.radii_m, [0.0, 0.0, 1.0])

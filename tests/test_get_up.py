@@ -132,3 +132,43 @@ def test_a_get_up_under_a_box_stays_down_with_a_warning():
     assert positions[-48:, :, 2].max() < 0.5, "down under the slab"
     speed = np.linalg.norm(np.diff(positions, axis=0), axis=-1) / simulation.ragdoll.frame_dt_s
     assert speed.max() < 8.0, "no explosion"
+
+
+def clip_of_the_built_in_front_get_up(simulation, turn_rad=0.5, shift=(5.0, 3.0, 1.0)):
+    """A GetUpClip made of the built-in get-up from the front, sampled frame by frame and
+    placed somewhere else, turned: what an artist's keyed get-up action gives."""
+    from active_ragdoll.physics.get_up import GetUpClip
+    from active_ragdoll.physics.get_up_motions import GET_UP_MOTIONS, GetUpPoser
+    from active_ragdoll.physics.transforms import quat_from_matrix, matrix_from_quat, quat_nlerp
+
+    layout = simulation.ragdoll.layout
+    poser = GetUpPoser(layout, layout.radii_m)
+    cosine, sine = np.cos(turn_rad), np.sin(turn_rad)
+    frame = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
+    keys = GET_UP_MOTIONS["front"]
+    poses = [poser.pose(key, frame, shift[2], shift[:2]) for _, key, _ in keys]
+    times = [time for time, _, _ in keys]
+    frames = []
+    for time in np.arange(0.0, times[-1] + 1e-9, simulation.ragdoll.frame_dt_s):
+        index = min(int(np.searchsorted(times, time, side="right")) - 1, len(times) - 2)
+        fraction = np.clip((time - times[index]) / (times[index + 1] - times[index]), 0, 1)
+        a, b = poses[index], poses[index + 1]
+        quat = quat_nlerp(quat_from_matrix(a[:, :3, :3]), quat_from_matrix(b[:, :3, :3]),
+                          fraction)
+        pose = rigid(matrix_from_quat(quat), a[:, :3, 3] + fraction * (b[:, :3, 3] - a[:, :3, 3]))
+        bones = np.tile(np.eye(4), (len(layout.skeleton.names), 1, 1))
+        bones[layout.bones] = pose
+        frames.append(bones)
+    return GetUpClip("ArtistGetUpFront", np.array(frames))
+
+
+def test_an_artists_get_up_clip_is_used_from_where_the_body_lies():
+    simulation, target = standing_simulation()
+    clip = clip_of_the_built_in_front_get_up(simulation)
+    simulation, positions, target = knocked_down(1.0, simulation, target, front_clip=clip)
+    (event,) = simulation.balance.get_up.report()
+    assert event["source"] == "ArtistGetUpFront" and event["lying"] == "front"
+    assert event["standing_frame"] is not None
+    assert positions[-24:, 0, 2].min() >= 0.9 * target.root_pos[2]
+    lying = positions[event["start_frame"] - int(simulation.frame) + FRAMES - 2, 0]
+    assert np.linalg.norm(positions[-1, 0, :2] - lying[:2]) < 1.0, "got up where it lay"
