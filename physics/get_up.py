@@ -53,6 +53,9 @@ MAX_ATTEMPTS = 2
 # frame, over this long (s, at speed 1); the strengths rise over at least STRENGTH_RISE_S.
 CLIP_BLEND_IN_S = 0.3
 STRENGTH_RISE_S = 0.5
+# The animation walks on while the body stands up and blends back, so it starts a step behind
+# its moved animation: this long after the blend the animation is shifted onto the feet again.
+CATCH_UP_S = 1.0
 # Longest the body may lie before it gets up even if it never lies quite still (s after the
 # limp time): a body that rocks on a slope must still try.
 MAX_WAIT_S = 3.0
@@ -132,6 +135,7 @@ class GetUp:
         self._still_s = 0.0
         self._last = None
         self._plan = None
+        self._catch_up_at = None
         self._started_s = self._fall_frame = self._rest_frame = None
         self._help = []
 
@@ -147,6 +151,7 @@ class GetUp:
             self._attempts = 0
         self._rest_frame = None
         self._still_s = 0.0
+        self._catch_up_at = None
         self.simulation.help_limit = None
         was_rising = self.state == "rising"
         self.state = "down"
@@ -308,18 +313,23 @@ class GetUp:
 
     @property
     def steering(self):
-        """Whether this frame's targets come (partly) from a get-up."""
-        return self.state in ("rising", "standing", "blending")
+        """Whether this frame's targets come (partly) from a get-up (or it is time for the
+        animation to catch up with where the body walks)."""
+        return self.state in ("rising", "standing", "blending") or (
+            self._catch_up_at is not None and self.balance.time_s >= self._catch_up_at)
 
     def targets(self, rejoin, target, next_target, now, frame_dt):
         """This frame's (target, next_target) during a get-up and its blend back into the
         animation (one-frame TargetPoses, before any offset)."""
         ragdoll = self.simulation.ragdoll
+        if self.state == "up":
+            self._catch_up_at = None
+            rejoin.catch_up(target)
+            self._note_offset(rejoin)
+            return rejoin.apply(target), rejoin.apply(next_target)
         if self.state == "standing":
             rejoin.set_offset(target)
-            event = self.events[-1]
-            last = rejoin.events[-1]
-            event["offset_m"], event["heading_offset_rad"] = last["offset_m"], last["heading_rad"]
+            self._note_offset(rejoin)
             self.state = "blending"
             self._blend_from_s = now
             self._blend_pose = self._pose_at(now)
@@ -336,7 +346,12 @@ class GetUp:
         if now + frame_dt - self._blend_from_s >= blend:
             self.state = "up"
             self.simulation.help_limit = None
+            self._catch_up_at = now + CATCH_UP_S
         return moved[0], moved[1]
+
+    def _note_offset(self, rejoin):
+        event, last = self.events[-1], rejoin.events[-1]
+        event["offset_m"], event["heading_offset_rad"] = last["offset_m"], last["heading_rad"]
 
     def _pose_at(self, time_s):
         """(nb, 4, 4) the get-up's body frames at ``time_s`` (balance clock)."""

@@ -24,7 +24,9 @@ class Rejoin:
         balance: its physics.balance.WeakBalance.
 
     Attributes:
-        events: [{"frame", "offset_m" [x, y], "heading_rad"}] each time the offset was set.
+        events: [{"frame", "offset_m" [x, y], "heading_rad"}] each time the offset was set:
+            the moved animation is the animation turned by the heading about the world's
+            vertical axis, then shifted by the offset.
     """
 
     def __init__(self, simulation, balance):
@@ -76,6 +78,26 @@ class Rejoin:
         self._pivot = target.com_pos[feet].mean(axis=0)
         lying = simulation.data.xipos[simulation.ragdoll.body_ids[feet]].mean(axis=0)
         self._shift = np.array([lying[0] - self._pivot[0], lying[1] - self._pivot[1], 0.0])
-        self.events.append({"frame": int(simulation.frame),
-                            "offset_m": [round(float(v), 4) for v in self._shift[:2]],
+        self._record()
+
+    def catch_up(self, target):
+        """Shift (not turn) the moved animation so its pelvis is where the pelvis is now: a
+        character that stood still while its animation walked on starts a step behind it.
+        (The pelvis, not the feet: once walking, the feet are mid-stride.)"""
+        simulation = self.simulation
+        moved = (target.com_pos[0] - self._pivot) @ self._rotation.T + self._pivot + self._shift
+        now = simulation.data.xipos[simulation.ragdoll.body_ids[0]]
+        self._shift[:2] += now[:2] - moved[:2]
+        self._record()
+
+    @property
+    def translation_m(self):
+        """(2,) the offset as a shift after a turn about the world's vertical axis: the moved
+        animation puts a point p at R p + translation (R the turn by the heading)."""
+        return (self._pivot - self._rotation @ self._pivot + self._shift)[:2]
+
+    def _record(self):
+        turn = float(np.arctan2(self._rotation[1, 0], self._rotation[0, 0]))
+        self.events.append({"frame": int(self.simulation.frame),
+                            "offset_m": [round(float(v), 4) for v in self.translation_m],
                             "heading_rad": round(turn, 4)})

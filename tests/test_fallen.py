@@ -121,3 +121,52 @@ def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path()
     assert root[-1] > 0.9 * target.root_pos[2], "up again"
     moved = pelvis[:2] - target.com_pos[0][:2]
     assert np.linalg.norm(moved - offset) < 0.1, "it stands where it rejoined"
+
+
+@pytest.mark.slow
+def test_after_the_get_up_the_walk_goes_on_offset_by_a_constant():
+    """ball_hit built with a 14 s walk: after the get-up the baked pelvis moves like the
+    animated one turned by the reported heading and shifted by the reported offset, within
+    4 cm, and faces the way the animated one does turned by the heading, within 3 degrees
+    (from 2.5 s after standing: the blend back, then the catch-up step)."""
+    import importlib.util
+    import os
+
+    import bpy
+
+    from active_ragdoll.addon.bake import bake
+    from conftest import REPO
+
+    spec = importlib.util.spec_from_file_location(
+        "ball_hit_scene", os.path.join(REPO, "sample_scenes", "world_scenes.py"))
+    scenes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(scenes)
+    source = scenes.build_ball_hit_scene(duration_s=14.0)
+    scene = bpy.context.scene
+    source.active_ragdoll.bake_to = "PHYSICS"
+    source.active_ragdoll.ball.ball_mass_kg, source.active_ragdoll.ball.ball_speed_ms = 10.0, 10.0
+    report = bake(source, scene, 1, scene.frame_end)
+    rig = bpy.data.objects[report["physics_rig"]]
+    (event,) = report["get_up"]
+    heading, offset = event["heading_offset_rad"], np.array(event["offset_m"])
+    names = report["simulated_bones"]
+    pelvis = names[0]
+    thighs = [name for name in names if "thigh" in name.lower()]
+    baked, animated, turn = [], [], []
+    for frame in range(event["standing_frame"] + 60, scene.frame_end + 1):
+        scene.frame_set(frame)
+        baked.append(np.array(rig.matrix_world @ rig.pose.bones[pelvis].head)[:2])
+        animated.append(np.array(source.matrix_world @ source.pose.bones[pelvis].head)[:2])
+        facings = []
+        for obj in (rig, source):
+            left, right = (np.array(obj.matrix_world @ obj.pose.bones[name].head)
+                           for name in thighs)
+            facing = np.cross(left - right, [0.0, 0.0, 1.0])
+            facings.append(np.arctan2(facing[1], facing[0]))
+        turn.append((facings[0] - facings[1] - heading + np.pi) % (2 * np.pi) - np.pi)
+    baked, animated = np.array(baked), np.array(animated)
+    assert np.linalg.norm(animated[-1] - animated[0]) > 2.0, "the animation walks on"
+    rotation = np.array([[np.cos(heading), -np.sin(heading)], [np.sin(heading), np.cos(heading)]])
+    error = np.linalg.norm(baked - (animated @ rotation.T + offset), axis=1)
+    assert error.max() < 0.04
+    assert np.degrees(np.abs(turn)).max() < 3.0
