@@ -5,8 +5,11 @@ the weak balance hands its targets to a get-up motion (physics.get_up_motions) c
 it lies: on its front, or on its back (a side counts as the nearer of the two). The motion
 starts from the pose the body lies in, is turned to the way it lies and placed where it lies,
 and its strengths rise from limp to full over its first key, so the limbs push the body up.
-The root pin's share stays at the get-up assist the whole time, whatever the contacts (it
-cannot hoist the body: the limbs must). When the pelvis is back at standing height the
+The root pin's share stays at the assist the whole time, whatever the contacts: the
+lost-contact share (physics.support) that would carry a body whose feet left the ground does
+not apply, so the pin cannot hoist the body; the limbs must. The poses are kept over the
+pelvis, so the pin never pulls the body along the ground either. (The pelvis's orientation
+servo keeps its turn assist, as while walking.) When the pelvis is back at standing height the
 animation is moved to where the feet stand and the way the hips face (physics.rejoin) and the
 targets blend back into it. A get-up that does not bring the pelvis up within GIVE_UP_S of
 its end (an obstacle over the body) leaves the character down, limp, with a warning.
@@ -29,16 +32,11 @@ GET_UP_SETTINGS = (
             source="project default: a beat of stillness, as PuppetMaster's get-up delay",
             soft_maximum=5.0),
     Setting("get_up_speed", 1.0, 0.25, 4.0, "factor", "Get-Up Speed",
-            "Speed of the get-up motion (1 = as written: 2.3 s from the front, 3 s from the back)",
+            "Speed of the get-up motion (1 = as written: 2.75 s from the front, 3.2 s from the back)",
             source="the built-in motions' timing (physics/get_up_motions.py)"),
     Setting("blend_back_s", 0.5, 0.0, 10.0, "s", "Blend Back",
             "Time over which the targets blend from the get-up back into the animation",
             source="project default", soft_maximum=3.0),
-    Setting("get_up_assist", 0.3, 0.0, 1.0, "fraction", "Get-Up Assist",
-            "Share of the root pin (of the body's weight and of the pull toward the get-up "
-            "pose) applied from outside during a get-up; the limbs do the rest",
-            source="the test humanoid from its front and back: at 0.1 and 0.2 it cannot rise "
-                   "from the half kneel, at 0.3 it stands (docs/DESIGN.md, Get up)"),
 )
 GET_UP_SETTINGS_BY_NAME = by_name(GET_UP_SETTINGS)
 GET_UP_ENABLED = True
@@ -79,14 +77,13 @@ class GetUpClip:
 
 @dataclass(frozen=True)
 class GetUpSettings:
-    """Get-up settings: on/off, delay (s), speed factor, blend-back time (s), pin share, and
+    """Get-up settings: on/off, delay (s), speed factor, blend-back time (s), and
     the artist's get-up from the back and from the front (GetUpClip), built-in where None."""
 
     enabled: bool = GET_UP_ENABLED
     get_up_delay_s: float = GET_UP_SETTINGS_BY_NAME["get_up_delay_s"].default
     get_up_speed: float = GET_UP_SETTINGS_BY_NAME["get_up_speed"].default
     blend_back_s: float = GET_UP_SETTINGS_BY_NAME["blend_back_s"].default
-    get_up_assist: float = GET_UP_SETTINGS_BY_NAME["get_up_assist"].default
     back_clip: GetUpClip = None
     front_clip: GetUpClip = None
 
@@ -257,7 +254,7 @@ class GetUp:
         self._started_s = now
         self._help = []
         self.state = "rising"
-        self.simulation.help_limit = self.settings.get_up_assist
+        self.simulation.help_limit = simulation.base_config.assist
         self.events.append({
             "fall_frame": self._fall_frame, "rest_frame": self._rest_frame, "lying": lying,
             "start_frame": int(frame) + 1, "standing_frame": None, "offset_m": None,
@@ -335,8 +332,7 @@ class GetUp:
             self._blend_pose = self._pose_at(now)
         animated, animated_next = rejoin.apply(target), rejoin.apply(next_target)
         if self.state == "rising":
-            return (target_from_bodies(ragdoll, self._pose_at(now)),
-                    target_from_bodies(ragdoll, self._pose_at(now + frame_dt)))
+            return self._over_the_pelvis(self._pose_at(now), self._pose_at(now + frame_dt))
         blend = max(self.settings.blend_back_s, 1e-6)
         moved = []
         for pose, when, time in ((animated, now, 0), (animated_next, now + frame_dt, 1)):
@@ -347,6 +343,20 @@ class GetUp:
             self.state = "up"
             self.simulation.help_limit = None
             self._catch_up_at = now + CATCH_UP_S
+        return moved[0], moved[1]
+
+    def _over_the_pelvis(self, pose, next_pose):
+        """(target, next target) of the get-up's poses moved in the ground plane so the pelvis's
+        target is over where the pelvis is: the pin helps the body up, never along the ground
+        (where the limbs put the body over its feet is theirs to find)."""
+        ragdoll = self.simulation.ragdoll
+        target = target_from_bodies(ragdoll, pose)
+        shift = self.simulation.data.xipos[ragdoll.body_ids[0], :2] - target.com_pos[0, :2]
+        moved = []
+        for frames in (pose, next_pose):
+            frames = frames.copy()
+            frames[:, :2, 3] += shift
+            moved.append(target_from_bodies(ragdoll, frames))
         return moved[0], moved[1]
 
     def _note_offset(self, rejoin):

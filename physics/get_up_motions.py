@@ -91,11 +91,11 @@ SIT_UP = KeyPose(_unit(-0.1, 0, 1), _FORWARD, {
 # to the key's frame). From the back the body sits up and turns a quarter to its left onto
 # hands and knees, then goes on as from the front.
 GET_UP_MOTIONS = {
-    "front": ((0.0, PRONE, 0.0), (0.5, HANDS_AND_KNEES, 0.0), (1.05, TALL_KNEEL, 0.0),
-              (1.6, HALF_KNEEL, 0.0), (2.3, STAND, 0.0)),
-    "back": ((0.0, SUPINE, 0.0), (0.5, SIT_UP, 0.0), (1.2, HANDS_AND_KNEES, np.pi / 2),
-             (1.75, TALL_KNEEL, np.pi / 2), (2.3, HALF_KNEEL, np.pi / 2),
-             (3.0, STAND, np.pi / 2)),
+    "front": ((0.0, PRONE, 0.0), (0.6, HANDS_AND_KNEES, 0.0), (1.15, TALL_KNEEL, 0.0),
+              (1.7, HALF_KNEEL, 0.0), (2.75, STAND, 0.0)),
+    "back": ((0.0, SUPINE, 0.0), (0.5, SIT_UP, 0.0), (1.15, HANDS_AND_KNEES, np.pi / 2),
+             (1.65, TALL_KNEEL, np.pi / 2), (2.15, HALF_KNEEL, np.pi / 2),
+             (3.2, STAND, np.pi / 2)),
 }
 
 

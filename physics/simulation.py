@@ -60,8 +60,8 @@ class Simulation:
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
         self.features = []
-        # While set (a get-up), the root pin's share (0..1) whatever the contacts; see
-        # physics.get_up.
+        # While set (a get-up), the root pin's share (0..1) whatever the contacts: no more
+        # while the limbs lie on the ground than while the feet stand on it; physics.get_up.
         self.help_limit = None
         self._reach_m = None
         legs = find_legs(ragdoll.layout) if ragdoll.layout.humanoid else []
@@ -146,9 +146,7 @@ class Simulation:
 
     def write_root_pin(self, assist):
         """Write the root pin's gains for the share ``assist`` (0..1) of the root wrench it
-        applies from outside (the stance legs produce the rest; physics.support). During a
-        get-up (``help_limit`` set) the orientation servo gets the same share, not the turn
-        assist."""
+        applies from outside (the stance legs produce the rest; physics.support)."""
         if (assist, self.help_limit) == self._root_assist_key:
             return
         self._root_assist_key = (assist, self.help_limit)
@@ -158,8 +156,7 @@ class Simulation:
         mass = ragdoll.layout.subtree_mass_kg[0]
         omega = 2.0 * np.pi * cfg.PIN_FREQUENCY_HZ
         pin = strength * assist
-        turn = strength * (assist if self.help_limit is not None
-                           else max(assist, self.config.turn_assist))
+        turn = strength * max(assist, self.config.turn_assist)
         k_rot = turn * ragdoll.root_inertia_kgm2 * omega**2
         c_rot = turn * 2.0 * cfg.PIN_DAMPING_RATIO * ragdoll.root_inertia_kgm2 * omega
         self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,

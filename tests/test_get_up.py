@@ -1,5 +1,5 @@
 """Get up after a fall: the limbs push the body up through a get-up motion chosen by how it
-lies, the root pin held to the get-up assist, and the animation goes on from where it stands."""
+lies, the root pin held to its assist, and the animation goes on from where it stands."""
 
 import numpy as np
 import pytest
@@ -54,10 +54,10 @@ def test_a_fallen_character_gets_up_through_its_limbs_and_stands(sign, lying):
     assert rise.max() <= 1.5, "the pelvis never rises faster than 1.5 m/s"
     assert speed.max() <= 8.0, "no body part faster than 8 m/s"
     help_ = event["help_fraction_of_weight"]
-    assist = GetUpSettings().get_up_assist
+    assist = simulation.base_config.assist
     # Each axis of the pin's force is clamped at 2 weights times its share (support included).
     assert help_["max"] <= np.sqrt(3.0) * 2.0 * assist + 1e-6, "the pin stays within its share"
-    assert help_["mean"] < 0.7, "the limbs carry part of the body"
+    assert help_["mean"] < 0.3, "the limbs carry most of the body"
     adr = simulation.ragdoll.joint_qpos_adr[:, None] + np.arange(4)
     error = 2 * np.arccos(np.clip(np.abs(np.sum(simulation.data.qpos[adr] * target.joint_quat,
                                                 -1)), 0, 1))
@@ -171,4 +171,7 @@ def test_an_artists_get_up_clip_is_used_from_where_the_body_lies():
     assert event["standing_frame"] is not None
     assert positions[-24:, 0, 2].min() >= 0.9 * target.root_pos[2]
     lying = positions[event["start_frame"] - int(simulation.frame) + FRAMES - 2, 0]
-    assert np.linalg.norm(positions[-1, 0, :2] - lying[:2]) < 1.0, "got up where it lay"
+    # The clip was keyed 6 m away (shift (5, 3)); it is played where the body lies, and the
+    # body stands up over its knees and feet, within a body length of where its pelvis lay.
+    standing = positions[event["standing_frame"] - int(simulation.frame) + FRAMES - 1, 0]
+    assert np.linalg.norm(standing[:2] - lying[:2]) < 1.5, "got up where it lay"
