@@ -16,6 +16,7 @@ from .ball.io import read_ball
 from .load.io import read_load
 from .neutral_io import neutral_pose, neutral_warning
 from .settings_io import all_settings, config_from_object, read_settings, role_overrides
+from .world.get_up_io import get_up_signature
 from .world.io import balance_settings, drag_coefficient, foot_settings, read_colliders
 
 
@@ -95,7 +96,7 @@ class RagdollSession:
         self.ball = read_ball(source, self.layout)
         self.drag = drag_coefficient(source)
         self.posture_method = source.active_ragdoll.load.posture
-        self.balance = balance_settings(source)
+        self.balance = balance_settings(source, self.bridge, fps)
         self.foot_settings = foot_settings(source)
         self.feet_surfaces = None
         self.last_target = None
@@ -107,6 +108,7 @@ class RagdollSession:
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
         self._neutral_signature = neutral_signature(source)
+        self._get_up_signature = get_up_signature(source)
         # Every setting, as baked: the ragdoll's from the config (which may be given).
         self.settings = {**all_settings(source),
                          **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
@@ -136,15 +138,16 @@ class RagdollSession:
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
-        scale, mass, physics rate, pinned bones and the neutral frame setting may not. Cheap
-        enough for every frame.
+        scale, mass, physics rate, pinned bones, the neutral frame setting and which get-up
+        actions are assigned may not. Cheap enough for every frame.
         """
         return (self.fps == fps
                 and (config == self.config
                      or self.config.structure_key() == config.structure_key())
                 and rest_signature(source).tobytes() == self._rest_signature.tobytes()
                 and load_signature(source) == self._load_signature
-                and neutral_signature(source) == self._neutral_signature)
+                and neutral_signature(source) == self._neutral_signature
+                and get_up_signature(source) == self._get_up_signature)
 
     def update_load_settings(self, source):
         """Apply load mass, break force, reach and posture method changes without a rebuild."""

@@ -11,6 +11,7 @@ from ...physics.model_builder import DRAG_SETTINGS
 from ..armature_io import orthonormal_frames
 from ..physics_rig import SOURCE_KEY
 from ..settings_io import read_settings
+from .get_up_io import get_up_clips
 
 # A flat mesh this large in both directions is a floor: an (infinite) MuJoCo plane.
 FLOOR_SIZE_M = 10.0
@@ -117,10 +118,17 @@ def read_colliders(scene, sources, warnings):
     return specs, animated
 
 
-def balance_settings(source):
-    """BalanceSettings of the armature (validated)."""
+def balance_settings(source, bridge, fps):
+    """BalanceSettings of the armature (validated), with its get-up actions sampled (through
+    its ArmatureBridge ``bridge`` at ``fps``) where a get-up can use them.
+
+    Raises:
+        RagdollError: a setting out of range, or a get-up action for another rig.
+    """
     world = source.active_ragdoll.world
-    get_up = GetUpSettings(bool(world.get_up), **read_settings(source, GET_UP_SETTINGS))
+    enabled = bool(world.get_up)
+    clips = get_up_clips(source, bridge, fps) if enabled and not world.stay_down else {}
+    get_up = GetUpSettings(enabled, **read_settings(source, GET_UP_SETTINGS), **clips)
     return BalanceSettings(**read_settings(source, BALANCE_SETTINGS),
                            stay_down=bool(world.stay_down), get_up=get_up)
 

@@ -28,6 +28,8 @@ class VIEW3D_PT_active_ragdoll_world(RagdollSubpanelMixin, bpy.types.Panel):
         sub = column.column()
         sub.active = world.get_up and not world.stay_down
         draw_settings(sub, world, GET_UP_SETTINGS)
+        sub.prop(world, "get_up_back_action")
+        sub.prop(world, "get_up_front_action")
         column = layout.column()
         draw_settings(column, world, DRAG_SETTINGS)
         column = layout.column(heading="Feet")

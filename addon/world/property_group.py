@@ -13,7 +13,7 @@ from ..settings_io import setting_properties
 
 class RagdollWorldSettings(bpy.types.PropertyGroup):
     """Balance, get-up, drag and foot placement (numbers: BALANCE_, GET_UP_, DRAG_ and
-    FOOT_SETTINGS)."""
+    FOOT_SETTINGS; the artist's get-up actions: world/get_up_io.py)."""
 
     __annotations__ = setting_properties(BALANCE_SETTINGS + GET_UP_SETTINGS + DRAG_SETTINGS
                                          + FOOT_SETTINGS)
@@ -25,6 +25,16 @@ class RagdollWorldSettings(bpy.types.PropertyGroup):
             name="Get Up", default=GET_UP_ENABLED,
             description="After a fall a humanoid gets up through a get-up motion done by its "
                         "limbs (off: it recovers where it lies, lifted by the root pin)"),
+        get_up_back_action=bpy.props.PointerProperty(
+            type=bpy.types.Action, name="Get Up From Back",
+            description="The artist's own get-up for a fall onto the back: an action keyed on "
+                        "this armature's bones, from lying to standing (empty: the built-in "
+                        "get-up)"),
+        get_up_front_action=bpy.props.PointerProperty(
+            type=bpy.types.Action, name="Get Up From Front",
+            description="The artist's own get-up for a fall onto the front: an action keyed "
+                        "on this armature's bones, from lying to standing (empty: the "
+                        "built-in get-up)"),
         foot_placement=bpy.props.BoolProperty(
             name="Foot Placement", default=FOOT_PLACEMENT_ENABLED,
             description="Place the feet on colliders (stairs, terrain) by ray casts and leg IK"),
