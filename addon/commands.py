@@ -60,6 +60,11 @@ def build_parser():
                                "(default: each armature's Bake To setting)")
     bake_cmd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help=f"override a setting ({', '.join(SET_KEYS)})")
+    for side in ("back", "front"):
+        bake_cmd.add_argument(f"--get-up-{side}", metavar="ACTION",
+                              help=f"the action to get up with after a fall onto the {side}, "
+                                   "for this bake (written into the baked file; default: each "
+                                   f"armature's Get Up From {side.title()} setting)")
     bake_cmd.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
                           help="bake one variant per combination of the sweeps' values, in "
                                "parallel processes, into one .blend (NLA strips per variant)")
@@ -188,6 +193,23 @@ def pick_armature(scene, name):
     return armatures[0]
 
 
+def pick_get_up_actions(args):
+    """{world property: action} of the bake's --get-up-back/--get-up-front (in the open file);
+    an unknown action name is a UsageError listing the file's actions."""
+    picked = {}
+    for side in ("back", "front"):
+        name = getattr(args, f"get_up_{side}")
+        if name is None:
+            continue
+        action = bpy.data.actions.get(name)
+        if action is None:
+            listed = ", ".join(sorted(action.name for action in bpy.data.actions)) or "none"
+            raise UsageError(f"--get-up-{side}: no action named '{name}' in the file; "
+                             f"actions: {listed}")
+        picked[f"get_up_{side}_action"] = action
+    return picked
+
+
 def _parse_sets(pairs):
     """{setting name: value} from KEY=VALUE strings, checked by the settings' declarations;
     any bad one is a UsageError."""
@@ -222,12 +244,15 @@ def _bake(args):
     with OutputFiles([path for _, path in outputs], "bake") as files:
         scene = open_scene(args.scene)
         sources = pick_armatures(scene, args.armature)
+        get_up_actions = pick_get_up_actions(args)
         # --set writes into the armatures, so the saved file says what was baked.
         for source in sources:
             for name, value in overrides.items():
                 write_setting(source, name, value)
             if args.bake_to:
                 source.active_ragdoll.bake_to = args.bake_to.upper()
+            for prop, action in get_up_actions.items():
+                setattr(source.active_ragdoll.world, prop, action)
         reports = bake_together(sources, scene, args.start, args.end,
                                 progress=progress_printer("bake"))
         saved = files.write(out, lambda path: save_blend(path, out))

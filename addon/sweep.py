@@ -36,7 +36,8 @@ def output_paths(out, summary, count):
 
 
 def common_arguments(args, overrides):
-    """Bake arguments every variant shares: armatures, range and the --set values."""
+    """Bake arguments every variant shares: armatures, range, get-up actions and the --set
+    values."""
     arguments = []
     for name in args.armature:
         arguments += ["--armature", name]
@@ -44,6 +45,9 @@ def common_arguments(args, overrides):
         arguments += ["--start", str(args.start)]
     if args.end is not None:
         arguments += ["--end", str(args.end)]
+    for side in ("back", "front"):
+        if getattr(args, f"get_up_{side}", None) is not None:
+            arguments += [f"--get-up-{side}", getattr(args, f"get_up_{side}")]
     return arguments + set_arguments(overrides)
 
 
