@@ -93,8 +93,9 @@ def animation_state(source):
 
 
 def data_counts():
-    return {kind: len(getattr(bpy.data, kind))
-            for kind in ("objects", "scenes", "actions", "armatures", "meshes", "collections")}
+    """{bpy.data collection: how many it holds}, for every kind of data."""
+    return {prop.identifier: len(getattr(bpy.data, prop.identifier))
+            for prop in bpy.data.bl_rna.properties if prop.type == "COLLECTION"}
 
 
 @pytest.fixture
@@ -194,6 +195,27 @@ def test_an_action_for_another_rig_is_refused_naming_the_missing_bones(ball_hit)
     world.get_up = False
     assert balance_settings(source, None, FPS).get_up.back_clip is None, \
         "not read while the get-up is off"
+
+
+def test_live_preview_gets_up_with_the_action_and_rebuilds_when_it_changes(ball_hit):
+    from active_ragdoll.addon import live
+
+    source, scene = ball_hit
+    world = source.active_ragdoll.world
+    world.get_up_back_action = built_in_get_up_action(source, scene)
+    scene.frame_set(1)
+    assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
+    counts = data_counts()
+    for frame in range(2, 6):
+        scene.frame_set(frame)
+    session = live.live_session(source.name)
+    assert session.balance.get_up.back_clip.name == "ArtistGetUpBack"
+    assert data_counts() == counts and scene.frame_current == 5
+    world.get_up_back_action = None
+    scene.frame_set(6)
+    rebuilt = live.live_session(source.name)
+    assert rebuilt is not session and rebuilt.balance.get_up.back_clip is None
+    source.active_ragdoll.live = False
 
 
 @pytest.fixture
