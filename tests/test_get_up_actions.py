@@ -112,7 +112,10 @@ def test_sampling_reads_the_action_as_the_armature_plays_it_and_touches_nothing(
     counts, state, keys = data_counts(), animation_state(source), action_keys(action)
     users, slots = action.users, [(s.identifier, s.target_id_type) for s in action.slots]
     clip = sample_get_up_action(action, source, session.bridge, FPS)
-    assert clip.name == "ArtistGetUpBack" and clip.bone_world.shape == (73, 21, 4, 4)
+    first, last = action.frame_range
+    frames = int(round(last - first)) + 1
+    assert clip.name == "ArtistGetUpBack" and clip.bone_world.shape == (frames, 21, 4, 4)
+    assert frames == int(round(GET_UP_MOTIONS["back"][-1][0] * FPS)) + 1
     assert data_counts() == counts, "no temporary object or scene is left behind"
     assert scene.frame_current == 37 and action.users == users
     assert [(s.identifier, s.target_id_type) for s in action.slots] == slots
@@ -130,7 +133,7 @@ def test_sampling_reads_the_action_as_the_armature_plays_it_and_touches_nothing(
     for pose_bone in source.pose.bones:
         pose_bone.location, pose_bone.rotation_quaternion = (0, 0, 0), (1, 0, 0, 0)
     played = []
-    for frame in range(1, 74):
+    for frame in range(int(first), int(first) + frames):
         scene.frame_set(frame)
         evaluated = source.evaluated_get(bpy.context.evaluated_depsgraph_get())
         played.append(session.bridge.world_frames(np.array(evaluated.matrix_world),
