@@ -170,3 +170,27 @@ def test_after_the_get_up_the_walk_goes_on_offset_by_a_constant():
     error = np.linalg.norm(baked - (animated @ rotation.T + offset), axis=1)
     assert error.max() < 0.04
     assert np.degrees(np.abs(turn)).max() < 3.0
+
+
+@pytest.mark.slow
+def test_a_get_up_bake_is_deterministic_and_leaves_the_source_as_it_was():
+    import os
+
+    import bpy
+
+    from blender_rigs import action_keys
+    from conftest import REPO
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "ball_hit.blend"))
+    before = {action.name: action_keys(action) for action in bpy.data.actions}
+    first, rig = heavy_ball_bake(260)
+    for name, keys in before.items():
+        now = action_keys(bpy.data.actions[name])
+        assert now.keys() == keys.keys(), name
+        assert all(np.array_equal(now[path], keys[path]) for path in keys), name
+    baked = action_keys(rig.animation_data.action)
+    second, rig = heavy_ball_bake(260)
+    assert second["get_up"] == first["get_up"] and first["get_up"][0]["standing_frame"]
+    again = action_keys(rig.animation_data.action)
+    assert again.keys() == baked.keys()
+    assert all(np.array_equal(again[path], baked[path]) for path in baked)
