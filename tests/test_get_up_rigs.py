@@ -100,7 +100,8 @@ def cmu_bvh_rig(folder):
 @pytest.mark.slow
 def test_a_generated_rigify_rig_knocked_down_gets_up_and_stands(rigify):
     """Measured: the ball thrown at frame 25 breaks its balance at frame 29; at rest on its
-    back from frame 53, it gets up from frame 72 and stands at frame 135 (2.6 s from rest); pelvis rising at most 1.24 m/s, bodies at most 5.3 m/s."""
+    back from frame 53, it gets up from frame 72 and stands at frame 135 (2.6 s from rest);
+    the pelvis rises at most 1.24 m/s, no body faster than 5.3 m/s."""
     rig = generated_rigify_rig()
     report, _, heads = knocked_down(rig, rigify, "DEF-spine.003", 24.0)
     assert report["simulated_bones"][0] == "DEF-spine"
@@ -110,8 +111,9 @@ def test_a_generated_rigify_rig_knocked_down_gets_up_and_stands(rigify):
 def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path):
     """Measured (30 fps): the ball thrown at frame 31 breaks its balance at frame 36; at rest
     from frame 122, it gets up from its back from frame 144 and stands at frame 268 (4.9 s
-    from rest, 4.1 s from the start of a 3 s motion) (it stays in a crouch, pelvis at about 0.5-0.6 m, for
-    some 2 s before it rises); pelvis rising at most 1.0 m/s, bodies at most 4.7 m/s."""
+    from rest, 4.1 s from the start of a 3 s motion: it stays crouched, the pelvis at
+    0.5-0.6 m, for some 2 s before it rises); the pelvis rises at most 1.0 m/s, no body
+    faster than 4.7 m/s."""
     obj = cmu_bvh_rig(tmp_path)
     # The CMU chest (Spine1) has no length: its body is Spine's.
     report, _, heads = knocked_down(obj, bvh_importer, "Spine", FPS)
