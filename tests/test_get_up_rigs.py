@@ -2,8 +2,6 @@
 knocked down by a heavy ball, fall, lie still, get up through the built-in motions (no
 artist clip) and end standing. Measured on the baked physics rig's bones, frame by frame."""
 
-import math
-
 import bpy
 import numpy as np
 import pytest

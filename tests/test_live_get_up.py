@@ -1,0 +1,54 @@
+"""Live preview falls and gets up as the bake does: ball_hit with the 10 kg ball at 10 m/s,
+the timeline stepped forward frame by frame to frame 300."""
+
+import os
+
+import bpy
+import numpy as np
+
+from active_ragdoll.addon import live
+from conftest import REPO
+
+END = 300
+
+
+def live_ball_hit():
+    """(pelvis height of the physics rig at frames 2..END, the live get-up report, the
+    armature's standing pelvis height) of ball_hit in live preview."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "ball_hit.blend"))
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    ball = source.active_ragdoll.ball
+    ball.ball_mass_kg, ball.ball_speed_ms = 10.0, 10.0
+    scene.frame_set(1)
+    live.start(source, scene)
+    try:
+        rig = bpy.data.objects[f"{source.name}_ragdoll"]
+        pelvis = live.live_session(source.name).layout.names[0]
+        heights = []
+        for frame in range(2, END + 1):
+            scene.frame_set(frame)
+            assert source.active_ragdoll.live, source.active_ragdoll.live_error
+            heights.append((rig.matrix_world @ rig.pose.bones[pelvis].head).z)
+        simulation = live.live_session(source.name).simulation
+        assert simulation.frame == END, "it stepped every frame, never reset"
+        standing = (source.matrix_world @ source.data.bones[pelvis].head_local).z
+        return np.array(heights), simulation.balance.get_up.report(), standing
+    finally:
+        source.active_ragdoll.live = False
+        live.forget()
+
+
+def test_live_preview_falls_and_gets_up_as_the_bake_does():
+    """Measured: live and bake give the same get-up (fall frame 51, at rest from 124, up from
+    143, standing at 213), the pelvis down to 0.08 m and back at 0.89 m (0.95 m standing)."""
+    from test_fallen import heavy_ball_bake
+
+    heights, events, standing = live_ball_hit()
+    assert heights.min() < 0.2 * standing, "it fell"
+    assert heights[-24:].min() >= 0.9 * standing, "and stands again near the end"
+    (event,) = events
+    assert event["source"] == "built-in" and not event["failed"]
+    report, _ = heavy_ball_bake(END)
+    (baked,) = report["get_up"]
+    for key in ("fall_frame", "rest_frame", "start_frame", "standing_frame", "lying", "motion"):
+        assert event[key] == baked[key], key
