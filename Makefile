@@ -41,9 +41,17 @@ demo: setup
 	$(PY) -m active_ragdoll plot $(DEMO)/lift_0kg.json $(DEMO)/lift_5kg.json \
 	  $(DEMO)/lift_30kg.json --label "no load" --label "5 kg" --label "30 kg" \
 	  --out $(DEMO)/lift_loads_plot.png
+	@# A fall and get-up: ball_hit with a 10 kg ball at 10 m/s (frames picked from the
+	@# report's get_up event: hit, fall, rest, get-up, standing); docs/get_up_sheet.png is it.
+	$(PY) -m active_ragdoll bake sample_scenes/ball_hit.blend --out $(DEMO)/get_up.blend \
+	  --report $(DEMO)/get_up.json --set ball_mass_kg=10 --set ball_speed_ms=10 --end 300
+	$(PY) -m active_ragdoll render $(DEMO)/get_up.blend \
+	  --frames 46,54,62,124,150,165,180,195,213,280 --out $(DEMO)/get_up_sheet_rgba.png
+	$(PY) tools/flatten_png.py $(DEMO)/get_up_sheet_rgba.png $(DEMO)/get_up_sheet.png
 	@echo "demo files:"; ls -1 $(DEMO)/walk_baked.blend $(DEMO)/report.json \
 	  $(DEMO)/walk_sheet.png $(DEMO)/walk_plot.png $(DEMO)/lift_*kg.json \
-	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png $(DEMO)/two_walkers_sheet.png
+	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png $(DEMO)/two_walkers_sheet.png \
+	  $(DEMO)/get_up.json $(DEMO)/get_up_sheet.png
 
 # The suite without the long scenarios (pytest's `slow` marker); test-all runs every test.
 test: setup
