@@ -1,13 +1,16 @@
-"""The get-up on real rigs: a generated Rigify rig and a BVH import (CMU names, centimetres),
-knocked down by a heavy ball, fall, lie still, get up through the built-in motions (no
-artist clip) and end standing. Measured on the baked physics rig's bones, frame by frame."""
+"""The get-up on real rigs: a generated Rigify rig and BVH imports (CMU names in centimetres,
+Mixamo, Unreal names turned 90 degrees), knocked down by a heavy ball, fall, lie still, get
+up through the built-in motions (no artist clip) and end standing. Measured on the baked physics rig's bones, frame by frame."""
+
+import math
 
 import bpy
 import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from bvh_rigs import FPS, cmu_skeleton, import_bvh, write_bvh
+from bvh_rigs import FPS, import_bvh, write_bvh
+from test_real_rigs import BVH_CASES
 
 TOTAL_MASS_KG = 70.0
 BALL_MASS_KG, BALL_SPEED_MS = 10.0, 10.0
@@ -83,14 +86,16 @@ def generated_rigify_rig():
     return rig
 
 
-def cmu_bvh_rig(folder):
-    """The CMU-named BVH (centimetres, object scale 0.01) marching in place for 4 s, imported
-    with Blender's importer; after its last frame it stands in its last pose."""
-    joints, ends = cmu_skeleton()
-    path = folder / "cmu.bvh"
+def bvh_rig(case, folder):
+    """The BVH of test_real_rigs' ``case`` marching in place for 4 s, imported with Blender's
+    importer, scaled and turned as there; after its last frame it stands in its last pose."""
+    skeleton, import_scale, object_scale, turn_deg = BVH_CASES[case]
+    joints, ends = skeleton()
+    path = folder / f"{case}.bvh"
     write_bvh(path, joints, ends)
-    obj = import_bvh(path, 1.0)
-    obj.scale = (0.01,) * 3
+    obj = import_bvh(path, import_scale)
+    obj.scale = (object_scale,) * 3
+    obj.rotation_euler = (0.0, 0.0, math.radians(turn_deg))
     bpy.context.view_layer.update()
     return obj
 
@@ -106,14 +111,36 @@ def test_a_generated_rigify_rig_knocked_down_gets_up_and_stands(rigify):
     assert_gets_up(report, heads)
 
 
-def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path):
-    """Measured (30 fps): the ball thrown at frame 31 breaks its balance at frame 36; at rest
-    from frame 122, it gets up from its back from frame 144 and stands at frame 268 (4.9 s
-    from rest, 4.1 s from the start of a 3 s motion: it stays crouched, the pelvis at
-    0.5-0.6 m, for some 2 s before it rises); the pelvis rises at most 1.0 m/s, no body
-    faster than 4.7 m/s."""
-    obj = cmu_bvh_rig(tmp_path)
-    # The CMU chest (Spine1) has no length: its body is Spine's.
-    report, _, heads = knocked_down(obj, bvh_importer, "Spine", FPS)
-    assert report["simulated_bones"][0] == "Hips"
+UNREAL_TOO_SLOW = (
+    "Measured: the Unreal-named BVH falls (balance broken at frame 36), lies still on its back "
+    "from frame 123 and gets up from frame 145, but is too slow: the get-up gives up at frame "
+    "280 (its 3 s motion + GIVE_UP_S 1.5 s) with the pelvis at 0.76 m (80% of 0.95 m) and "
+    "still rising about 0.13 m/s; it goes limp and falls back (0.08 m at the end). Cause: "
+    "Blender's BVH importer puts a bone's tail at the mean of its children's heads, so "
+    "thigh_l/r (children: the mid-thigh twist bone and the calf) get capsules 0.315 m long "
+    "and 0.047 m thick instead of 0.42 m and 0.063 m, and upperarm_l/r 0.221 m / 0.033 m "
+    "instead of 0.294 m / 0.044 m (physics plan_bodies measures a body by its bone's tail). "
+    "The same skeleton without the twist bones, or with those tails moved onto the "
+    "calf/lowerarm heads, stands at frame 241.")
+# case: (chest bone the ball is aimed at, marks). The CMU chest (Spine1) has no length:
+# its body is Spine's.
+BVH_GET_UPS = {
+    "cmu_centimetres": ("Spine", ()),
+    "mixamo": ("mixamorig:Spine2", ()),
+    "unreal_rotated": ("spine_03", (pytest.mark.xfail(strict=True, raises=AssertionError,
+                                                      reason=UNREAL_TOO_SLOW),)),
+}
+
+
+@pytest.mark.parametrize("case", [pytest.param(case, marks=marks)
+                                  for case, (_, marks) in BVH_GET_UPS.items()])
+def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path, case):
+    """Measured (30 fps; the ball thrown at frame 31 breaks the balance at frame 36):
+    cmu_centimetres at rest from frame 122, gets up from its back from 144, stands at 268
+    (4.9 s from rest, 4.1 s from the start of a 3 s motion: it stays crouched, the pelvis
+    at 0.5-0.6 m, for some 2 s before it rises), the pelvis rising at most 0.99 m/s, no
+    body faster than 4.7 m/s; mixamo at rest from 103, up from 125, standing at 241, at
+    most 0.85 m/s and 4.8 m/s."""
+    obj = bvh_rig(case, tmp_path)
+    report, _, heads = knocked_down(obj, bvh_importer, BVH_GET_UPS[case][0], FPS)
     assert_gets_up(report, heads)
