@@ -1,6 +1,7 @@
 """The get-up on real rigs: a generated Rigify rig and BVH imports (CMU names in centimetres,
 Mixamo, Unreal names turned 90 degrees), knocked down by a heavy ball, fall, lie still, get
-up through the built-in motions (no artist clip) and end standing. Measured on the baked physics rig's bones, frame by frame."""
+up through the built-in motions (no artist clip) and end standing. Measured on the baked
+physics rig's bones, frame by frame."""
 
 import math
 
