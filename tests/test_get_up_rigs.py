@@ -145,3 +145,16 @@ def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path, case)
     obj = bvh_rig(case, tmp_path)
     report, _, heads = knocked_down(obj, bvh_importer, BVH_GET_UPS[case][0], FPS)
     assert_gets_up(report, heads)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "Measured: the CMU rig lies on its back (the get-up says 'back' and gets up from its "
+    "back) but the report's fallen says lying 'side', facing_up 0.0. Cause: its chest "
+    "(Spine1) has no length and is merged, so physics.tracking's trunk_body() is the first "
+    "'spine' body, LowerBack, whose origin is the Hips' own: fallen.trunk_facing's up (pelvis "
+    "to trunk) is zero. The get-up's own trunk (the last trunk body) is right."))
+def test_the_fallen_report_of_a_cmu_rig_says_it_lies_on_its_back(bvh_importer, tmp_path):
+    obj = bvh_rig("cmu_centimetres", tmp_path)
+    report, _, _ = knocked_down(obj, bvh_importer, "Spine", FPS, seconds=6.0)
+    assert report["get_up"][0]["lying"] == "back"
+    assert report["fallen"]["lying"] == "back"
