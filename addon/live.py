@@ -16,6 +16,7 @@ from mathutils import Matrix
 
 from ..physics import RagdollError
 
+from .ball.io import ball_object
 from .load.io import load_copy, load_matrices
 from .physics_rig import ensure_physics_rig, write_pose
 from .session import build_sessions, scene_fps
@@ -168,6 +169,21 @@ def _show(session, source, rig, pose):
         if copy.animation_data and copy.animation_data.action:
             copy.animation_data.action = None
         copy.matrix_world = Matrix(load_matrices(session.load, simulation.load_pose()).tolist())
+    if session.ball is not None:
+        _show_ball(session, source)
+
+
+def _show_ball(session, source):
+    """Put the ball's sphere (``<armature>_ball``, as a bake keys it) where the simulated ball
+    is: parked below the floor until its launch frame, then in flight and bouncing."""
+    simulation = session.simulation
+    body = simulation.model.body(simulation.ragdoll.named("projectile_0")).id
+    shown = ball_object(source, session.ball.radius_m)
+    _detach_baked_action(shown)
+    matrix = np.eye(4)
+    matrix[:3, :3] = simulation.data.xmat[body].reshape(3, 3)
+    matrix[:3, 3] = simulation.data.xpos[body]
+    shown.matrix_world = Matrix(matrix.tolist())
 
 
 def _show_on_character(session, source, rig):
