@@ -47,6 +47,11 @@ STANDING_HEIGHT_FRACTION = 0.9
 # down this many times in a row (something in the way hits it each time it rises).
 GIVE_UP_S = 1.5
 MAX_ATTEMPTS = 2
+# A built-in segment takes at least as long as its pelvis target needs to rise at no more
+# than TARGET_RISE_MS at its fastest (a smoothstep's peak speed is 1.5 times its mean), so a
+# rig with long legs or arms gets up no faster than the test humanoid.
+TARGET_RISE_MS = 1.0
+SMOOTHSTEP_PEAK = 1.5
 # An artist's get-up starts with a blend from the pose the body lies in to the action's first
 # frame, over this long (s, at speed 1); the strengths rise over at least STRENGTH_RISE_S.
 CLIP_BLEND_IN_S = 0.3
@@ -237,11 +242,14 @@ class GetUp:
         speed = self.settings.get_up_speed
         if clip is None:
             poses, times = [bodies], [0.0]
-            for time_s, key, turn in GET_UP_MOTIONS[motion][1:]:
+            keys = GET_UP_MOTIONS[motion]
+            for (before_s, _, _), (time_s, key, turn) in zip(keys, keys[1:]):
                 cosine, sine = np.cos(turn), np.sin(turn)
                 turned = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
                 poses.append(self.poser.pose(key, turned @ frame_world, ground_z, root_xy))
-                times.append(time_s / speed)
+                rise = max(poses[-1][0, 2, 3] - poses[-2][0, 2, 3], 0.0)
+                times.append(times[-1] + max((time_s - before_s) / speed,
+                                             SMOOTHSTEP_PEAK * rise / TARGET_RISE_MS))
         else:
             placed = self._place_clip(clip, motion, frame_world, ground_z, root_xy)
             frame_dt = simulation.ragdoll.frame_dt_s
@@ -373,7 +381,12 @@ class GetUp:
             return poses[-1]
         index = max(index, 0)
         fraction = _smooth((elapsed - times[index]) / (times[index + 1] - times[index]))
-        return _nlerp_frames(poses[index], poses[index + 1], fraction)
+        pose = _nlerp_frames(poses[index], poses[index + 1], fraction)
+        # Between two keys that both rest on the ground the blend may dip a limb through it
+        # (the knees swinging under the body), and the ground would throw the body up.
+        lowest = float(self.poser.lowest_points(pose)[:, 2].min())
+        pose[:, 2, 3] += max(plan["ground_z"] - lowest, 0.0)
+        return pose
 
     def report(self):
         """The report's ``get_up`` list."""

@@ -18,7 +18,7 @@ bring one foot forward into a half kneel, and stand; from the back, sit up, turn
 knees, and go on as from the front.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,11 +33,18 @@ class KeyPose:
         trunk: (3,) direction from the pelvis to the chest, get-up frame.
         facing: (3,) direction the pelvis's front faces, get-up frame.
         segments: {role or "role.L"/"role.R": (3,) direction head to tail, get-up frame}.
+        supports: roles (or "role.L"/"role.R") of the bodies the pose rests on: the lowest
+            of them is put on the ground (empty: the lowest body).
+        reach: roles that must reach the ground too (hands on the floor): the trunk is
+            pitched, head up or down, until they do, whatever the rig's arms and legs
+            measure.
     """
 
     trunk: tuple
     facing: tuple
     segments: dict
+    supports: tuple = ()
+    reach: tuple = ()
 
 
 def _unit(*vector):
@@ -53,15 +60,16 @@ PRONE = KeyPose(_FORWARD, _DOWN, {
     "upper_arm": _unit(-0.2, 0.6, -0.3), "forearm": _unit(0.8, -0.1, -0.2),
     "thigh": _BACK, "shin": _BACK, "foot": _BACK})
 # On hands and knees: thighs and arms straight down, shins flat behind.
-HANDS_AND_KNEES = KeyPose(_unit(1, 0, 0.55), _DOWN, {
+HANDS_AND_KNEES = KeyPose(_FORWARD, _DOWN, {
     "spine": _FORWARD, "chest": _FORWARD, "neck": _unit(1, 0, 0.3), "head": _unit(1, 0, 0.3),
     "upper_arm": _unit(0, 0.1, -1), "forearm": _unit(0, 0, -1),
-    "thigh": _unit(-0.1, 0, -1), "shin": _BACK, "foot": _BACK})
+    "thigh": _unit(-0.1, 0, -1), "shin": _BACK, "foot": _BACK},
+    supports=("shin",), reach=("hand",))
 # Kneeling up: both knees down, thighs and trunk upright, hands off the ground.
 TALL_KNEEL = KeyPose(_unit(0.15, 0, 1), _FORWARD, {
     "spine": _unit(0.1, 0, 1), "chest": _UP, "neck": _UP, "head": _UP,
     "upper_arm": _unit(0.4, 0.15, -1), "forearm": _unit(0.8, 0, -0.6),
-    "thigh": _unit(0.05, 0, -1), "shin": _BACK, "foot": _BACK})
+    "thigh": _unit(0.05, 0, -1), "shin": _BACK, "foot": _BACK}, supports=("shin",))
 # Half kneel: the trunk upright, the left foot forward (thigh level, shin down), the right
 # knee on the ground, hands coming off it.
 HALF_KNEEL = KeyPose(_unit(0.25, 0, 1), _FORWARD, {
@@ -69,11 +77,11 @@ HALF_KNEEL = KeyPose(_unit(0.25, 0, 1), _FORWARD, {
     "upper_arm": _unit(0.5, 0.15, -1), "forearm": _unit(0.6, 0, -1),
     "thigh.L": _unit(1, 0, -0.1), "shin.L": _unit(-0.05, 0, -1),
     "thigh.R": _unit(0.05, 0, -1), "shin.R": _BACK, "foot.L": _unit(1, 0, -0.3),
-    "foot.R": _unit(-1, 0, -0.3)})
+    "foot.R": _unit(-1, 0, -0.3)}, supports=("foot.L", "shin.R"))
 STAND = KeyPose(_UP, _FORWARD, {
     "spine": _UP, "chest": _UP, "neck": _UP, "head": _UP,
     "upper_arm": _unit(0, 0.1, -1), "forearm": _unit(0.1, 0, -1),
-    "thigh": _DOWN, "shin": _DOWN, "foot": _unit(1, 0, -0.3)})
+    "thigh": _DOWN, "shin": _DOWN, "foot": _unit(1, 0, -0.3)}, supports=("foot", "toe"))
 
 # Lying on the back, the feet forward: the get-up frame's x is where the feet point.
 SUPINE = KeyPose(_BACK, _UP, {
@@ -93,10 +101,15 @@ SIT_UP = KeyPose(_unit(-0.1, 0, 1), _FORWARD, {
 GET_UP_MOTIONS = {
     "front": ((0.0, PRONE, 0.0), (0.6, HANDS_AND_KNEES, 0.0), (1.15, TALL_KNEEL, 0.0),
               (1.7, HALF_KNEEL, 0.0), (2.75, STAND, 0.0)),
-    "back": ((0.0, SUPINE, 0.0), (0.5, SIT_UP, 0.0), (1.15, HANDS_AND_KNEES, np.pi / 2),
-             (1.65, TALL_KNEEL, np.pi / 2), (2.15, HALF_KNEEL, np.pi / 2),
-             (3.2, STAND, np.pi / 2)),
+    "back": ((0.0, SUPINE, 0.0), (0.5, SIT_UP, 0.0), (1.6, HANDS_AND_KNEES, np.pi / 2),
+             (2.1, TALL_KNEEL, np.pi / 2), (2.6, HALF_KNEEL, np.pi / 2),
+             (3.65, STAND, np.pi / 2)),
 }
+
+
+# Segments that pitch with the trunk when hands must reach the ground, and how far (rad).
+TRUNK_CHAIN = ("spine", "chest", "neck", "head")
+MAX_PITCH_RAD = 1.0
 
 
 def _rotation_between(a, b):
@@ -115,6 +128,17 @@ def _rotation_between(a, b):
                      [-axis[1], axis[0], 0.0]])
     angle = np.arctan2(sine, cosine)
     return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+
+
+def _pitched(key, pitch):
+    """``key`` with its trunk (pelvis, spine, chest, neck, head) pitched ``pitch`` rad about the
+    get-up frame's left axis, head up for a trunk pointing forward."""
+    cosine, sine = np.cos(pitch), np.sin(pitch)
+    turn = np.array([[cosine, 0.0, -sine], [0.0, 1.0, 0.0], [sine, 0.0, cosine]])
+    segments = {name: tuple(turn @ np.asarray(direction)) if name in TRUNK_CHAIN else direction
+                for name, direction in key.segments.items()}
+    return replace(key, trunk=tuple(turn @ np.asarray(key.trunk)),
+                   facing=tuple(turn @ np.asarray(key.facing)), segments=segments)
 
 
 def _frame(forward, up):
@@ -172,6 +196,43 @@ class GetUpPoser:
             ground_z: height of the ground under the body, m.
             root_xy: (2,) where the pelvis is over the ground, m.
         """
+        supports = self._bodies(key.supports)
+        if key.reach:
+            key = _pitched(key, self._reaching_pitch(key, frame, supports))
+        world = self._posed(key, frame)
+        lowest = self.lowest_points(world)[:, 2]
+        base = lowest[supports].min() if len(supports) else lowest.min()
+        world[:, :3, 3] += np.array([root_xy[0], root_xy[1], ground_z - base])
+        return world
+
+    def _bodies(self, names):
+        """Body indices whose role, or role and side ("hand.L"), is one of ``names``."""
+        return np.array([body for body, (role, side) in enumerate(self.keys)
+                         if role in names or f"{role}.{side}" in names], dtype=int)
+
+    def _reaching_pitch(self, key, frame, supports):
+        """Pitch (rad, head up) of the trunk at which the ``key.reach`` bodies touch the ground
+        as the supports do (by bisection: the higher the head, the higher the hands)."""
+        reach = self._bodies(key.reach)
+        if not len(reach) or not len(supports):
+            return 0.0
+
+        def gap(pitch):
+            lowest = self.lowest_points(self._posed(_pitched(key, pitch), frame))[:, 2]
+            return lowest[reach].min() - lowest[supports].min()
+
+        low, high = -MAX_PITCH_RAD, MAX_PITCH_RAD
+        if gap(low) >= 0.0:
+            return low
+        if gap(high) <= 0.0:
+            return high
+        for _ in range(30):
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if gap(middle) < 0.0 else (low, middle)
+        return 0.5 * (low + high)
+
+    def _posed(self, key, frame):
+        """(nb, 4, 4) the bodies in ``key`` with the pelvis's head at the origin."""
         layout, neutral = self.layout, self.neutral
         count = len(layout.bones)
         pelvis = frame @ _frame(key.facing, key.trunk)
@@ -194,8 +255,6 @@ class GetUpPoser:
         world = np.tile(np.eye(4), (count, 1, 1))
         world[:, :3, :3] = delta @ neutral[:, :3, :3]
         world[:, :3, 3] = heads
-        lowest = self.lowest_points(world)[:, 2]
-        world[:, :3, 3] += np.array([root_xy[0], root_xy[1], ground_z - lowest.min()])
         return world
 
     def lowest_points(self, world):
