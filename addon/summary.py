@@ -5,6 +5,10 @@ def summary_line(report):
     """One line a person can read: frames, time, error, fall or divergence, warnings."""
     tracking = report["tracking"]
     fell = f"fell at frame {report['fall_frame']}" if report["fell"] else "did not fall"
+    stood = [event["standing_frame"] for event in report.get("get_up") or ()
+             if event["standing_frame"] is not None]
+    if report["fell"] and stood:
+        fell += f", got up by frame {stood[-1]}"
     if report.get("diverged"):
         fell = f"diverged at frame {report['diverged_frame']}"
     load = report.get("load")

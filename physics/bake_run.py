@@ -35,6 +35,7 @@ from .features import FootPlacementFeature
 from .fallen import fallen_state
 from .feet_report import external_help, feet_figures, planted_feet
 from .recognition import role_report
+from .rejoin import moved_targets
 from .simulation import target_from_world
 from .tracking import MAX_ROOT_SPEED_MS, TrackingLog
 from .world_report import world_summary
@@ -301,7 +302,10 @@ def physics_report(record, config):
         (report dict, list of warnings).
     """
     simulation, log = record.simulation, record.log
+    balance = simulation.balance
     targets = record.character.targets
+    if balance is not None:
+        targets = moved_targets(targets, record.frames, balance.rejoin.events)
     layout, ragdoll = simulation.ragdoll.layout, simulation.ragdoll
     measures = log.summary(targets)
     feet = next((feature.placer for feature in simulation.features

@@ -101,3 +101,25 @@ class Rejoin:
         self.events.append({"frame": int(self.simulation.frame),
                             "offset_m": [round(float(v), 4) for v in self.translation_m],
                             "heading_rad": round(turn, 4)})
+
+
+def moved_targets(targets, frames, events):
+    """The many-frame TargetPose ``targets`` at ``frames`` (F,) as the character tracked
+    them after its rejoins: from the frame after each event on, the animation turned by the
+    event's heading about the world's vertical axis and shifted by its offset (the report's
+    measures, root error included, are then against the animation where it was moved)."""
+    if not events:
+        return targets
+    root, com, quat = targets.root_pos.copy(), targets.com_pos.copy(), targets.root_quat.copy()
+    for event in events:
+        later = frames > event["frame"]
+        turn = event["heading_rad"]
+        cosine, sine = np.cos(turn), np.sin(turn)
+        rotation = np.array([[cosine, -sine, 0.0], [sine, cosine, 0.0], [0.0, 0.0, 1.0]])
+        shift = np.array([event["offset_m"][0], event["offset_m"][1], 0.0])
+        source = targets
+        root[later] = source.root_pos[later] @ rotation.T + shift
+        com[later] = source.com_pos[later] @ rotation.T + shift
+        quat[later] = quat_multiply(np.array([np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2)]),
+                                    source.root_quat[later])
+    return replace(targets, root_pos=root, com_pos=com, root_quat=quat)

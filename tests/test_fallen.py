@@ -125,7 +125,7 @@ def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path()
 
 @pytest.mark.slow
 def test_after_the_get_up_the_walk_goes_on_offset_by_a_constant():
-    """ball_hit built with a 14 s walk: after the get-up the baked pelvis moves like the
+    """ball_hit built with a 16 s walk: after the get-up the baked pelvis moves like the
     animated one turned by the reported heading and shifted by the reported offset, within
     4 cm, and faces the way the animated one does turned by the heading, within 3 degrees
     (from 3 s after standing: the blend back, then the catch-up step; at 2.5 s the pelvis
@@ -142,7 +142,7 @@ def test_after_the_get_up_the_walk_goes_on_offset_by_a_constant():
         "ball_hit_scene", os.path.join(REPO, "sample_scenes", "world_scenes.py"))
     scenes = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(scenes)
-    source = scenes.build_ball_hit_scene(duration_s=14.0)
+    source = scenes.build_ball_hit_scene(duration_s=16.0)
     scene = bpy.context.scene
     source.active_ragdoll.bake_to = "PHYSICS"
     source.active_ragdoll.ball.ball_mass_kg, source.active_ragdoll.ball.ball_speed_ms = 10.0, 10.0
