@@ -7,7 +7,7 @@ chest): horizontal while standing, up when lying on the back, down when lying on
 
 import numpy as np
 
-from .support import find_legs
+from .support import find_legs, upper_trunk
 from .tracking import FALL_HEIGHT_FRACTION
 
 # The body is at rest once its pelvis and chest move slower than this, and turn slower than
@@ -37,7 +37,7 @@ def fallen_state(log, targets, fall_frame):
     """
     layout = log.simulation.ragdoll.layout
     legs = find_legs(layout)
-    trunk = log.trunk_body()
+    trunk = upper_trunk(layout)
     if fall_frame is None or not legs or trunk == 0:
         return None
     root = log.simulation.ragdoll.root_qpos_adr

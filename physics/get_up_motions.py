@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .segments import bone_side
+from .support import upper_trunk
 
 
 @dataclass(frozen=True)
@@ -165,12 +166,11 @@ class GetUpPoser:
         roles, names = layout.roles, layout.names
         thighs = {bone_side(n): b for b, (n, r) in enumerate(zip(names, roles)) if r == "thigh"}
         feet = [b for b, r in enumerate(roles) if r == "foot"]
-        trunk = [b for b, r in enumerate(roles) if r in ("chest", "spine")]
         up = neutral[0, :3, 3] - neutral[feet, :3, 3].mean(axis=0)
         lateral = neutral[thighs["L"], :3, 3] - neutral[thighs["R"], :3, 3]
         # Columns forward, left, up of the neutral pose (the character's own frame).
         self.character = _frame(np.cross(lateral, up), up)
-        self.trunk_body = trunk[-1]
+        self.trunk_body = upper_trunk(layout)
         self.keys = [self._key_name(b) for b in range(len(roles))]
         self.lengths = layout.lengths_m
 

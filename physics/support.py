@@ -234,3 +234,15 @@ def find_legs(layout):
         if {"thigh", "shin", "foot"} <= set(bones):
             legs.append(bones)
     return legs if len(legs) == 2 else []
+
+
+def upper_trunk(layout):
+    """Body index of the chest or spine body farthest from the pelvis in the neutral pose
+    (the trunk's up is pelvis to it), or 0 without one. The farthest, not the first: a
+    motion-capture chest with no length is merged into a spine body that may start at the
+    pelvis itself."""
+    rest = layout.skeleton.rest_world[layout.bones]
+    trunk = [body for body, role in enumerate(layout.roles) if role in ("chest", "spine")]
+    if not trunk:
+        return 0
+    return max(trunk, key=lambda body: np.linalg.norm(rest[body, :3, 3] - rest[0, :3, 3]))

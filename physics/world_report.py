@@ -9,7 +9,9 @@ RECOVERED_ERROR_RAD = 0.1
 
 
 def world_summary(simulation, log, targets, feet=None):
-    """``impacts``, ``recovered_frame`` and ``foot_surface_error_m`` for the report.
+    """``impacts``, ``recovered_frame`` (the first frame the joints are within
+    RECOVERED_ERROR_RAD of the animation after the last fall's recovery or get-up) and
+    ``foot_surface_error_m`` for the report.
 
     Args:
         simulation: the physics.simulation.Simulation that was run.
@@ -28,6 +30,11 @@ def world_summary(simulation, log, targets, feet=None):
     if breaks and not balance.settings.stay_down:
         settle = breaks[-1] + (balance.settings.limp_time_s + balance.settings.recovery_s) / (
             simulation.ragdoll.frame_dt_s)
+        if balance.get_up is not None:
+            # Recovered once standing again: lying still can match a lying pose's joints.
+            stood = [event["standing_frame"] for event in balance.get_up.events
+                     if event["standing_frame"] is not None]
+            settle = stood[-1] if stood else np.inf
         later = np.flatnonzero((log.frames >= settle) & (errors < RECOVERED_ERROR_RAD))
         recovered = int(log.frames[later[0]]) if len(later) else None
     rejoin = balance.rejoin if balance is not None else None

@@ -103,10 +103,10 @@ def bvh_rig(case, folder):
 
 RIGIFY_RISES_TOO_FAST = (
     "Measured: the generated Rigify rig falls on its back and gets up (rest 53, start 72, "
-    "standing ~140), but its pelvis (DEF-spine's head) rises at 1.64 m/s for a few frames "
+    "standing 146), but its pelvis (DEF-spine's head) rises at 1.64 m/s for a few frames "
     "(target 1.5) at the middle of the turn from sitting onto hands and knees: rendered, "
     "the hips come off the floor onto the knees with the trunk still upright (a tall kneel) "
-    "before it tips forward onto its hands. The test humanoid's peak there is 1.30 m/s. "
+    "before it tips forward onto its hands. The test humanoid's peak there is 1.34 m/s. "
     "Slowing that segment from 0.65 s to 1.1 s took the peak from 1.97 to 1.64 m/s; keeping "
     "every blended pose on the ground and limiting the legs' springs to lengthen at 1 m/s "
     "changed nothing, so the limbs, not the pin or the springs, throw the hips up.")
@@ -148,14 +148,20 @@ def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path, case)
     assert_gets_up(report, heads)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "Measured: the CMU rig lies on its back (the get-up says 'back' and gets up from its "
-    "back) but the report's fallen says lying 'side', facing_up 0.0. Cause: its chest "
-    "(Spine1) has no length and is merged, so physics.tracking's trunk_body() is the first "
-    "'spine' body, LowerBack, whose origin is the Hips' own: fallen.trunk_facing's up (pelvis "
-    "to trunk) is zero. The get-up's own trunk (the last trunk body) is right."))
 def test_the_fallen_report_of_a_cmu_rig_says_it_lies_on_its_back(bvh_importer, tmp_path):
     obj = bvh_rig("cmu_centimetres", tmp_path)
     report, _, _ = knocked_down(obj, bvh_importer, "Spine", FPS, seconds=6.0)
     assert report["get_up"][0]["lying"] == "back"
-    assert report["fallen"]["lying"] == "back"
+    assert report["fallen"]["lying"] == "back", (
+        "its chest (Spine1) has no length and is merged: the trunk is the spine body farthest "
+        "from the pelvis, not LowerBack, which starts at the pelvis itself")
+
+
+def test_a_bvh_rig_recovers_only_once_it_stands_again(bvh_importer, tmp_path):
+    """Lying straight, a rig whose animation ends in a near-rest pose matches its joints
+    within 0.1 rad; it has not recovered until it stands."""
+    obj = bvh_rig("mixamo", tmp_path)
+    report, _, _ = knocked_down(obj, bvh_importer, "mixamorig:Spine2", FPS)
+    (event,) = report["get_up"]
+    assert report["recovered_frame"] is not None
+    assert report["recovered_frame"] >= event["standing_frame"]
