@@ -20,11 +20,11 @@ custom properties whose drivers blend in the copy constraints after the one walk
 
 from dataclasses import dataclass, field
 
-import bpy
 import mathutils
 import numpy as np
 
 from .armature_io import orthonormal_frames
+from .source_checks import evaluated_depsgraph, view_layer
 
 MECHANISM_PREFIXES = ("DEF-", "ORG-", "MCH-")
 DEFORM_PREFIX = "DEF-"
@@ -170,7 +170,7 @@ def _overridden(pose_bone):
                for constraint in pose_bone.constraints)
 
 
-def plan_controls(source, simulated):
+def plan_controls(source, simulated, scene):
     """ControlPlan of the simulated bones of ``source`` (names, any order).
 
     Each control is solved for the matched bone nearest to it along the walk (the first in
@@ -218,12 +218,12 @@ def plan_controls(source, simulated):
     order = {bone.name: index for index, bone in enumerate(source.data.bones)}
     depth = {name: len(source.data.bones[name].parent_recursive) for name in anchor_of}
     controls = tuple(sorted(anchor_of, key=lambda c: (depth[c], order[c])))
-    switches, stuck = fk_values(source, switch_paths)
+    switches, stuck = fk_values(source, switch_paths, scene)
     return ControlPlan(controls, tuple(anchor_of[c][0] for c in controls), followers,
                        switches, unmatched, stuck)
 
 
-def fk_values(source, switch_paths):
+def fk_values(source, switch_paths, scene):
     """({(bone, property): value} that turns all the constraints it drives in
     ``switch_paths`` off, [(bone, property)] that no value turns all off).
 
@@ -239,7 +239,7 @@ def fk_values(source, switch_paths):
             for bone, key in props:
                 pose_bones[bone][key] = type(original[(bone, key)])(value)
             source.update_tag()
-            depsgraph = bpy.context.evaluated_depsgraph_get()
+            depsgraph = evaluated_depsgraph(scene)
             depsgraph.update()
             evaluated = source.evaluated_get(depsgraph)
             off = {}
@@ -252,7 +252,7 @@ def fk_values(source, switch_paths):
         for (bone, key), value in original.items():
             pose_bones[bone][key] = value
         source.update_tag()
-        bpy.context.view_layer.update()
+        view_layer(scene).update()
     return found, sorted(props - set(found))
 
 
@@ -277,8 +277,9 @@ class ControlSolver:
         hold_locked: keep locked channels at their animated value (they are not keyed).
     """
 
-    def __init__(self, source, plan, hold_locked=False):
+    def __init__(self, source, plan, scene, hold_locked=False):
         self.source, self.plan, self.hold_locked = source, plan, hold_locked
+        self.view_layer = view_layer(scene)
         bones = source.data.bones
         index = {bone.name: i for i, bone in enumerate(bones)}
         self.control_index = np.array([index[name] for name in plan.controls], dtype=int)
@@ -384,7 +385,7 @@ class ControlSolver:
         self._set([pose_bones[i] for i in members], basis, [held[i] for i in members])
 
     def _evaluate(self):
-        bpy.context.view_layer.update()
+        self.view_layer.update()
         return _pose(self.source, self.buffer)
 
     def _set(self, pose_bones, basis, held):
@@ -515,8 +516,8 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False, prog
                 pose_bones[bone][key] = type(switches[(bone, key)])(value)
             source.update_tag()
             if solver is None:
-                bpy.context.view_layer.update()
-                solver = ControlSolver(source, plan, hold_locked)
+                view_layer(scene).update()
+                solver = ControlSolver(source, plan, scene, hold_locked)
             result[index] = solver.solve_frame(targets[index],
                                                result[index - 1] if index else None)
             if progress is not None:

@@ -337,7 +337,7 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     original_frame = scene.frame_current
     try:
         with evaluable([source], scene, {source.name: []}), ragdoll_tracks_muted([source]):
-            plan = plan_controls(source, simulated)
+            plan = plan_controls(source, simulated, scene)
             if not plan.controls:
                 return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
             targets = pose[:, [position[name] for name in plan.anchors]]

@@ -251,3 +251,23 @@ def test_a_switch_that_cannot_reach_fk_is_named(generated_rig):
     stuck = [w for w in report["warnings"] if "IK/FK switches" in w]
     assert len(stuck) == 1 and "thigh_parent.R['IK_FK']" in stuck[0]
     assert "thigh_parent.L[IK_FK]" in report["control_rig"]["switches"]
+
+
+@pytest.mark.slow
+def test_a_control_rig_bake_of_a_scene_that_is_not_the_context_s(generated_rig):
+    """The controls are solved through the given scene's view layer: the same keys as when
+    that scene is the context's, while the context's scene shows another frame."""
+    rig, scene, _ = generated_rig
+    report = bake(rig, scene, 1, 8)
+    expected = key_coordinates(bpy.data.actions[report["output_action"]])
+    other = bpy.data.scenes.new("Other")
+    other.render.fps, other.render.fps_base = scene.render.fps, scene.render.fps_base
+    for obj in scene.objects:
+        other.collection.objects.link(obj)
+    scene.frame_set(12)
+    assert bpy.context.scene is not other
+    report = bake(rig, other, 1, 8)
+    keys = key_coordinates(bpy.data.actions[report["output_action"]])
+    assert keys.keys() == expected.keys()
+    assert all(np.allclose(keys[key], expected[key], atol=1e-6) for key in expected)
+    assert scene.frame_current == 12

@@ -92,6 +92,12 @@ def test_bake_and_session_use_the_scene_they_are_given():
     for name in ("bake.py", "session.py", "frame_reader.py"):
         with open(os.path.join(REPO, "addon", name), encoding="utf-8") as stream:
             assert "bpy.context.scene" not in stream.read(), name
+    # The control rig's solve evaluates through the given scene's view layer too.
+    with open(os.path.join(REPO, "addon", "control_rig.py"), encoding="utf-8") as stream:
+        text = stream.read()
+    for context_use in ("bpy.context.scene", "bpy.context.view_layer",
+                        "bpy.context.evaluated_depsgraph_get"):
+        assert context_use not in text, context_use
 
 
 def test_only_safe_output_moves_files_into_place():
