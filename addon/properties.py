@@ -7,6 +7,7 @@ from ..physics.config import SETTINGS
 from ..physics.recognition import OVERRIDE_ROLES
 from .ball.property_group import RagdollBallSettings
 from .load.property_group import RagdollLoadSettings
+from .props import props
 from .settings_io import AUTO_ROLE, rename_old_settings, setting_properties
 from .world.property_group import (RagdollWorldSettings, register_collider_toggle,
                                    unregister_collider_toggle)
@@ -108,8 +109,13 @@ class RagdollBoneSettings(bpy.types.PropertyGroup):
                     "(empty: the bone itself, or its Rigify control)")
 
 
-CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings, RagdollSettings,
-           RagdollBoneSettings)
+# The props' groups on every armature (addon/props.py), registered before RagdollSettings.
+PROPS = props()
+RagdollSettings.__annotations__.update(
+    {prop.name: bpy.props.PointerProperty(type=prop.property_group) for prop in PROPS})
+CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings,
+           *(prop.property_group for prop in PROPS), RagdollSettings, RagdollBoneSettings,
+           *(cls for prop in PROPS for cls in prop.classes))
 
 
 @persistent

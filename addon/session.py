@@ -15,6 +15,7 @@ from .armature_io import ArmatureBridge, LiveFrames
 from .ball.io import read_ball
 from .load.io import read_load
 from .neutral_io import neutral_pose, neutral_warning
+from .props import prop_features, prop_signature
 from .settings_io import all_settings, config_from_object, read_settings, role_overrides
 from .world.get_up_io import get_up_signature
 from .world.io import balance_settings, drag_coefficient, foot_settings, read_colliders
@@ -98,6 +99,7 @@ class RagdollSession:
         self.posture_method = source.active_ragdoll.load.posture
         self.balance = balance_settings(source, self.bridge, fps)
         self.foot_settings = foot_settings(source)
+        self.prop_features = prop_features(source)
         self.feet_surfaces = None
         self.last_target = None
         self.last_grab = False
@@ -109,6 +111,7 @@ class RagdollSession:
         self._load_signature = load_signature(source)
         self._neutral_signature = neutral_signature(source)
         self._get_up_signature = get_up_signature(source)
+        self._prop_signature = prop_signature(source)
         # Every setting, as baked: the ragdoll's from the config (which may be given).
         self.settings = {**all_settings(source),
                          **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
@@ -121,6 +124,7 @@ class RagdollSession:
         features += [BallFeature(self.ball, 0)] if self.ball else []
         features += [BalanceFeature(self.balance)] if self.balance is not None else []
         features += [DragFeature(self.drag)] if self.drag > 0 else []
+        features += self.prop_features
         if any(not collider.is_floor() for collider in colliders):
             features.append(FootPlacementFeature(self.foot_settings))
         self.features = tuple(features)
@@ -138,8 +142,8 @@ class RagdollSession:
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
-        scale, mass, physics rate, pinned bones, the neutral frame setting and which get-up
-        actions are assigned may not. Cheap enough for every frame.
+        scale, mass, physics rate, pinned bones, the neutral frame setting, which get-up
+        actions are assigned and the props' settings may not. Cheap enough for every frame.
         """
         return (self.fps == fps
                 and (config == self.config
@@ -147,7 +151,8 @@ class RagdollSession:
                 and rest_signature(source).tobytes() == self._rest_signature.tobytes()
                 and load_signature(source) == self._load_signature
                 and neutral_signature(source) == self._neutral_signature
-                and get_up_signature(source) == self._get_up_signature)
+                and get_up_signature(source) == self._get_up_signature
+                and prop_signature(source) == self._prop_signature)
 
     def update_load_settings(self, source):
         """Apply load mass, break force, reach and posture method changes without a rebuild."""

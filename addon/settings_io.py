@@ -14,7 +14,8 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME, FEATURE
 # Blender (unit, subtype) of a setting's unit.
 _BLENDER_UNITS = {"kg": ("MASS", "NONE"), "m": ("LENGTH", "NONE"), "m/s": ("VELOCITY", "NONE"),
                   "s": ("TIME_ABSOLUTE", "NONE"), "fraction": ("NONE", "FACTOR")}
-# The property group of ``object.active_ragdoll`` that holds a feature's settings ("": itself).
+# The property group of ``object.active_ragdoll`` that holds a feature's settings ("": itself);
+# a prop's (addon/props.py) is named as its feature.
 GROUP_OF_FEATURE = {"ragdoll": "", "load": "load", "ball": "ball", "balance": "world",
                     "get_up": "world", "drag": "world", "feet": "world"}
 AUTO_ROLE = "AUTO"
@@ -50,7 +51,8 @@ def setting_properties(table):
 
 def settings_group(obj, name):
     """The property group of armature ``obj`` that holds setting ``name``."""
-    group = GROUP_OF_FEATURE[FEATURE_OF[name]]
+    feature = FEATURE_OF[name]
+    group = GROUP_OF_FEATURE.get(feature, feature)  # a prop's group has its feature's name
     settings = obj.active_ragdoll
     return getattr(settings, group) if group else settings
 

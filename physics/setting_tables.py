@@ -9,6 +9,24 @@ from .model_builder import DRAG_SETTINGS
 from .projectile import BALL_SETTINGS
 from .settings import by_name
 
+
+def _prop_tables():
+    """(feature, table) of every physics module that declares ``PROP_SETTINGS = (feature,
+    table)``: a prop added in a module of its own (addon/props.py) joins the panels,
+    ``--set``, the report and the docs without a line here."""
+    import importlib
+    import pkgutil
+
+    package = importlib.import_module(__package__)
+    found = []
+    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda info: info.name):
+        entry = getattr(importlib.import_module(f"{__package__}.{info.name}"), "PROP_SETTINGS",
+                        None)
+        if entry is not None:
+            found.append(entry)
+    return tuple(found)
+
+
 # (feature, its table), in the order of the panels and the docs.
 FEATURE_SETTINGS = (
     ("ragdoll", SETTINGS),
@@ -18,7 +36,7 @@ FEATURE_SETTINGS = (
     ("drag", DRAG_SETTINGS),
     ("feet", FOOT_SETTINGS),
     ("ball", BALL_SETTINGS),
-)
+) + _prop_tables()
 ALL_SETTINGS = tuple(setting for _, table in FEATURE_SETTINGS for setting in table)
 ALL_SETTINGS_BY_NAME = by_name(ALL_SETTINGS)
 FEATURE_OF = {setting.name: feature for feature, table in FEATURE_SETTINGS for setting in table}
