@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fallen import LYING_FACING_SINE, REST_SPEED_MS, REST_TIME_S, REST_TURN_RAD_S
-from .get_up_motions import GET_UP_MOTIONS, GetUpPoser, _frame
+from .get_up_motions import GET_UP_MOTIONS, GetUpPoser, level_frame
 from .settings import Setting, by_name
 from .support import find_legs
 from .targets import TargetPose, target_from_bodies
@@ -32,7 +32,7 @@ GET_UP_SETTINGS = (
             source="project default: a beat of stillness, as PuppetMaster's get-up delay",
             soft_maximum=5.0),
     Setting("get_up_speed", 1.0, 0.25, 4.0, "factor", "Get-Up Speed",
-            "Speed of the get-up motion (1 = as written: 2.75 s from the front, 3.2 s from the back)",
+            "Speed of the get-up motion (1 = as written: about 3 s from the front, 3.7 s from the back)",
             source="the built-in motions' timing (physics/get_up_motions.py)"),
     Setting("blend_back_s", 0.5, 0.0, 10.0, "s", "Blend Back",
             "Time over which the targets blend from the get-up back into the animation",
@@ -57,7 +57,7 @@ SMOOTHSTEP_PEAK = 1.5
 CLIP_BLEND_IN_S = 0.3
 STRENGTH_RISE_S = 0.5
 # The animation walks on while the body stands up and blends back, so it starts a step behind
-# its moved animation: this long after the blend the animation is shifted onto the feet again.
+# its moved animation: this long after the blend the animation is shifted onto the pelvis again.
 CATCH_UP_S = 1.0
 # Longest the body may lie before it gets up even if it never lies quite still (s after the
 # limp time): a body that rocks on a slope must still try.
@@ -232,7 +232,7 @@ class GetUp:
         forward = np.array([forward[0], forward[1], 0.0])
         if np.linalg.norm(forward) < 1e-6:
             forward = np.append(simulation.facing_xy(), 0.0)
-        frame_world = _frame(forward, [0.0, 0.0, 1.0])
+        frame_world = level_frame(forward, [0.0, 0.0, 1.0])
         bodies = simulation.body_world()
         radii = simulation.ragdoll.layout.radii_m
         ground_z = float(np.min(simulation.data.xipos[simulation.ragdoll.body_ids, 2] - radii))
@@ -289,7 +289,7 @@ class GetUp:
         forward = np.array([forward[0], forward[1], 0.0])
         if np.linalg.norm(forward) < 1e-6:
             forward = np.array([1.0, 0.0, 0.0])
-        turn = frame_world @ _frame(forward, [0.0, 0.0, 1.0]).T
+        turn = frame_world @ level_frame(forward, [0.0, 0.0, 1.0]).T
         lowest = float(self.poser.lowest_points(first)[:, 2].min())
         placed = bodies.copy()
         placed[..., :3, :3] = turn @ bodies[..., :3, :3]

@@ -142,7 +142,7 @@ def _pitched(key, pitch):
                    facing=tuple(turn @ np.asarray(key.facing)), segments=segments)
 
 
-def _frame(forward, up):
+def level_frame(forward, up):
     """(3, 3) columns: forward, left, up, orthonormal (up kept, forward made level to it)."""
     up = np.asarray(up, float) / np.linalg.norm(up)
     forward = np.asarray(forward, float) - np.dot(forward, up) * up
@@ -169,7 +169,7 @@ class GetUpPoser:
         up = neutral[0, :3, 3] - neutral[feet, :3, 3].mean(axis=0)
         lateral = neutral[thighs["L"], :3, 3] - neutral[thighs["R"], :3, 3]
         # Columns forward, left, up of the neutral pose (the character's own frame).
-        self.character = _frame(np.cross(lateral, up), up)
+        self.character = level_frame(np.cross(lateral, up), up)
         self.trunk_body = upper_trunk(layout)
         self.keys = [self._key_name(b) for b in range(len(roles))]
         self.lengths = layout.lengths_m
@@ -235,7 +235,7 @@ class GetUpPoser:
         """(nb, 4, 4) the bodies in ``key`` with the pelvis's head at the origin."""
         layout, neutral = self.layout, self.neutral
         count = len(layout.bones)
-        pelvis = frame @ _frame(key.facing, key.trunk)
+        pelvis = frame @ level_frame(key.facing, key.trunk)
         # The pelvis's neutral frame has the character's forward as its facing, up as trunk.
         delta = np.empty((count, 3, 3))
         delta[0] = pelvis @ self.character.T
