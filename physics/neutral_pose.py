@@ -17,12 +17,17 @@ from .recognition import recognise
 # A pose stands when the legs' and trunk's bones point along the body's axis this well on
 # average (cosine; 0.8 is about 37 degrees).
 STANDING_MIN_SCORE = 0.8
-# A bone keeps its own frame when its tail is this close to a child's head (fraction of its
-# length) or its axis points this close to one (degrees); otherwise its body follows the
-# chain from its head to a child's head. Only children at least CHAIN_MIN_SPAN of the bone's
-# length from its head end a chain (a Rigify hand's palm bones start at the wrist).
+# A bone keeps its own frame when its axis points at a child's head within
+# CHAIN_MAX_ANGLE_DEG; otherwise its body follows the chain from its head to a child's head.
+# Anything looser makes the body's axis depend on the bone's local axes: with 15 degrees (and
+# a tail within 10% of a child's head) a hip turned at random kept an axis 11.5 degrees off
+# its chain, and the walk's toe baked 0.04 rad away from the standing rig's. A body's length
+# is its bone's while the chain's span is within CHAIN_TOLERANCE of it (a clavicle whose tail
+# stops 1 cm short of the shoulder joint), else the span. Only children at least
+# CHAIN_MIN_SPAN of the bone's length from its head end a chain (a Rigify hand's palm bones
+# start at the wrist).
 CHAIN_TOLERANCE = 0.1
-CHAIN_MAX_ANGLE_DEG = 15.0
+CHAIN_MAX_ANGLE_DEG = 1.0
 CHAIN_MIN_SPAN = 0.75
 LEG_ROLES = ("thigh", "shin")
 TRUNK_ROLES = ("spine", "chest", "neck")
@@ -101,14 +106,15 @@ def _turn_onto(start, end):
 def chain_frames(skeleton):
     """The skeleton in its bodies' frames: each bone's +Y follows its chain.
 
-    A bone keeps its frame and length when its tail lies within CHAIN_TOLERANCE of its
-    length from a child's head, when its axis points within CHAIN_MAX_ANGLE_DEG of one, or
-    when no child's head is CHAIN_MIN_SPAN of its length away. Any other bone (its local axes
-    point off the chain, as after a re-rolled or re-oriented rest) gets the frame turned, by
-    the smallest rotation, so +Y points from its head to one child's head (the child that
-    goes on most nearly in line with the parent's chain; for a root, the farthest), and that
-    distance as its length. So capsules, recognition and joint frames do not depend on the bones'
-    local axes.
+    A bone keeps its frame when its axis points within CHAIN_MAX_ANGLE_DEG of a child's
+    head, or when no child's head is CHAIN_MIN_SPAN of its length away. Any other bone (its
+    local axes point off the chain, as after a re-rolled or re-oriented rest) gets the frame
+    turned, by the smallest rotation, so +Y points from its head to one child's head (the
+    child that goes on most nearly in line with the parent's chain; for a root, the
+    farthest). A bone with a chain keeps its length while the span to that child's head is
+    within CHAIN_TOLERANCE of it, else takes the span. Frames and lengths then depend only on
+    the heads and the bones' lengths, so capsules, recognition and joint frames do not depend
+    on the bones' local axes (up to CHAIN_MAX_ANGLE_DEG).
 
     Returns:
         (physics.Skeleton, offsets (n, 3, 3) rotation of each body frame in its bone frame,
@@ -116,7 +122,6 @@ def chain_frames(skeleton):
     """
     rest = skeleton.rest_world
     heads = rest[:, :3, 3]
-    tails = heads + rest[:, :3, 1] * skeleton.lengths_m[:, None]
     children = [[] for _ in range(len(heads))]
     for bone, parent in enumerate(skeleton.parents):
         if parent >= 0:
@@ -134,23 +139,29 @@ def chain_frames(skeleton):
             continue
         directions = heads[below] - heads[bone]
         directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
-        if (np.linalg.norm(heads[below] - tails[bone], axis=-1).min() <= CHAIN_TOLERANCE * length
-                or (directions @ rest[bone, :3, 1]).max() >= min_cos):
-            continue
-        parent = skeleton.parents[bone]
-        incoming = heads[bone] - heads[parent] if parent >= 0 else np.zeros(3)
-        if np.linalg.norm(incoming) > 1e-6:
-            child = below[int(np.argmax(directions @ incoming))]
+        along = directions @ rest[bone, :3, 1]
+        if along.max() >= min_cos:
+            child = below[int(np.argmax(along))]
         else:
-            child = below[int(np.argmax(np.linalg.norm(heads[below] - heads[bone], axis=-1)))]
-        span = heads[child] - heads[bone]
-        lengths[bone] = np.linalg.norm(span)
-        turn = _turn_onto(rest[bone, :3, 1], span / lengths[bone])
-        frames[bone, :3, :3] = turn @ rest[bone, :3, :3]
-        offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
-        turned = True
+            parent = skeleton.parents[bone]
+            incoming = heads[bone] - heads[parent] if parent >= 0 else np.zeros(3)
+            if np.linalg.norm(incoming) > 1e-6:
+                child = below[int(np.argmax(directions @ incoming))]
+            else:
+                child = below[int(np.argmax(np.linalg.norm(heads[below] - heads[bone],
+                                                           axis=-1)))]
+            span = heads[child] - heads[bone]
+            turn = _turn_onto(rest[bone, :3, 1], span / np.linalg.norm(span))
+            frames[bone, :3, :3] = turn @ rest[bone, :3, :3]
+            offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
+            turned = True
+        span = float(np.linalg.norm(heads[child] - heads[bone]))
+        if abs(span - length) > CHAIN_TOLERANCE * length:
+            lengths[bone] = span
     if not turned:
-        return skeleton, None
+        if np.array_equal(lengths, skeleton.lengths_m):
+            return skeleton, None
+        return replace(skeleton, lengths_m=lengths), None
     return replace(skeleton, rest_world=frames, lengths_m=lengths), offsets
 
 

@@ -30,7 +30,7 @@ MAX_ANGLE_RAD = 0.02
 # grows the rounding: the walk's bones agree within 1 cm, but a toe differs by up to 0.09 rad
 # and a foot by 0.04 for a frame.
 COMPARED_ASSIST = 1.0
-CASES = 2  # random cases per kind of rest pose
+CASES = 5  # random cases per kind of rest pose
 
 
 def _angle(a, b):
