@@ -157,6 +157,17 @@ def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_import
     assert report["humanoid"] and not report["fell"]
     heads = np.linalg.norm(turned[5][..., :3, 3] - standing[5][..., :3, 3], axis=-1)
     assert heads.max() < MAX_POSITION_M, heads.max()
+    # The importer gives each bone its own local axes from the rest pose, so the same joint's
+    # bone frame differs between the files by a constant turn: measured on the animated rigs
+    # (where it must be the same at every frame), then the bakes must agree per bone.
+    _, source_standing = world_bone_frames(standing[0], bvh_importer, BVH_FRAMES)
+    _, source_turned = world_bone_frames(turned[0], bvh_importer, BVH_FRAMES)
+    turn = np.linalg.inv(source_standing[0]) @ source_turned[0]
+    turn[:, :3, 3] = 0.0
+    # (1.5 mrad apart: the file's text rounds offsets and angles)
+    assert _angle(source_turned @ np.linalg.inv(turn), source_standing).max() < 5e-3
+    angles = _angle(turned[5] @ np.linalg.inv(turn), standing[5])
+    assert angles.max() < MAX_ANGLE_RAD, angles.max()
 
 
 def _random_tree(rng, count=12):
