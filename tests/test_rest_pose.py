@@ -5,14 +5,16 @@ and bake as the same motion on a rig that rests standing."""
 
 import json
 import math
+from dataclasses import replace
 
 import bpy
+import mathutils
 import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
-from active_ragdoll.physics.neutral_pose import chain_frames
+from active_ragdoll.physics.neutral_pose import CHAIN_MAX_ANGLE_DEG, chain_frames
 from blender_rigs import key_action, make_armature
 from bvh_rigs import FPS, import_bvh, mixamo_skeleton, write_bvh
 from humanoid_data import HUMANOID_BONES, make_skeleton
@@ -75,6 +77,26 @@ def test_bodies_follow_the_chain_whatever_way_the_bone_points():
                                atol=1e-12)
     turned = [i for i in range(len(offsets)) if not np.allclose(offsets[i], np.eye(3))]
     assert turned == [shin], "a hand whose palm bones start at the wrist keeps its frame"
+
+
+def test_body_axes_and_lengths_do_not_depend_on_the_bones_local_axes():
+    """A property test: each bone with children turned at random about its head (its tail
+    moves; its children's heads do not) gives every body the same axis and length."""
+    skeleton = make_skeleton()
+    expected, _ = chain_frames(skeleton)
+    has_children = np.isin(np.arange(len(skeleton.names)), skeleton.parents)
+    rng = np.random.default_rng(170)
+    for _ in range(300):
+        quats = rng.normal(size=(len(has_children), 4))
+        turns = np.array([np.array(mathutils.Quaternion(q / np.linalg.norm(q)).to_matrix())
+                          for q in quats])
+        rest = skeleton.rest_world.copy()
+        rest[has_children, :3, :3] = rest[has_children, :3, :3] @ turns[has_children]
+        got, _ = chain_frames(replace(skeleton, rest_world=rest))
+        cosines = np.sum(got.rest_world[:, :3, 1] * expected.rest_world[:, :3, 1], axis=-1)
+        assert cosines[has_children].min() >= np.cos(np.radians(CHAIN_MAX_ANGLE_DEG)) - 1e-9
+        np.testing.assert_allclose(got.lengths_m, expected.lengths_m, rtol=1e-12)
+        np.testing.assert_allclose(got.rest_world[:, :3, 3], skeleton.rest_world[:, :3, 3])
 
 
 @pytest.mark.slow
