@@ -180,7 +180,7 @@ def _bvh_rotation(rotation):
 
 
 def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
-              root_bob_m=0.01, rest_turns=None):
+              root_bob_m=0.01, rest_turns=None, along_x=False):
     """Write a BVH file of ``joints`` marching in place (``march_angles``) for ``seconds``.
 
     The first joint is the root (position and rotation channels); the others rotate. Units
@@ -188,6 +188,8 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
     ``rest_turns`` ({joint: (3, 3) rotation in Blender's frame}) turns those joints' rest
     frames: their children's offsets turn with them and the motion undoes it, so the joints'
     world positions are the same at every frame while the rest pose is not standing.
+    ``along_x`` writes every offset (end sites too) along X at its length, so the rest pose is
+    one line, and gives every joint position channels that put it back where it belongs.
     """
     turns = {name: _bvh_rotation((rest_turns or {}).get(name, np.eye(3)))
              for name, *_ in joints}
@@ -204,17 +206,21 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
         parent = next(p for n, p, _, _ in joints if n == name)
         offset = heads[name] - (heads[parent] if parent else 0.0)
         offset = (turns[parent] if parent else np.eye(3)) @ _to_bvh(offset, units_per_m)
+        if along_x and parent:
+            offset = np.array([np.linalg.norm(offset), 0.0, 0.0])
         kind = "ROOT" if parent is None else "JOINT"
         lines.append(f"{pad}{kind} {name}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {' '.join(f'{v:.5f}' for v in offset)}")
         channels = ("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
-                    if parent is None else "3 Zrotation Xrotation Yrotation")
+                    if parent is None or along_x else "3 Zrotation Xrotation Yrotation")
         lines.append(f"{pad}  CHANNELS {channels}")
         for child in children[name]:
             emit(child, depth + 1)
         if name in ends:
             end = turns[name] @ _to_bvh(np.array(ends[name]) - heads[name], units_per_m)
+            if along_x:
+                end = np.array([np.linalg.norm(end), 0.0, 0.0])
             lines.extend([f"{pad}  End Site", f"{pad}  {{",
                           f"{pad}    OFFSET {' '.join(f'{v:.5f}' for v in end)}", f"{pad}  }}"])
         lines.append(f"{pad}}}")
@@ -239,6 +245,9 @@ def write_bvh(path, joints, ends, units_per_m=100.0, fps=FPS, seconds=SECONDS,
         for name in order:
             angle = angles.get(keys[name], 0.0) if keys[name] else 0.0
             parent = next(p for n, p, _, _ in joints if n == name)
+            if along_x and parent:
+                values += list((turns[parent]) @ _to_bvh(heads[name] - heads[parent],
+                                                         units_per_m))
             local = (turns[parent] if parent else np.eye(3)) @ _bvh_rotation(
                 mathutils.Matrix.Rotation(angle, 3, "X")) @ turns[name].T
             # BVH's "Zrotation Xrotation Yrotation" is Rz @ Rx @ Ry: Blender's order YXZ.

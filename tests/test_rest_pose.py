@@ -139,7 +139,9 @@ def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
 
 def _bvh_turns(kind, joints):
     """{joint: (3, 3) rest turn} of a BVH rest pose: legs resting forward, the whole body
-    lying on its back, or every joint turned at random (a tangle)."""
+    lying on its back, or every joint turned at random (a tangle); none for along_x."""
+    if kind == "along_x":
+        return None
     if kind == "legs_forward":
         return {name: rotation("X", -90.0)[:3, :3] for name, *_ in joints
                 if any(part in name for part in ("UpLeg", "Leg", "Foot", "Toe"))}
@@ -150,14 +152,14 @@ def _bvh_turns(kind, joints):
             for name, *_ in joints}
 
 
-@pytest.mark.parametrize("kind", ["legs_forward", "lying", "tangle"])
+@pytest.mark.parametrize("kind", ["legs_forward", "lying", "tangle", "along_x"])
 def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_importer, tmp_path,
                                                                       kind):
     joints, ends = mixamo_skeleton()
     results = {}
     for name, turns in (("standing", None), (kind, _bvh_turns(kind, joints))):
         path = tmp_path / f"{name}.bvh"
-        write_bvh(path, joints, ends, rest_turns=turns)
+        write_bvh(path, joints, ends, rest_turns=turns, along_x=name == "along_x")
         obj = import_bvh(path, 0.01)
         obj.name = name
         bvh_importer.render.fps, bvh_importer.render.fps_base = FPS, 1.0
@@ -167,6 +169,9 @@ def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_import
         rest_feet = [turned[0].data.bones[f"mixamorig:{side}Foot"].head_local
                      for side in ("Left", "Right")]
         assert min(abs(foot.y) for foot in rest_feet) > 0.3, "the feet rest in front"
+    if kind == "along_x":
+        rest_heads = np.array([bone.head_local for bone in turned[0].data.bones])
+        assert np.ptp(rest_heads[:, 1:], axis=0).max() < 1e-6, "the rest is one line along X"
     assert turned[1] == standing[1]
     assert turned[2] == standing[2]
     np.testing.assert_allclose(turned[3], standing[3], rtol=1e-6)
