@@ -5,14 +5,16 @@ and bake as the same motion on a rig that rests standing."""
 
 import json
 import math
+from dataclasses import replace
 
 import bpy
+import mathutils
 import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
-from active_ragdoll.physics.neutral_pose import chain_frames
+from active_ragdoll.physics.neutral_pose import CHAIN_MAX_ANGLE_DEG, chain_frames
 from blender_rigs import key_action, make_armature
 from bvh_rigs import FPS, import_bvh, mixamo_skeleton, write_bvh
 from humanoid_data import HUMANOID_BONES, make_skeleton
@@ -30,7 +32,7 @@ MAX_ANGLE_RAD = 0.02
 # grows the rounding: the walk's bones agree within 1 cm, but a toe differs by up to 0.09 rad
 # and a foot by 0.04 for a frame.
 COMPARED_ASSIST = 1.0
-CASES = 2  # random cases per kind of rest pose
+CASES = 5  # random cases per kind of rest pose
 
 
 def _angle(a, b):
@@ -77,6 +79,26 @@ def test_bodies_follow_the_chain_whatever_way_the_bone_points():
     assert turned == [shin], "a hand whose palm bones start at the wrist keeps its frame"
 
 
+def test_body_axes_and_lengths_do_not_depend_on_the_bones_local_axes():
+    """A property test: each bone with children turned at random about its head (its tail
+    moves; its children's heads do not) gives every body the same axis and length."""
+    skeleton = make_skeleton()
+    expected, _ = chain_frames(skeleton)
+    has_children = np.isin(np.arange(len(skeleton.names)), skeleton.parents)
+    rng = np.random.default_rng(170)
+    for _ in range(300):
+        quats = rng.normal(size=(len(has_children), 4))
+        turns = np.array([np.array(mathutils.Quaternion(q / np.linalg.norm(q)).to_matrix())
+                          for q in quats])
+        rest = skeleton.rest_world.copy()
+        rest[has_children, :3, :3] = rest[has_children, :3, :3] @ turns[has_children]
+        got, _ = chain_frames(replace(skeleton, rest_world=rest))
+        cosines = np.sum(got.rest_world[:, :3, 1] * expected.rest_world[:, :3, 1], axis=-1)
+        assert cosines[has_children].min() >= np.cos(np.radians(CHAIN_MAX_ANGLE_DEG)) - 1e-9
+        np.testing.assert_allclose(got.lengths_m, expected.lengths_m, rtol=1e-12)
+        np.testing.assert_allclose(got.rest_world[:, :3, 3], skeleton.rest_world[:, :3, 3])
+
+
 @pytest.mark.slow
 def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
     source = walk_scene.objects["Humanoid"]
@@ -117,7 +139,9 @@ def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
 
 def _bvh_turns(kind, joints):
     """{joint: (3, 3) rest turn} of a BVH rest pose: legs resting forward, the whole body
-    lying on its back, or every joint turned at random (a tangle)."""
+    lying on its back, or every joint turned at random (a tangle); none for along_x."""
+    if kind == "along_x":
+        return None
     if kind == "legs_forward":
         return {name: rotation("X", -90.0)[:3, :3] for name, *_ in joints
                 if any(part in name for part in ("UpLeg", "Leg", "Foot", "Toe"))}
@@ -128,14 +152,14 @@ def _bvh_turns(kind, joints):
             for name, *_ in joints}
 
 
-@pytest.mark.parametrize("kind", ["legs_forward", "lying", "tangle"])
+@pytest.mark.parametrize("kind", ["legs_forward", "lying", "tangle", "along_x"])
 def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_importer, tmp_path,
                                                                       kind):
     joints, ends = mixamo_skeleton()
     results = {}
     for name, turns in (("standing", None), (kind, _bvh_turns(kind, joints))):
         path = tmp_path / f"{name}.bvh"
-        write_bvh(path, joints, ends, rest_turns=turns)
+        write_bvh(path, joints, ends, rest_turns=turns, along_x=name == "along_x")
         obj = import_bvh(path, 0.01)
         obj.name = name
         bvh_importer.render.fps, bvh_importer.render.fps_base = FPS, 1.0
@@ -145,6 +169,9 @@ def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_import
         rest_feet = [turned[0].data.bones[f"mixamorig:{side}Foot"].head_local
                      for side in ("Left", "Right")]
         assert min(abs(foot.y) for foot in rest_feet) > 0.3, "the feet rest in front"
+    if kind == "along_x":
+        rest_heads = np.array([bone.head_local for bone in turned[0].data.bones])
+        assert np.ptp(rest_heads[:, 1:], axis=0).max() < 1e-6, "the rest is one line along X"
     assert turned[1] == standing[1]
     assert turned[2] == standing[2]
     np.testing.assert_allclose(turned[3], standing[3], rtol=1e-6)
@@ -157,6 +184,17 @@ def test_bvh_whose_rest_pose_does_not_stand_bakes_as_the_standing_one(bvh_import
     assert report["humanoid"] and not report["fell"]
     heads = np.linalg.norm(turned[5][..., :3, 3] - standing[5][..., :3, 3], axis=-1)
     assert heads.max() < MAX_POSITION_M, heads.max()
+    # The importer gives each bone its own local axes from the rest pose, so the same joint's
+    # bone frame differs between the files by a constant turn: measured on the animated rigs
+    # (where it must be the same at every frame), then the bakes must agree per bone.
+    _, source_standing = world_bone_frames(standing[0], bvh_importer, BVH_FRAMES)
+    _, source_turned = world_bone_frames(turned[0], bvh_importer, BVH_FRAMES)
+    turn = np.linalg.inv(source_standing[0]) @ source_turned[0]
+    turn[:, :3, 3] = 0.0
+    # (1.5 mrad apart: the file's text rounds offsets and angles)
+    assert _angle(source_turned @ np.linalg.inv(turn), source_standing).max() < 5e-3
+    angles = _angle(turned[5] @ np.linalg.inv(turn), standing[5])
+    assert angles.max() < MAX_ANGLE_RAD, angles.max()
 
 
 def _random_tree(rng, count=12):
