@@ -107,7 +107,8 @@ RIGIFY_RISES_TOO_FAST = (
     "(target 1.5) at the middle of the turn from sitting onto hands and knees: rendered, "
     "the hips come off the floor onto the knees with the trunk still upright (a tall kneel) "
     "before it tips forward onto its hands. The test humanoid's peak there is 1.34 m/s. "
-    "Slowing that segment from 0.65 s to 1.1 s took the peak from 1.97 to 1.64 m/s; keeping "
+    "Each key's supports and the trunk pitched for the hands to reach the ground took the "
+    "peak from 1.97 to 1.71 m/s, slowing that segment from 0.65 s to 1.1 s to 1.64; keeping "
     "every blended pose on the ground and limiting the legs' springs to lengthen at 1 m/s "
     "changed nothing, so the limbs, not the pin or the springs, throw the hips up.")
 
