@@ -82,6 +82,7 @@ def generated_rig(rigify):
     return rig, scene, action
 
 
+@pytest.mark.slow
 def test_rigify_bake_keys_the_controls_and_the_deform_bones_follow(generated_rig):
     """Every simulated DEF bone, through the rig's constraints, lands on the simulated pose
     (1 cm, 0.02 rad) that leaves the animation by more; only controls and IK/FK switches
@@ -238,6 +239,7 @@ def test_a_control_that_cannot_move_its_bone_is_reported(walk_scene):
     assert len(far) == 1 and "worst: hand.R" in far[0]
 
 
+@pytest.mark.slow
 def test_a_switch_that_cannot_reach_fk_is_named(generated_rig):
     """A right-leg IK/FK driver made constant: no value of its switch turns the IK off, and
     the warning names the switch."""

@@ -248,6 +248,7 @@ def test_the_command_line_assigns_a_get_up_action_for_the_bake(scene_with_action
     assert world.get_up_front_action is None
 
 
+@pytest.mark.slow
 def test_the_command_line_refuses_another_rigs_action_and_an_unknown_name(scene_with_actions,
                                                                           tmp_path):
     out = tmp_path / "baked.blend"

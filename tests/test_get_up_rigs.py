@@ -134,6 +134,7 @@ BVH_GET_UPS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", [pytest.param(case, marks=marks)
                                   for case, (_, marks) in BVH_GET_UPS.items()])
 def test_a_bvh_rig_knocked_down_gets_up_and_stands(bvh_importer, tmp_path, case):
@@ -158,6 +159,7 @@ def test_the_fallen_report_of_a_cmu_rig_says_it_lies_on_its_back(bvh_importer, t
         "from the pelvis, not LowerBack, which starts at the pelvis itself")
 
 
+@pytest.mark.slow
 def test_a_bvh_rig_recovers_only_once_it_stands_again(bvh_importer, tmp_path):
     """Lying straight, a rig whose animation ends in a near-rest pose matches its joints
     within 0.1 rad; it has not recovered until it stands."""
