@@ -135,8 +135,9 @@ class RagdollSession:
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
         simulation.attach(self.features)
-        self.feet = next((feature.placer for feature in self.features
-                          if isinstance(feature, FootPlacementFeature)), None)
+        self.foot_feature = next((feature for feature in self.features
+                                  if isinstance(feature, FootPlacementFeature)), None)
+        self.feet = self.foot_feature.placer if self.foot_feature is not None else None
 
     def matches(self, source, fps, config):
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
@@ -185,6 +186,7 @@ class RagdollSession:
             rotation, position = frames.body_frames(matrix, pose)
         else:
             world = self.bridge.world_frames(matrix, pose)
+            self.foot_feature.remember(depsgraph.scene.frame_current, world)
             continuing = self.simulation.frame == depsgraph.scene.frame_current - 1
             self.feet_surfaces = self.feet.place_one(
                 world, self.feet_surfaces if continuing else None)

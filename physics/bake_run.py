@@ -148,7 +148,7 @@ def run_bake(simulations, frames, source, progress=None):
     for simulation, frames_of in zip(simulations, read):
         adapters = [feature for feature in simulation.features if feature.adapts_targets]
         for feature in adapters:
-            frames_of.world = feature.adapt_targets(simulation, frames_of.world)
+            frames_of.world = feature.adapt_targets(simulation, frames_of.world, frames)
         if adapters:
             frames_of.targets = target_from_world(simulation.ragdoll, frames_of.world)
     interactive = interactive or _may_touch(simulations, read)

@@ -31,6 +31,7 @@ from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
 from .rejoin import Rejoin
 from .support import find_legs
+from .targets import target_from_world
 from .transforms import rigid
 
 
@@ -75,9 +76,9 @@ class Feature:
     def attach(self, simulation):
         """Find this feature's parts in the compiled model of ``simulation``."""
 
-    def adapt_targets(self, simulation, world):
-        """Change the animated bone world frames (F, n, 4, 4) of the whole range before the
-        run (only when ``adapts_targets``); returns them, changed."""
+    def adapt_targets(self, simulation, world, frames):
+        """Change the animated bone world frames (F, n, 4, 4) at ``frames`` (F,) of the whole
+        range before the run (only when ``adapts_targets``); returns them, changed."""
         return world
 
     def before_frame(self, simulation, target, next_target, inputs):
@@ -343,12 +344,21 @@ class BalanceFeature(Feature):
     def before_frame(self, simulation, target, next_target, inputs):
         balance = self.balance
         rejoin, get_up = balance.rejoin, balance.get_up
+
+        def moved(target, next_target):
+            """The animation where the rejoin moved it, its feet placed there again."""
+            feet = simulation.foot_placement
+            placed = feet.placed_where_moved(simulation, rejoin) if (
+                feet is not None and rejoin.active) else None
+            return placed if placed is not None else (rejoin.apply(target),
+                                                      rejoin.apply(next_target))
+
         if get_up is None:
             rejoin.update(target)
         elif get_up.steering:
-            return get_up.targets(rejoin, target, next_target, balance.time_s,
+            return get_up.targets(rejoin, moved, target, next_target, balance.time_s,
                                   simulation.ragdoll.frame_dt_s)
-        return rejoin.apply(target), rejoin.apply(next_target)
+        return moved(target, next_target)
 
     def recorder(self, simulation, frames):
         return GetUpRecorder(self.balance.get_up) if self.balance.get_up else None
@@ -392,12 +402,46 @@ class FootPlacementFeature(Feature):
     def __init__(self, settings):
         self.settings = settings
         self.placer = None
+        # Unplaced bone world frames by frame number, and the last moved frame placed again.
+        self._unplaced, self._moved = {}, None
 
     def attach(self, simulation):
         self.placer = FootPlacer(simulation.ragdoll, self.settings)
 
-    def adapt_targets(self, simulation, world):
+    def adapt_targets(self, simulation, world, frames):
+        self._unplaced = dict(zip((int(frame) for frame in frames), world))
+        self._moved = None
         return self.placer.place(world)[0]
+
+    def remember(self, frame, world):
+        """Keep frame ``frame``'s unplaced bone world frames (n, 4, 4) (live preview places
+        one frame at a time), with the frame before it."""
+        kept = {frame: np.array(world)}
+        if frame - 1 in self._unplaced:
+            kept[frame - 1] = self._unplaced[frame - 1]
+        self._unplaced = kept
+
+    def placed_where_moved(self, simulation, rejoin):
+        """(target, next target) of the frame about to be stepped, from the animation moved by
+        ``rejoin`` (physics.rejoin.Rejoin) and its feet placed again on the surfaces where it
+        now is: the whole range was placed where the animation was. None without the
+        unplaced frames (a frame jumped to in live preview)."""
+        frame = int(simulation.frame)
+        if frame not in self._unplaced or frame + 1 not in self._unplaced:
+            return None
+        move = rejoin.matrix()
+        if self._moved is not None and self._moved[0] == (frame, move.tobytes()):
+            target, surfaces = self._moved[1], self._moved[2]
+        else:
+            target, surfaces = self._place_moved(simulation, frame, move, None)
+        next_target, next_surfaces = self._place_moved(simulation, frame + 1, move, surfaces)
+        self._moved = ((frame + 1, move.tobytes()), next_target, next_surfaces)
+        return target, next_target
+
+    def _place_moved(self, simulation, frame, move, previous):
+        frames = move @ self._unplaced[frame]
+        surfaces = self.placer.place_one(frames, previous)
+        return target_from_world(simulation.ragdoll, frames), surfaces
 
 
 class DragFeature(Feature):

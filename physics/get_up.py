@@ -323,35 +323,34 @@ class GetUp:
         return self.state in ("rising", "standing", "blending") or (
             self._catch_up_at is not None and self.balance.time_s >= self._catch_up_at)
 
-    def targets(self, rejoin, target, next_target, now, frame_dt):
+    def targets(self, rejoin, moved, target, next_target, now, frame_dt):
         """This frame's (target, next_target) during a get-up and its blend back into the
-        animation (one-frame TargetPoses, before any offset)."""
+        animation (one-frame TargetPoses, before any offset); ``moved(target, next_target)``
+        gives the animation where ``rejoin`` moved it."""
         ragdoll = self.simulation.ragdoll
         if self.state == "up":
             self._catch_up_at = None
             rejoin.catch_up(target)
             self._note_offset(rejoin)
-            return rejoin.apply(target), rejoin.apply(next_target)
+            return moved(target, next_target)
         if self.state == "standing":
             rejoin.set_offset(target)
             self._note_offset(rejoin)
             self.state = "blending"
             self._blend_from_s = now
             self._blend_pose = self._pose_at(now)
-        animated, animated_next = rejoin.apply(target), rejoin.apply(next_target)
         if self.state == "rising":
             return self._over_the_pelvis(self._pose_at(now), self._pose_at(now + frame_dt))
+        animated, animated_next = moved(target, next_target)
         blend = max(self.settings.blend_back_s, 1e-6)
-        moved = []
-        for pose, when, time in ((animated, now, 0), (animated_next, now + frame_dt, 1)):
-            fraction = _smooth((when - self._blend_from_s) / blend)
-            start = target_from_bodies(ragdoll, self._blend_pose)
-            moved.append(_blend_targets(start, pose, fraction))
+        start = target_from_bodies(ragdoll, self._blend_pose)
+        blended = [_blend_targets(start, pose, _smooth((when - self._blend_from_s) / blend))
+                   for pose, when in ((animated, now), (animated_next, now + frame_dt))]
         if now + frame_dt - self._blend_from_s >= blend:
             self.state = "up"
             self.simulation.help_limit = None
             self._catch_up_at = now + CATCH_UP_S
-        return moved[0], moved[1]
+        return blended[0], blended[1]
 
     def _over_the_pelvis(self, pose, next_pose):
         """(target, next target) of the get-up's poses moved in the ground plane so the pelvis's

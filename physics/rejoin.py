@@ -90,6 +90,13 @@ class Rejoin:
         self._shift[:2] += now[:2] - moved[:2]
         self._record()
 
+    def matrix(self):
+        """(4, 4) the rigid move of the animation: the turn about the vertical, then the shift."""
+        move = np.eye(4)
+        move[:3, :3] = self._rotation
+        move[:2, 3] = self.translation_m
+        return move
+
     @property
     def translation_m(self):
         """(2,) the offset as a shift after a turn about the world's vertical axis: the moved

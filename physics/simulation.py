@@ -6,7 +6,8 @@ import numpy as np
 
 from . import config as cfg
 from . import segments
-from .features import BalanceFeature, BallFeature, FrameInputs, LoadFeature
+from .features import (BalanceFeature, BallFeature, FootPlacementFeature, FrameInputs,
+                       LoadFeature)
 from .load import HELD_HAND_DAMPING, HELD_HAND_GAIN
 from .posture import DEFAULT_POSTURE
 from .support import (ASSIST_SETTLE_PER_S, LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST,
@@ -338,6 +339,11 @@ class Simulation:
         """The load's physics.posture.Posture, or None without a load."""
         feature = self._feature(LoadFeature)
         return feature.posture if feature else None
+
+    @property
+    def foot_placement(self):
+        """The physics.features.FootPlacementFeature, or None without one."""
+        return self._feature(FootPlacementFeature)
 
     @property
     def balance(self):

@@ -195,3 +195,45 @@ def test_a_get_up_bake_is_deterministic_and_leaves_the_source_as_it_was():
     again = action_keys(rig.animation_data.action)
     assert again.keys() == baked.keys()
     assert all(np.array_equal(again[path], baked[path]) for path in baked)
+
+
+@pytest.mark.slow
+def test_after_a_get_up_on_the_stairs_the_feet_are_placed_where_it_stands():
+    """The stairs sample hit by the heavy ball falls onto the steps and gets up; the rest of
+    its animation is moved there, and its feet are placed again on the treads where it now
+    stands (placed where the animation was, they hung 16-18 cm above them). Measured from the
+    baked rig's ankles, by ray casts into the steps, from 2.5 s after standing (the blend
+    back and the catch-up step)."""
+    import os
+
+    import bpy
+    import mathutils
+
+    from active_ragdoll.addon.bake import bake
+    from conftest import REPO
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))
+    source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
+    settings = source.active_ragdoll
+    settings.bake_to = "PHYSICS"
+    ball = settings.ball
+    ball.enabled, ball.target_bone = True, "chest"
+    ball.ball_mass_kg, ball.ball_speed_ms, ball.ball_launch_frame = 10.0, 10.0, 60
+    report = bake(source, scene, 1, 330)
+    (event,) = report["get_up"]
+    assert event["standing_frame"] is not None and not event["failed"]
+    rig = bpy.data.objects[report["physics_rig"]]
+    ankles = [rig.pose.bones[name] for name in ("foot.L", "foot.R")]
+    heights = []
+    for frame in range(event["standing_frame"] + 60, 331, 4):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        rig.hide_set(True)
+        for ankle in ankles:
+            head = rig.matrix_world @ ankle.head
+            hit, location, *_ = scene.ray_cast(depsgraph, head + mathutils.Vector((0, 0, 0.5)),
+                                               (0.0, 0.0, -1.0))
+            assert hit
+            heights.append(head.z - location.z)
+        rig.hide_set(False)
+    assert max(heights) < 0.10, "each ankle within 10 cm of the tread under it"

@@ -5,6 +5,7 @@ import os
 
 import bpy
 import numpy as np
+import pytest
 
 from active_ragdoll.addon import live
 from conftest import REPO
@@ -62,3 +63,41 @@ def test_live_preview_falls_and_gets_up_as_the_bake_does():
     (baked,) = report["get_up"]
     for key in ("fall_frame", "rest_frame", "start_frame", "standing_frame", "lying", "motion"):
         assert event[key] == baked[key], key
+
+
+@pytest.mark.slow
+def test_live_preview_places_the_feet_where_it_got_up_on_the_stairs():
+    """As the bake does (test_fallen): after a get-up on the stairs each ankle ends within
+    10 cm of the tread under it, measured on the live physics rig by ray casts."""
+    import mathutils
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    ball = source.active_ragdoll.ball
+    ball.enabled, ball.target_bone = True, "chest"
+    ball.ball_mass_kg, ball.ball_speed_ms, ball.ball_launch_frame = 10.0, 10.0, 60
+    scene.frame_end = 330
+    scene.frame_set(1)
+    live.start(source, scene)
+    try:
+        rig = bpy.data.objects[f"{source.name}_ragdoll"]
+        heights = {}
+        for frame in range(2, 331):
+            scene.frame_set(frame)
+            assert source.active_ragdoll.live, source.active_ragdoll.live_error
+            depsgraph = bpy.context.evaluated_depsgraph_get()
+            rig.hide_set(True)
+            for name in ("foot.L", "foot.R"):
+                head = rig.matrix_world @ rig.pose.bones[name].head
+                hit, location, *_ = scene.ray_cast(
+                    depsgraph, head + mathutils.Vector((0, 0, 0.5)), (0.0, 0.0, -1.0))
+                heights.setdefault(frame, []).append(head.z - location.z if hit else np.inf)
+            rig.hide_set(False)
+        (event,) = live.live_session(source.name).simulation.balance.get_up.report()
+    finally:
+        source.active_ragdoll.live = False
+        live.forget()
+    assert event["standing_frame"] is not None
+    after = [height for frame, pair in heights.items()
+             if frame >= event["standing_frame"] + 60 for height in pair]
+    assert after and max(after) < 0.10
