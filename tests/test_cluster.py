@@ -101,7 +101,10 @@ def test_a_killed_worker_loses_no_variant(cluster, tmp_path):
     process = sweep(tmp_path / "remote.blend", "--scheduler", address)
     victim, bakes = busy_worker(workers, process)
     for child in [victim] + bakes:
-        child.send_signal(signal.SIGKILL)
+        try:
+            child.send_signal(signal.SIGKILL)
+        except psutil.NoSuchProcess:
+            pass  # a bake's child process that ended between the look and the kill
     _, stderr = process.communicate(timeout=600)
     assert process.returncode == 0, stderr
     assert victim_process(workers, victim).wait(timeout=10) == -signal.SIGKILL
