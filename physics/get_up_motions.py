@@ -24,6 +24,7 @@ import numpy as np
 
 from .segments import bone_side
 from .support import upper_trunk
+from .transforms import rotation_onto
 
 
 @dataclass(frozen=True)
@@ -111,24 +112,6 @@ GET_UP_MOTIONS = {
 # Segments that pitch with the trunk when hands must reach the ground, and how far (rad).
 TRUNK_CHAIN = ("spine", "chest", "neck", "head")
 MAX_PITCH_RAD = 1.0
-
-
-def _rotation_between(a, b):
-    """(3, 3) least rotation taking unit vector ``a`` to unit vector ``b``."""
-    axis = np.cross(a, b)
-    sine, cosine = np.linalg.norm(axis), float(np.dot(a, b))
-    if sine < 1e-9:
-        if cosine > 0.0:
-            return np.eye(3)
-        helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        axis = np.cross(a, helper)
-        axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)
-    axis = axis / sine
-    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                     [-axis[1], axis[0], 0.0]])
-    angle = np.arctan2(sine, cosine)
-    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
 
 
 def _pitched(key, pitch):
@@ -247,7 +230,7 @@ class GetUpPoser:
             wanted = self._direction(key, body)
             if wanted is not None:
                 current = carried @ neutral[body, :3, 1]
-                carried = _rotation_between(current, frame @ (wanted / np.linalg.norm(wanted))) \
+                carried = rotation_onto(current, frame @ (wanted / np.linalg.norm(wanted))) \
                     @ carried
             delta[body] = carried
             heads[body] = heads[parent] + delta[parent] @ (neutral[body, :3, 3]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .recognition import recognise
+from .transforms import rotation_onto
 
 # A pose stands when the legs' and trunk's bones point along the body's axis this well on
 # average (cosine; 0.8 is about 37 degrees).
@@ -87,22 +88,6 @@ def pose_skeleton(skeleton, world):
     return replace(skeleton, rest_world=np.asarray(world, dtype=float))
 
 
-def _turn_onto(start, end):
-    """(3, 3) smallest rotation taking unit vector ``start`` onto unit vector ``end``."""
-    axis = np.cross(start, end)
-    sine, cosine = np.linalg.norm(axis), float(np.dot(start, end))
-    if sine < 1e-12:
-        if cosine > 0.0:
-            return np.eye(3)
-        axis = np.cross(start, np.eye(3)[np.argmin(np.abs(start))])
-        axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)
-    axis /= sine
-    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                      [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + sine * cross + (1.0 - cosine) * cross @ cross
-
-
 def chain_frames(skeleton):
     """The skeleton in its bodies' frames: each bone's +Y follows its chain.
 
@@ -151,7 +136,7 @@ def chain_frames(skeleton):
                 child = below[int(np.argmax(np.linalg.norm(heads[below] - heads[bone],
                                                            axis=-1)))]
             span = heads[child] - heads[bone]
-            turn = _turn_onto(rest[bone, :3, 1], span / np.linalg.norm(span))
+            turn = rotation_onto(rest[bone, :3, 1], span / np.linalg.norm(span))
             frames[bone, :3, :3] = turn @ rest[bone, :3, :3]
             offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
             turned = True

@@ -144,3 +144,19 @@ def quat_nlerp(q0, q1, fraction):
     q1 = np.where((q0 * q1).sum(-1, keepdims=True) < 0.0, -q1, q1)
     blend = q0 + fraction * (q1 - q0)
     return blend / np.sqrt((blend * blend).sum(-1, keepdims=True))
+
+
+def rotation_onto(start, end):
+    """(3, 3) smallest rotation taking unit vector ``start`` onto unit vector ``end``."""
+    axis = np.cross(start, end)
+    sine, cosine = np.linalg.norm(axis), float(np.dot(start, end))
+    if sine < 1e-12:
+        if cosine > 0.0:
+            return np.eye(3)
+        axis = np.cross(start, np.eye(3)[np.argmin(np.abs(start))])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    axis /= sine
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                      [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + sine * cross + (1.0 - cosine) * cross @ cross
