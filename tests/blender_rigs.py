@@ -82,3 +82,13 @@ def action_keys(action):
                     curve.keyframe_points.foreach_get("co", co)
                     keys[(curve.data_path, curve.array_index)] = co
     return keys
+
+
+def scene_sharing_objects(scene, name="Other"):
+    """A new scene (not the context's) with ``scene``'s frame rate and every one of its
+    objects linked into it."""
+    other = bpy.data.scenes.new(name)
+    other.render.fps, other.render.fps_base = scene.render.fps, scene.render.fps_base
+    for obj in scene.objects:
+        other.collection.objects.link(obj)
+    return other

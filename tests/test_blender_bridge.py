@@ -8,7 +8,7 @@ from active_ragdoll.addon.armature_io import ArmatureBridge, basis_channels
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession, build_sessions
 from active_ragdoll.physics import RagdollError
-from blender_rigs import action_keys, axis_angle, key_action, make_armature
+from blender_rigs import action_keys, axis_angle, key_action, make_armature, scene_sharing_objects
 from humanoid_data import HUMANOID_BONES
 
 ARM_KEYS = {
@@ -214,10 +214,7 @@ def test_a_bake_reads_the_animation_of_the_scene_it_is_given(walk_scene):
     source.active_ragdoll.bake_to = "PHYSICS"
     report = bake(source, walk_scene, 1, 12)
     expected = action_keys(bpy.data.actions[report["output_action"]])
-    other = bpy.data.scenes.new("Other")
-    other.render.fps, other.render.fps_base = walk_scene.render.fps, walk_scene.render.fps_base
-    for obj in walk_scene.objects:
-        other.collection.objects.link(obj)
+    other = scene_sharing_objects(walk_scene)
     walk_scene.frame_set(30)  # the context's scene shows another pose
     assert bpy.context.scene is not other
     report = bake(source, other, 1, 12)

@@ -11,6 +11,7 @@ from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.source_bake import TRACK, show_animation
 from active_ragdoll.addon.summary import summary_line
 from blender_rigs import action_keys as key_coordinates
+from blender_rigs import scene_sharing_objects
 from key_hashes import action_fingerprint
 from test_bake_to_source import rotation_angle
 
@@ -262,10 +263,7 @@ def test_a_control_rig_bake_of_a_scene_that_is_not_the_context_s(generated_rig):
     rig, scene, _ = generated_rig
     report = bake(rig, scene, 1, 8)
     expected = key_coordinates(bpy.data.actions[report["output_action"]])
-    other = bpy.data.scenes.new("Other")
-    other.render.fps, other.render.fps_base = scene.render.fps, scene.render.fps_base
-    for obj in scene.objects:
-        other.collection.objects.link(obj)
+    other = scene_sharing_objects(scene)
     scene.frame_set(12)
     assert bpy.context.scene is not other
     report = bake(rig, other, 1, 8)
