@@ -3,15 +3,14 @@ Mixamo, Unreal names turned 90 degrees), knocked down by a heavy ball, fall, lie
 up through the built-in motions (no artist clip) and end standing. Measured on the baked
 physics rig's bones, frame by frame."""
 
-import math
 
 import bpy
 import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from bvh_rigs import FPS, import_bvh, write_bvh
-from test_real_rigs import BVH_CASES
+from bvh_rigs import FPS
+from test_real_rigs import bvh_rig
 
 TOTAL_MASS_KG = 70.0
 BALL_MASS_KG, BALL_SPEED_MS = 10.0, 10.0
@@ -85,20 +84,6 @@ def generated_rigify_rig():
     rig = bpy.context.active_object
     assert rig.name == "rig"
     return rig
-
-
-def bvh_rig(case, folder):
-    """The BVH of test_real_rigs' ``case`` marching in place for 4 s, imported with Blender's
-    importer, scaled and turned as there; after its last frame it stands in its last pose."""
-    skeleton, import_scale, object_scale, turn_deg = BVH_CASES[case]
-    joints, ends = skeleton()
-    path = folder / f"{case}.bvh"
-    write_bvh(path, joints, ends)
-    obj = import_bvh(path, import_scale)
-    obj.scale = (object_scale,) * 3
-    obj.rotation_euler = (0.0, 0.0, math.radians(turn_deg))
-    bpy.context.view_layer.update()
-    return obj
 
 
 RIGIFY_RISES_TOO_FAST = (

@@ -230,16 +230,23 @@ def _bvh_expected(case):
     return _expected(table)
 
 
-@pytest.mark.parametrize("case", list(BVH_CASES))
-def test_bvh_import_builds_and_tracks(bvh_importer, tmp_path, case):
+def bvh_rig(case, folder):
+    """The BVH of ``case`` marching in place for 4 s, imported with Blender's
+    importer, scaled and turned as there; after its last frame it stands in its last pose."""
     skeleton, import_scale, object_scale, turn_deg = BVH_CASES[case]
     joints, ends = skeleton()
-    path = tmp_path / f"{case}.bvh"
+    path = folder / f"{case}.bvh"
     write_bvh(path, joints, ends)
     obj = import_bvh(path, import_scale)
     obj.scale = (object_scale,) * 3
     obj.rotation_euler = (0.0, 0.0, math.radians(turn_deg))
     bpy.context.view_layer.update()
+    return obj
+
+
+@pytest.mark.parametrize("case", list(BVH_CASES))
+def test_bvh_import_builds_and_tracks(bvh_importer, tmp_path, case):
+    obj = bvh_rig(case, tmp_path)
     _assert_roles(obj, _bvh_expected(case))
     report = _assert_bake(obj, bvh_importer, FPS)
     assert report["root_height_m"]["min"] > 0.85, "stands at full height, in metres"
