@@ -308,8 +308,9 @@ def physics_report(record, config):
         targets = moved_targets(targets, record.frames, balance.rejoin.events)
     layout, ragdoll = simulation.ragdoll.layout, simulation.ragdoll
     measures = log.summary(targets)
-    feet = next((feature.placer for feature in simulation.features
-                 if isinstance(feature, FootPlacementFeature)), None)
+    placement = next((feature for feature in simulation.features
+                      if isinstance(feature, FootPlacementFeature)), None)
+    feet = placement.placer if placement is not None else None
     warnings = []
     limit = measures["divergence_limit_m"]
     if measures["diverged"]:
@@ -340,7 +341,9 @@ def physics_report(record, config):
     report.update(role_report(layout))
     report.update(world_summary(simulation, log, targets, feet))
     surface_below = feet.surface_below if feet is not None else None
-    planted, legs = planted_feet(log, targets, surface_below)
+    animated_heights = (placement.animated_foot_heights(simulation, record.frames)
+                        if placement is not None else None)
+    planted, legs = planted_feet(log, targets, surface_below, animated_heights)
     report["external_help"] = external_help(log, planted)
     report["fallen"] = fallen_state(log, targets, measures["fall_frame"])
     report["feet"] = feet_figures(log, planted, legs, surface_below)

@@ -18,15 +18,27 @@ PLANTED_HEIGHT_M = 0.03
 FLOAT_HEIGHT_M = 0.01
 
 
-def planted_feet(log, targets, surface_below=None):
-    """(F, legs) whether each leg's foot is planted in the animation (as stepped: after foot
-    placement), and the legs ([{role: body}], left first)."""
+def planted_feet(log, targets, surface_below=None, animated_heights=None):
+    """(F, legs) whether each leg's foot is planted in the animation, and the legs
+    ([{role: body}], left first).
+
+    A foot is planted while its target (as stepped: after foot placement and any rejoin)
+    moves less than PLANTED_SPEED_M_PER_FRAME horizontally and the animation's own foot is
+    within PLANTED_HEIGHT_M of the lowest it gets. That height is ``animated_heights``
+    (F, legs): each foot's centre of mass above the animation's floor before foot placement,
+    m (FootPlacementFeature.animated_foot_heights). Without it, the targets' height over
+    ``surface_below`` is used. Foot placement lifts a foot whose toes are over a higher
+    step by a clearance, so the placed height would miss planted frames on stairs.
+    """
     legs = find_legs(log.simulation.ragdoll.layout)
     count = len(log.frames)
     if not legs:
         return np.zeros((count, 0), dtype=bool), legs
     feet = targets.com_pos[:, [leg["foot"] for leg in legs]]
-    height = feet[..., 2] - _surface(feet, surface_below)
+    if animated_heights is None:
+        height = feet[..., 2] - _surface(feet, surface_below)
+    else:
+        height = np.asarray(animated_heights, dtype=float)
     speed = np.zeros(feet.shape[:2])
     speed[1:] = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1)
     speed[0] = speed[1] if count > 1 else 0.0
