@@ -100,7 +100,7 @@ class RagdollSession:
         self.balance = balance_settings(source, self.bridge, fps)
         self.foot_settings = foot_settings(source)
         self.prop_features = prop_features(source)
-        self.feet_surfaces = None
+        self.feet_placed = None
         self.last_target = None
         self.last_grab = False
         self._live_frames = None
@@ -188,8 +188,8 @@ class RagdollSession:
             world = self.bridge.world_frames(matrix, pose)
             self.foot_feature.remember(depsgraph.scene.frame_current, world)
             continuing = self.simulation.frame == depsgraph.scene.frame_current - 1
-            self.feet_surfaces = self.feet.place_one(
-                world, self.feet_surfaces if continuing else None)
+            self.feet_placed = self.feet.place_one(
+                world, self.feet_placed if continuing else None)
             bodies = world[self.layout.bones]
             rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
         return pose, frames.target(rotation, position), bool(source.active_ragdoll.load.grab)

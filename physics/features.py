@@ -442,17 +442,17 @@ class FootPlacementFeature(Feature):
             return None
         move = rejoin.matrix()
         if self._moved is not None and self._moved[0] == (frame, move.tobytes()):
-            target, surfaces = self._moved[1], self._moved[2]
+            target, placed = self._moved[1], self._moved[2]
         else:
-            target, surfaces = self._place_moved(simulation, frame, move, None)
-        next_target, next_surfaces = self._place_moved(simulation, frame + 1, move, surfaces)
-        self._moved = ((frame + 1, move.tobytes()), next_target, next_surfaces)
+            target, placed = self._place_moved(simulation, frame, move, None)
+        next_target, next_placed = self._place_moved(simulation, frame + 1, move, placed)
+        self._moved = ((frame + 1, move.tobytes()), next_target, next_placed)
         return target, next_target
 
     def _place_moved(self, simulation, frame, move, previous):
         frames = move @ self._unplaced[frame]
-        surfaces = self.placer.place_one(frames, previous)
-        return target_from_world(simulation.ragdoll, frames), surfaces
+        placed = self.placer.place_one(frames, previous)
+        return target_from_world(simulation.ragdoll, frames), placed
 
 
 class DragFeature(Feature):

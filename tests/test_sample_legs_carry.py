@@ -45,9 +45,10 @@ def test_the_walk_is_carried_by_its_legs_where_the_pin_carried_half():
 
 
 @pytest.mark.xfail(strict=True, reason="planted-foot slip on the walk is 0.35 cm per frame "
-                   "(0.36 with the old pin; target 0.3): the worst frames (1.0-1.7 cm) are "
-                   "the last of a stance, where the simulated heel already rises onto the "
-                   "toes and the ankle moves while the animation's foot is still planted")
+                   "(target 0.3): the stance foot moves with the pelvis, which runs up to 2 cm "
+                   "ahead of and behind its target over a stride, and the ground's force on "
+                   "it spikes to 3-5 times the weight at the start of every other frame and "
+                   "falls to zero within it")
 def test_the_walks_planted_feet_slip_less_than_3_mm_per_frame():
     assert bake_sample("walk")["feet"]["slip_cm_per_frame"]["mean"] <= 0.3
 
@@ -108,13 +109,67 @@ def test_stairs_and_terrain_put_their_weight_on_the_feet():
         assert new["feet"]["net_slide_cm_max"] < 10.0
 
 
+def baked_knee_flexion(report):
+    """(F, 2) flexion of the baked physics rig's left and right knees, degrees: the angle
+    between thigh (hip to knee) and shin (knee to ankle), from its bones frame by frame."""
+    rig, scene = bpy.data.objects[report["physics_rig"]], bpy.context.scene
+    flexion = []
+    for frame in range(report["frame_start"], report["frame_end"] + 1):
+        scene.frame_set(frame)
+        row = []
+        for side in "LR":
+            hip, knee, ankle = (np.array(rig.matrix_world @ rig.pose.bones[f"{bone}.{side}"].head)
+                                for bone in ("thigh", "shin", "foot"))
+            thigh, shin = knee - hip, ankle - knee
+            cosine = thigh @ shin / (np.linalg.norm(thigh) * np.linalg.norm(shin))
+            row.append(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+        flexion.append(row)
+    return np.array(flexion)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on the stairs both feet are in the air in 7 frames "
-                   "where the animation has one planted (21 on the terrain), and on the "
-                   "terrain a planted foot floats more than 1 cm above the ground in 8.5% "
-                   "of its planted frames (3.6% on the stairs)")
-def test_stairs_keep_a_foot_on_the_ground_whenever_the_animation_does():
+def test_the_stairs_are_climbed_on_the_treads_without_knee_snaps():
+    """The feet stand on every tread they are planted on, and the knees do not snap.
+
+    Before foot placement eased the body up each riser, the body was thrown 20 cm above its
+    target at every step: the planted feet floated in 52% of the frames, no foot touched
+    anything in 104, and the knees turned by up to 61 degrees in a frame (27 times).
+    """
+    report = bake_sample("stairs")
+    steps = [o for o in bpy.data.objects if o.name.startswith("Step")]
+    top = max(o.matrix_world.translation.z + o.dimensions.z / 2 for o in steps)
+    assert not report["fell"]
+    assert report["root_height_m"]["max"] > report["root_rest_height_m"] + 0.9 * top
+    feet = report["feet"]
+    assert feet["planted_foot_frames"] > 200, "the climb's planted frames are all counted"
+    assert feet["floating_share"] <= 0.05
+    assert feet["frames_without_contact"] == 0
+    assert feet["net_slide_cm_max"] <= 3.0
+    assert report["external_help"]["mean_fraction_of_weight"] <= 0.10
+    snaps = np.abs(np.diff(baked_knee_flexion(report), axis=0))
+    assert snaps.max() <= 20.0, f"a knee turned {snaps.max():.0f} degrees in one frame"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="planted-foot slip is 0.43 cm per frame on the stairs "
+                   "and 0.51 on the terrain (target 0.3): as on the walk, the stance foot "
+                   "moves with the pelvis's 2 cm stride-long tracking error, and the ground "
+                   "force on it spikes at each frame's start")
+def test_stairs_and_terrain_feet_slip_less_than_3_mm_per_frame():
     for name in ("stairs", "terrain"):
-        feet = bake_sample(name)["feet"]
-        assert feet["frames_without_contact"] == 0
-        assert feet["floating_share"] <= 0.05
+        assert bake_sample(name)["feet"]["slip_cm_per_frame"]["mean"] <= 0.3, name
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="on the terrain a planted foot floats more than 1 cm "
+                   "above the ground in 7% of its planted frames, both feet are in the air in "
+                   "10 frames where the animation has one planted, and a stance foot slides "
+                   "9.5 cm (frames 111-124): the stance foot rolls onto its toes and leaves "
+                   "the ground before the other lands, because foot placement stands the foot "
+                   "flat at the highest ground under its sole while the sim's foot rests "
+                   "tilted on the lower ground, so the leg's joint targets are 3 cm short")
+def test_terrain_keeps_a_foot_on_the_ground_whenever_the_animation_does():
+    feet = bake_sample("terrain")["feet"]
+    assert feet["frames_without_contact"] == 0
+    assert feet["floating_share"] <= 0.05
+    assert feet["net_slide_cm_max"] <= 3.0

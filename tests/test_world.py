@@ -98,14 +98,9 @@ def test_stairs_sample_is_climbed():
     assert report["foot_surface_error_m"]["mean"] < 0.02
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "The heels catch the steps' edges: each time the rear foot steps up, foot placement raises "
-    "the body's target a whole riser (20 cm) in one frame, and the rear heel is driven into "
-    "the step it leaves (4.7-5.9 cm for a frame at frames 66, 79, 92, 119, 132, 145), and the "
-    "knees turn by more than 20 degrees in a frame 27 times (60 at most). Smoothing the rise "
-    "(tried: 0.6 m/s for the body, 1-2 m/s per foot) took the knees under 26 degrees but "
-    "left the planted feet above the treads in 27-42% of frames."))
 def test_stairs_toes_do_not_sink_into_the_steps():
+    """The heels used to sink 4.7-5.9 cm into the step they left: foot placement raised the
+    body's target a whole riser in one frame, and the rear foot was driven into its step."""
     _, report = _bake_scene("stairs")
     assert report["deepest_penetration_m"] < 0.02
 
