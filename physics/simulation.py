@@ -317,7 +317,6 @@ class Simulation:
         the balance; see physics.support."""
         if self.legs_carry:
             rows[:, self._motor_ctrl] += self.support.update(target, next_target)
-            self._anchor_stance_springs(rows, target, next_target)
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return
@@ -325,25 +324,6 @@ class Simulation:
                 self.config.assist, LOST_CONTACT_ASSIST)
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))
-
-    def _anchor_stance_springs(self, rows, target, next_target):
-        """Set a stance leg's spring length in ``rows`` (substeps, nu) from where its foot
-        is, not where the animation puts it: the spring then holds the pelvis at its target
-        height over the real foot. From the target foot, a foot standing on a bump 3 cm above
-        the surface foot placement found under it pushed the body 3-6 cm above its target
-        and off the ground (the terrain sample's double stances)."""
-        stance = self.support.stance
-        if not stance.any():
-            return
-        feet = self.data.site_xpos[self.support.foot_sites][stance]
-        pelvis0, pelvis1 = target.com_pos[0], next_target.com_pos[0]
-        fractions = self._substep_fractions[:, None, None]
-        pelvis = pelvis0 + fractions[..., 0] * (pelvis1 - pelvis0)
-        length = np.linalg.norm(pelvis[:, None, :] - feet[None], axis=-1)
-        change = (np.linalg.norm(pelvis1 - feet, axis=-1)
-                  - np.linalg.norm(pelvis0 - feet, axis=-1))
-        columns = self._leg_ctrl[stance]
-        rows[:, columns] = length + (LEG_SPRING_LEAD_S / self.ragdoll.frame_dt_s) * change
 
     def _feature(self, kind):
         return next((feature for feature in self.features if isinstance(feature, kind)), None)

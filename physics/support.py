@@ -54,10 +54,6 @@ LEG_SPRING_LEAD_S = 2.0 * LEG_SPRING_DAMPING_RATIO / (2.0 * np.pi * LEG_SPRING_H
 # degrees counted as 60 (a leg that far over would throw the body sideways).
 MIN_LEG_UPRIGHT = 0.5
 LEG_ROLES = ("thigh", "shin", "foot", "toe")
-# A leg that stood at the frame before still stands while its foot is less than this above
-# where it last touched the ground: a heel that bounces a few millimetres clear at the instant
-# stance is sampled has not left the ground; a foot lifted into its swing soon has.
-STANCE_KEEP_M = 0.01
 
 
 class LegSupport:
@@ -98,14 +94,11 @@ class LegSupport:
         self._jacr = np.zeros((3, model.nv))
         self._error, self._goal_spin = np.zeros(3), np.zeros(3)
         self.torque = np.zeros((len(ragdoll.joint_dof_adr), 3))
-        self.foot_sites = [model.site(f"{ragdoll.prefix}{ragdoll.layout.names[foot]}_com").id
+        self._foot_sites = [model.site(f"{ragdoll.prefix}{ragdoll.layout.names[foot]}_com").id
                             for foot in self.feet]
         self._ground = model.geom_group == ENVIRONMENT_GROUP
         self.share = self.turn_share = 0.0
         self.stance = np.zeros(len(legs), dtype=bool)
-        # Each leg's last ground contact (sole point, body id), and its foot's height then (m).
-        self._last_sole = [None] * len(legs)
-        self._contact_height = np.zeros(len(legs))
 
     def set_share(self, share, turn_share):
         """Set the fractions (0..) of the root's balance the legs make: of its weight and
@@ -135,8 +128,8 @@ class LegSupport:
         """
         self.torque[:] = 0.0
         legs, ranks, positions = self._ground_contacts()
-        soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
-        stance = self._keep_stance(soles)
+        stance = np.zeros(len(self.legs), dtype=bool)
+        stance[legs] = True
         self.stance = stance
         if self.share <= 0.0 or not stance.any():
             self._write_springs(np.zeros(len(self.legs)), 0.0)
@@ -144,8 +137,7 @@ class LegSupport:
         model, data = self.simulation.model, self.simulation.data
         mujoco.mj_comPos(model, data)
         mass, com = self._centre_of_mass()
-        soles = [sole if sole is not None else self._last_sole[leg] if stance[leg] else None
-                 for leg, sole in enumerate(soles)]
+        soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
         shares = self._leg_shares(soles, com, stance)
         self._write_springs(shares * self.share, mass)
         if self.turn_share <= 0.0:
@@ -159,22 +151,6 @@ class LegSupport:
             tau = -self._jacr[:, self._leg_dofs[leg]].T @ (leg_share * turn)
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
-
-    def _keep_stance(self, soles):
-        """(legs,) whether each leg stands: its sole touches the ground now, or it stood at
-        the frame before and its foot has risen less than STANCE_KEEP_M since it last
-        touched. Stance is sampled once a frame, and a foot that bounced clear for that
-        instant switched its spring off, and the pin's lost-contact share on, every other
-        frame (the walk's stance foot lost contact in alternate frames and slid with it)."""
-        heights = self.simulation.data.site_xpos[self.foot_sites, 2]
-        stance = np.array([sole is not None for sole in soles])
-        for leg, sole in enumerate(soles):
-            if sole is not None:
-                self._last_sole[leg], self._contact_height[leg] = sole, heights[leg]
-            elif (self.stance[leg] and self._last_sole[leg] is not None
-                  and heights[leg] - self._contact_height[leg] < STANCE_KEEP_M):
-                stance[leg] = True
-        return stance
 
     def _pelvis_torque(self, target, next_target):
         """(3,) world torque of the root pin's orientation servo at full strength and
@@ -211,7 +187,7 @@ class LegSupport:
             kp, kv = leg_share * self.mass_kg * omega**2, leg_share * self.mass_kg * damping
             push = 0.0
             if leg_share > 0.0:
-                line = pelvis - data.site_xpos[self.foot_sites[leg]]
+                line = pelvis - data.site_xpos[self._foot_sites[leg]]
                 upright = max(line[2] / max(np.linalg.norm(line), 1e-6), MIN_LEG_UPRIGHT)
                 push = leg_share * mass * cfg.GRAVITY_MS2 / upright
             model.actuator_gainprm[spring, 0] = kp
