@@ -197,6 +197,7 @@ def _key_character(session, source, record, object_matrices, scene, progress):
         "fps": float(session.fps),
         "output_action": action.name,
         "neutral_pose": session.neutral.label,
+        "neutral_pose_fitted": session.neutral.fitted,
         "source_action": source_action,
         "control_rig": controls,
         "warnings": list(session.warnings) + physics_warnings,

@@ -5,7 +5,10 @@ its neutral pose. The rest pose is used when it is a standing humanoid in any or
 (lying on its back stands as well as upright: only the bones' directions relative to each
 other count). Otherwise the most upright frame of the animation is used, so a motion-capture
 rig whose rest pose is a tangle (every bone along its parent's X axis, legs forward) gets the
-roles and joint ranges of the same skeleton standing.
+roles and joint ranges of the same skeleton standing. That frame is then stood up
+(stand_up): a mid-stride frame's bent knee and pitched feet would otherwise centre the joint
+frames and cones on a stride, put the heel spheres off the sole and make the get-up stand
+into the stride.
 """
 
 from dataclasses import dataclass, replace
@@ -32,6 +35,21 @@ CHAIN_MAX_ANGLE_DEG = 1.0
 CHAIN_MIN_SPAN = 0.75
 LEG_ROLES = ("thigh", "shin")
 TRUNK_ROLES = ("spine", "chest", "neck")
+# stand_up points these bones along the body's axis (trunk and head up, legs down), these
+# along their parent (straight elbows and wrists, as in a T- or A-pose), and these forward at
+# the slope the lower foot has in the frame.
+STAND_UP_ROLES = TRUNK_ROLES + ("head",)
+STAND_DOWN_ROLES = LEG_ROLES
+IN_LINE_ROLES = ("forearm", "hand")
+FOOT_ROLES = ("foot", "toe")
+# A frame whose every such bone is within this angle of its standing direction is used as it
+# is. The sample humanoid rests with its knees bent 5.1 degrees, elbows 5.4 and wrists 5.8:
+# a frame that stands as well as such a rest pose keeps its exact pose (a walk whose first
+# frame is its rest pose bakes within 2 mm and 0.01 rad of the rig resting standing, as
+# before), while a mid-stride frame (knee bent 51 degrees) is stood up. Turning each bone
+# only onto this cone instead was tried and is worse: the turns add up along a leg (knee
+# 20 degrees, ankle 113) and put the heel spheres 13-17 mm off the sole.
+STAND_TOLERANCE_DEG = 10.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +65,7 @@ class NeutralPose:
         stands: whether that pose is a standing humanoid (False: the generic ragdoll or a
             humanoid that could not be stood up; the report warns).
         score: standing_score of the pose (-inf when not a humanoid).
+        fitted: whether the frame's pose was stood up (stand_up) before use.
     """
 
     skeleton: object
@@ -54,6 +73,7 @@ class NeutralPose:
     label: object
     stands: bool
     score: float
+    fitted: bool = False
 
 
 def standing_score(skeleton, bone_roles):
@@ -81,6 +101,116 @@ def standing_score(skeleton, bone_roles):
         return -np.inf
     axis /= norm
     return float(np.mean(np.concatenate([-(legs @ axis), trunk @ axis])))
+
+
+def _body_axis(skeleton, bone_roles):
+    """(up (3,), forward (3,)) unit axes of a humanoid pose, or None when degenerate.
+
+    Up is standing_score's axis; forward is left (left thigh's head minus the right's, made
+    perpendicular to up) crossed with up, so a character with its left along +X and up along
+    +Z faces -Y, as Blender's front view shows it."""
+    roles, sides = np.array(bone_roles.roles), np.array(bone_roles.sides)
+    direction = skeleton.rest_world[:, :3, 1]
+    heads = skeleton.rest_world[:, :3, 3]
+    legs, trunk = np.isin(roles, LEG_ROLES), np.isin(roles, TRUNK_ROLES)
+    thighs = {side: np.flatnonzero((roles == "thigh") & (sides == side)) for side in "LR"}
+    if not legs.any() or not trunk.any() or not all(len(t) for t in thighs.values()):
+        return None
+    up = direction[trunk].mean(axis=0) - direction[legs].mean(axis=0)
+    left = heads[thighs["L"]].mean(axis=0) - heads[thighs["R"]].mean(axis=0)
+    if np.linalg.norm(up) < 1e-9:
+        return None
+    up /= np.linalg.norm(up)
+    left -= (left @ up) * up
+    if np.linalg.norm(left) < 1e-9:
+        return None
+    forward = np.cross(left / np.linalg.norm(left), up)
+    return up, forward
+
+
+def stand_up(skeleton, bone_roles):
+    """The pose of a recognised humanoid stood up by its chains, bone lengths kept.
+
+    Unless every bone named here is within STAND_TOLERANCE_DEG of its standing direction
+    already, each is turned about its head, by the smallest rotation, onto it: spine, chest,
+    neck and head along the body's axis, thighs and shins against it (straight legs,
+    upright trunk); forearms and hands along their parents (straight elbows and wrists);
+    feet and toes forward at the slope to the axis that the lower foot and its toe have in
+    the pose (the foot on the ground), so a foot bone that runs down to the ball keeps that
+    slope. The pelvis turns so that its spine starts straight above it. Every other bone
+    (clavicles, upper arms, fingers) keeps its pose relative to its parent and moves with
+    it. The axes come from the pose itself (_body_axis), so the result does not depend on
+    the pose's orientation.
+
+    Args:
+        skeleton: physics.Skeleton in body frames (chain_frames: +Y along each chain).
+        bone_roles: recognition.BoneRoles of that pose.
+
+    Returns:
+        (n, 4, 4) rigid world frames of the stood-up pose, or None when no bone needed
+        turning or the pose has no body axis (not a humanoid, legs and trunk that cancel
+        out, no left and right thigh).
+    """
+    axes = _body_axis(skeleton, bone_roles) if bone_roles.humanoid else None
+    if axes is None:
+        return None
+    up, forward = axes
+    world, parents = skeleton.rest_world, skeleton.parents
+    roles, sides, pelvis = bone_roles.roles, bone_roles.sides, bone_roles.pelvis
+    directions = {bone: up for bone, role in enumerate(roles) if role in STAND_UP_ROLES}
+    directions.update({bone: -up for bone, role in enumerate(roles)
+                       if role in STAND_DOWN_ROLES})
+    feet = [bone for bone, role in enumerate(roles) if role == "foot"]
+    if feet:
+        planted = sides[min(feet, key=lambda bone: float(world[bone, :3, 3] @ up))]
+        for role in FOOT_ROLES:
+            bones = [bone for bone, name in enumerate(roles) if name == role]
+            lower = [bone for bone in bones if sides[bone] == planted] or bones
+            if bones:
+                rise = float(np.clip(np.mean(world[lower, :3, 1] @ up), -1.0, 1.0))
+                directions.update({bone: np.sqrt(1.0 - rise * rise) * forward + rise * up
+                                   for bone in bones})
+    in_line = {bone for bone, role in enumerate(roles)
+               if role in IN_LINE_ROLES and parents[bone] >= 0}
+    cosines = [float(world[bone, :3, 1] @ direction) for bone, direction in directions.items()]
+    cosines += [float(world[bone, :3, 1] @ world[parents[bone], :3, 1]) for bone in in_line]
+    spine = [bone for bone, parent in enumerate(bone_roles.body_parents)
+             if parent == pelvis and roles[bone] in STAND_UP_ROLES]
+    pelvis_turn = None
+    if spine:
+        rise = world[spine[0], :3, 3] - world[pelvis, :3, 3]
+        if np.linalg.norm(rise) > 1e-6:
+            rise /= np.linalg.norm(rise)
+            cosines.append(float(rise @ up))
+            pelvis_turn = rotation_onto(rise, up)
+    if min(cosines) >= np.cos(np.radians(STAND_TOLERANCE_DEG)):
+        return None
+    stood = world.copy()
+    for bone in _parents_first(parents):
+        parent = parents[bone]
+        if parent >= 0:
+            stood[bone] = stood[parent] @ np.linalg.solve(world[parent], world[bone])
+        if bone == pelvis and pelvis_turn is not None:
+            turn = pelvis_turn
+        elif bone in in_line:
+            turn = rotation_onto(stood[bone, :3, 1], stood[parent, :3, 1])
+        elif bone in directions:
+            turn = rotation_onto(stood[bone, :3, 1], directions[bone])
+        else:
+            continue
+        stood[bone, :3, :3] = turn @ stood[bone, :3, :3]
+    return stood
+
+
+def _parents_first(parents):
+    """Bone indices ordered so that every parent comes before its children."""
+    depth = np.zeros(len(parents), dtype=int)
+    for bone in range(len(parents)):
+        parent = parents[bone]
+        while parent >= 0:
+            depth[bone] += 1
+            parent = parents[parent]
+    return [int(bone) for bone in np.argsort(depth, kind="stable")]
 
 
 def pose_skeleton(skeleton, world):
@@ -151,7 +281,8 @@ def chain_frames(skeleton):
 
 
 def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
-    """The neutral pose of a skeleton: its rest pose if it stands, else its most upright frame.
+    """The neutral pose of a skeleton: its rest pose if it stands, else its most upright frame,
+    stood up (stand_up).
 
     Args:
         rest: physics.Skeleton in its rest pose.
@@ -162,13 +293,24 @@ def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
         frame: a frame number the artist picked as the neutral pose, or None for automatic.
 
     Returns:
-        NeutralPose. Without any standing humanoid pose it is the best humanoid pose found,
-        else the rest pose, with ``stands`` False.
+        NeutralPose. The artist's ``frame`` is used as it is; an automatically chosen frame
+        is stood up (``fitted``) when it is a humanoid. Without any standing humanoid pose it
+        is the best humanoid pose found, else the rest pose, with ``stands`` False.
     """
-    def scored(label, skeleton):
-        skeleton, offsets = chain_frames(skeleton)
+    def scored(label, skeleton, offsets=None, fitted=False):
+        if offsets is None:
+            skeleton, offsets = chain_frames(skeleton)
         score = standing_score(skeleton, recognise(skeleton, role_overrides))
-        return NeutralPose(skeleton, offsets, label, score >= STANDING_MIN_SCORE, score)
+        return NeutralPose(skeleton, offsets, label, score >= STANDING_MIN_SCORE, score,
+                           fitted)
+
+    def fitted(neutral):
+        stood = stand_up(neutral.skeleton, recognise(neutral.skeleton, role_overrides))
+        if stood is None:
+            return neutral
+        candidate = scored(neutral.label, pose_skeleton(neutral.skeleton, stood),
+                           neutral.offsets, fitted=True)
+        return candidate if candidate.score >= neutral.score else neutral
 
     if frame is not None:
         (number, world), = frame_poses([int(frame)])
@@ -180,4 +322,4 @@ def choose_neutral(rest, frame_poses, role_overrides=None, frame=None):
         candidate = scored(int(number), pose_skeleton(rest, world))
         if candidate.score > best.score:
             best = candidate
-    return best
+    return best if best.label == "rest" else fitted(best)

@@ -14,7 +14,8 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
-from active_ragdoll.physics.neutral_pose import CHAIN_MAX_ANGLE_DEG, chain_frames
+from active_ragdoll.physics.neutral_pose import CHAIN_MAX_ANGLE_DEG, chain_frames, stand_up
+from active_ragdoll.physics.recognition import recognise
 from blender_rigs import key_action, make_armature
 from bvh_rigs import FPS, import_bvh, mixamo_skeleton, write_bvh
 from humanoid_data import HUMANOID_BONES, make_skeleton
@@ -97,6 +98,121 @@ def test_body_axes_and_lengths_do_not_depend_on_the_bones_local_axes():
         assert cosines[has_children].min() >= np.cos(np.radians(CHAIN_MAX_ANGLE_DEG)) - 1e-9
         np.testing.assert_allclose(got.lengths_m, expected.lengths_m, rtol=1e-12)
         np.testing.assert_allclose(got.rest_world[:, :3, 3], skeleton.rest_world[:, :3, 3])
+
+
+def _turned_below(skeleton, bone, turn):
+    """Skeleton with ``bone`` and everything below it turned by ``turn`` (3, 3) about the
+    bone's head."""
+    rest = skeleton.rest_world.copy()
+    pivot = rest[bone, :3, 3].copy()
+    below = {bone}
+    for index, parent in enumerate(skeleton.parents):
+        if parent in below:
+            below.add(index)
+    for index in below:
+        rest[index, :3, :3] = turn @ rest[index, :3, :3]
+        rest[index, :3, 3] = pivot + turn @ (rest[index, :3, 3] - pivot)
+    return replace(skeleton, rest_world=rest)
+
+
+def _about_x(degrees):
+    """(3, 3) rotation about X, in float64 (mathutils' are float32: orthonormal to 1e-7)."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _bends_deg(skeleton):
+    """(n,) angle (degrees) between each bone's +Y and its parent's (0 for a root)."""
+    axes = skeleton.rest_world[:, :3, 1]
+    parents = np.maximum(skeleton.parents, 0)
+    cosines = np.where(skeleton.parents >= 0, np.sum(axes * axes[parents], axis=-1), 1.0)
+    return np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0)))
+
+
+def test_a_bent_pose_is_stood_up_by_its_chains_whatever_its_orientation():
+    skeleton = make_skeleton()
+    assert stand_up(skeleton, recognise(skeleton)) is None, "a pose standing like a rest"
+    names = skeleton.names
+    bent = _turned_below(skeleton, names.index("shin.L"), _about_x(50.0))
+    bent = _turned_below(bent, names.index("foot.L"), _about_x(-30.0))
+    bent = _turned_below(bent, names.index("forearm.R"), _about_x(70.0))
+    rng = np.random.default_rng(4)
+    results = []
+    for _ in range(5):
+        turn = np.eye(4)
+        turn[:3, :3], _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        turn[:3, :3] *= np.linalg.det(turn[:3, :3])
+        turn[:3, 3] = rng.normal(size=3)
+        posed = replace(bent, rest_world=turn @ bent.rest_world)
+        stood = stand_up(posed, recognise(posed))
+        results.append(np.linalg.inv(turn) @ stood)
+    for stood in results[1:]:
+        np.testing.assert_allclose(stood, results[0], atol=1e-9)
+    stood = replace(bent, rest_world=results[0])
+    bends = _bends_deg(stood)
+    for name in ("shin.L", "forearm.L", "forearm.R", "hand.L", "hand.R"):
+        assert bends[names.index(name)] < 1e-5, name
+    # Back to the rest pose, turned as a whole onto the bent pose's axis, but for the arms
+    # below the elbow (the rest bends the elbows 5.4 degrees, stood up they are straight)
+    # and the feet: both point forward at the slope to that axis of the right foot (on the
+    # ground), and the toes keep their bend.
+    kept = [i for i, name in enumerate(names) if not name.startswith(
+        ("forearm", "hand", "foot", "toe"))]
+    whole = stood.rest_world[0] @ np.linalg.inv(skeleton.rest_world[0])
+    expected = whole @ skeleton.rest_world
+    for column in (1, 3):  # each bone's axis and head (not its roll)
+        np.testing.assert_allclose(stood.rest_world[kept, :3, column],
+                                   expected[kept, :3, column], atol=1e-9)
+    roles = np.array(recognise(bent).roles)
+    axes = bent.rest_world[:, :3, 1]
+    up = (axes[np.isin(roles, ("spine", "chest", "neck"))].mean(axis=0)
+          - axes[np.isin(roles, ("thigh", "shin"))].mean(axis=0))
+    up /= np.linalg.norm(up)
+    feet = stood.rest_world[[names.index("foot.L"), names.index("foot.R")], :3, 1]
+    np.testing.assert_allclose(feet[0], feet[1], atol=1e-9)
+    assert feet[0] @ up == pytest.approx(axes[names.index("foot.R")] @ up, abs=1e-9)
+    assert feet[0] @ expected[0, :3, 1] < 0.0 < feet[0] @ (0.0, -1.0, 0.0), "forward"
+    lengths = [np.linalg.norm(stood.rest_world[i, :3, 3] - stood.rest_world[p, :3, 3])
+               for i, p in enumerate(stood.parents) if p >= 0]
+    expected = [np.linalg.norm(skeleton.rest_world[i, :3, 3] - skeleton.rest_world[p, :3, 3])
+                for i, p in enumerate(skeleton.parents) if p >= 0]
+    np.testing.assert_allclose(lengths, expected, atol=1e-9)
+    assert recognise(stood).roles == recognise(skeleton).roles
+
+
+def _heels(session):
+    """(2, 3) heel sphere centres of a session's ragdoll in the feet's frames, m."""
+    model = session.ragdoll.model
+    return np.array([model.geom_pos[model.geom(f"{foot}_heel").id]
+                     for foot in ("foot.L", "foot.R")])
+
+
+def test_a_mid_stride_neutral_frame_is_stood_up(walk_scene):
+    """The tangle keyed from frame 25 on has no standing frame: its most upright one is
+    mid-stride (a knee bent 51 degrees). Stood up, its ragdoll has the standing rig's
+    joint frames, heels and inertia, and its bake does not fall."""
+    source = walk_scene.objects["Humanoid"]
+    frames = FRAMES[24:]
+    bridge, poses = sampled_poses(source, walk_scene, frames)
+    tangle = rig_with_rest(source, bridge, along_parent_x_rest(bridge, np.zeros(len(poses[0]))),
+                           poses, frames, "Tangle")
+    standing = RagdollSession(source, walk_scene, fps=24.0)
+    session = RagdollSession(tangle, walk_scene, fps=24.0)
+    assert isinstance(session.neutral.label, int) and session.neutral.fitted
+    assert session.layout.names == standing.layout.names
+    np.testing.assert_allclose(session.layout.masses_kg, standing.layout.masses_kg, rtol=1e-9)
+    # The sample rig rests with its knees bent 5.1 degrees, elbows 5.4 and wrists 5.8, the
+    # stood-up frame has them straight; its toes keep the frame's bend (5.3 more on one).
+    bends = _bends_deg(session.layout.skeleton)
+    rest_bends = _bends_deg(standing.layout.skeleton)
+    assert np.abs(bends - rest_bends).max() < 6.0, np.abs(bends - rest_bends).max()
+    assert np.abs(_heels(session) - _heels(standing)).max() < 0.003
+    assert session.ragdoll.root_inertia_kgm2 == pytest.approx(
+        standing.ragdoll.root_inertia_kgm2, rel=0.005)
+    report = bake(tangle, walk_scene, int(frames[0]), int(frames[-1]))
+    assert report["neutral_pose"] == session.neutral.label
+    assert report["neutral_pose_fitted"] and not report["fell"]
+    assert bake(source, walk_scene, 1, 24)["neutral_pose_fitted"] is False
 
 
 @pytest.mark.slow
