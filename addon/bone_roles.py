@@ -3,15 +3,18 @@ pose, overrides and neutral-frame setting."""
 
 from dataclasses import dataclass, replace
 
+import bpy
+
 from ..physics import RagdollError, plan_bodies
 from ..physics.recognition import feature_availability
 from ..physics.segments import UNSIMULATED_ROLES
 from .armature_io import ArmatureBridge
-from .neutral_io import neutral_pose, neutral_warning
+from .neutral_io import EvaluationRefused, neutral_pose, neutral_warning
 from .settings_io import role_overrides
 from .session import rest_signature
 
 _cache = {}
+_pending = set()
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,9 @@ class RoleSummary:
         error: the RagdollError message when the armature cannot be ragdolled, else ''.
         neutral: 'rest' or the frame whose pose the ragdoll is built in.
         neutral_warning: why that pose is not a standing humanoid, else ''.
+        pending: the neutral pose needs the animation evaluated on a copy, which Blender
+            does not allow while the panel draws: it is worked out right after (a timer)
+            and the panel redrawn; nothing else is filled in meanwhile.
     """
 
     labels: dict
@@ -37,6 +43,7 @@ class RoleSummary:
     error: str = ""
     neutral: object = "rest"
     neutral_warning: str = ""
+    pending: bool = False
 
 
 def role_summary(obj):
@@ -51,6 +58,9 @@ def role_summary(obj):
     try:
         neutral = neutral_pose(obj, ArmatureBridge(obj), overrides)
         layout = plan_bodies(neutral.skeleton, settings.total_mass_kg, role_overrides=overrides)
+    except EvaluationRefused:
+        _summarise_later(obj.name)
+        return RoleSummary({}, False, 0, {}, frozenset(), pending=True)
     except RagdollError as error:
         summary = RoleSummary({}, False, 0, {}, frozenset(), str(error))
     else:
@@ -58,6 +68,25 @@ def role_summary(obj):
                           neutral_warning=neutral_warning(obj, neutral))
     _cache[obj.name] = (key, summary)
     return summary
+
+
+def _summarise_later(name):
+    """Work out the RoleSummary of armature ``name`` from a timer (outside any draw, where
+    the neutral pose's temporary scene is allowed), then redraw the screens."""
+    if name in _pending:
+        return
+
+    def run():
+        _pending.discard(name)
+        obj = bpy.data.objects.get(name)
+        if obj is not None and obj.type == "ARMATURE":
+            role_summary(obj)
+            for window in bpy.context.window_manager.windows:
+                for area in window.screen.areas:
+                    area.tag_redraw()
+
+    _pending.add(name)
+    bpy.app.timers.register(run, first_interval=0.0)
 
 
 def _summarise(names, layout):

@@ -1,10 +1,17 @@
 """The neutral pose of an armature (physics.neutral_pose) from its rest pose and animation.
 
-Frames are evaluated from the animation's F-curves (the active action's slot, then the unmuted
-NLA strips' slots, in action time), without ``frame_set``: the panel can draw it and a live
-frame can build it. Constraints and drivers are not evaluated here.
+A frame's pose is the one Blender shows (constraints, drivers, NLA blending). Where the
+action's F-curves alone give it (keys_are_the_pose) they are evaluated directly; otherwise
+the frame is evaluated on a temporary copy of the armature (sharing its armature data,
+animation data and actions) in a temporary scene, as addon/world/get_up_io.py samples a
+get-up action: the armature, its animation and the artist's scene (its current frame
+included) are only read, no frame change handler runs, and both temporaries are removed
+whatever happens. Blender refuses to create them while a panel draws (bpy.data is read-only
+there): pose_at_frames then raises EvaluationRefused and the panel evaluates later
+(addon/bone_roles.py).
 """
 
+import bpy
 import mathutils
 import numpy as np
 
@@ -16,6 +23,10 @@ from .source_checks import _curves_in_play
 CANDIDATE_FRAMES = 48
 _CHANNELS = ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle",
              "scale")
+
+
+class EvaluationRefused(Exception):
+    """Blender does not allow the temporary scene now (a panel is drawing)."""
 
 
 def _bone_curves(source, names):
@@ -32,10 +43,37 @@ def _bone_curves(source, names):
     return curves
 
 
+def keys_are_the_pose(source):
+    """Whether the F-curves of the armature's action alone give its bones' pose: no NLA strip
+    in play, the action at full influence replacing, no bone constraint in play and no
+    driver on a bone. Then frames are read from the F-curves (cheap, and possible while a
+    panel draws) instead of evaluated on a copy."""
+    animation = source.animation_data
+    if animation is not None:
+        if any(not track.mute and any(not strip.mute for strip in track.strips)
+               for track in animation.nla_tracks):
+            return False
+        if animation.action_influence < 1.0 or animation.action_blend_type != "REPLACE":
+            return False
+        if any(driver.data_path.startswith("pose.bones[") for driver in animation.drivers):
+            return False
+    return not any(not constraint.mute and constraint.influence > 0.0
+                   for pose_bone in source.pose.bones for constraint in pose_bone.constraints)
+
+
 def keyed_frames(source, limit=CANDIDATE_FRAMES):
-    """Up to ``limit`` frame numbers spread over the keyed range of the armature's bones."""
-    ranges = [curve.range() for _action, found in _curves_in_play(source) for curve in found
-              if len(curve.keyframe_points)]
+    """Up to ``limit`` frame numbers spread over the scene frames the armature's animation
+    keys: its action's keyed range and the frame range of each NLA strip in play."""
+    animation = source.animation_data
+    if animation is None:
+        return []
+    ranges = []
+    if animation.action is not None and animation.action_slot is not None:
+        ranges = [curve.range() for action, found in _curves_in_play(source)[:1]
+                  if action == animation.action for curve in found
+                  if len(curve.keyframe_points)]
+    ranges += [(strip.frame_start, strip.frame_end) for track in animation.nla_tracks
+               if not track.mute for strip in track.strips if not strip.mute]
     if not ranges:
         return []
     first = int(np.floor(min(r[0] for r in ranges)))
@@ -44,10 +82,48 @@ def keyed_frames(source, limit=CANDIDATE_FRAMES):
 
 
 def pose_at_frames(source, bridge, frames):
-    """(F, n, 4, 4) pose matrices (armature space, bone order) of the animation at ``frames``.
+    """(F, n, 4, 4) pose matrices (armature space, bone order) at ``frames``, as Blender
+    evaluates them (constraints, drivers, NLA blending count); a channel nothing animates
+    keeps the pose bone's current value.
 
-    Unkeyed channels keep the pose bone's current value.
+    Read from the F-curves where keys_are_the_pose, else evaluated on a temporary copy of
+    ``source`` in a temporary scene (see the module).
+
+    Raises:
+        EvaluationRefused: a copy is needed and Blender does not allow creating it now.
     """
+    if keys_are_the_pose(source):
+        return _keyed_pose_at_frames(source, bridge, frames)
+    try:
+        scene = bpy.data.scenes.new(f"{source.name} neutral sampling")
+    except AttributeError as error:  # "Writing to ID classes in this context is not allowed"
+        raise EvaluationRefused(str(error)) from error
+    copy = None
+    try:
+        try:
+            copy = source.copy()
+            scene.collection.objects.link(copy)
+        except AttributeError as error:
+            raise EvaluationRefused(str(error)) from error
+        poses = np.empty((len(frames), len(bridge.names), 4, 4))
+        view_layer = scene.view_layers[0]
+        view_layer.update()
+        depsgraph = view_layer.depsgraph
+        for index, frame in enumerate(frames):
+            scene.frame_current = int(frame)
+            depsgraph.update()
+            poses[index] = bridge.pose_matrices(copy.evaluated_get(depsgraph))
+    finally:
+        if copy is not None:
+            bpy.data.objects.remove(copy)
+        bpy.data.scenes.remove(scene)
+    return poses
+
+
+def _keyed_pose_at_frames(source, bridge, frames):
+    """(F, n, 4, 4) pose matrices (armature space, bone order) from the F-curves of the
+    armature's action at ``frames`` (keys_are_the_pose holds); unkeyed channels keep the
+    pose bone's current value."""
     curves = _bone_curves(source, bridge.names)
     basis = np.empty((len(frames), len(bridge.names), 4, 4))
     for index, frame in enumerate(frames):

@@ -125,6 +125,9 @@ class VIEW3D_PT_active_ragdoll_roles(RagdollSubpanelMixin, bpy.types.Panel):
             for line in _wrap(summary.error, 42):
                 layout.label(text=line, icon="ERROR")
             return
+        if summary.pending:
+            layout.label(text="Neutral pose: evaluating the animation...", icon="TIME")
+            return
         kind = "Humanoid" if summary.humanoid else "Generic (not a humanoid)"
         layout.label(text=f"{kind}: {summary.bodies} bodies", icon="ARMATURE_DATA")
         neutral = "rest pose" if summary.neutral == "rest" else f"frame {summary.neutral}"

@@ -16,7 +16,8 @@ from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
 from active_ragdoll.physics.neutral_pose import CHAIN_MAX_ANGLE_DEG, chain_frames, stand_up
 from active_ragdoll.physics.recognition import recognise
-from blender_rigs import key_action, make_armature
+from active_ragdoll.addon.neutral_io import keys_are_the_pose, neutral_pose
+from blender_rigs import action_keys, key_action, make_armature
 from bvh_rigs import FPS, import_bvh, mixamo_skeleton, write_bvh
 from humanoid_data import HUMANOID_BONES, make_skeleton
 from test_panels import _context, _labels, _select, draw_panels
@@ -370,3 +371,91 @@ def test_the_bone_roles_panel_names_the_neutral_pose(walk_scene):
     assert "Humanoid: 21 bodies" in labels
     tangle.active_ragdoll.use_neutral_frame, tangle.active_ragdoll.neutral_frame = True, 12
     assert "Neutral pose: frame 12" in _roles_panel_labels(tangle)
+
+
+LAYERED_SHIFT = 100  # frames the walk's NLA strip is moved on in the scene
+
+
+def _layered_tangle(source, scene):
+    """(rig, scene frame minus walk frame): the tangle keyed with the walk's first second,
+    its standing frames only in the NLA: a base strip holding every bone at the tangle's
+    rest from frame 1 to LAYERED_SHIFT + 24, and the walk in a strip above it from frame
+    LAYERED_SHIFT + 1, replacing it at full influence. The F-curves read first (the base's)
+    never stand."""
+    bridge, poses = sampled_poses(source, scene, FRAMES[:24])
+    rest = along_parent_x_rest(bridge, np.zeros(len(bridge.names)))
+    obj = rig_with_rest(source, bridge, rest, poses, FRAMES[:24], "Layered")
+    animation = obj.animation_data
+    walk, walk_slot = animation.action, animation.action_slot
+    held = bpy.data.actions.new("Layered_held")
+    slot = held.slots.new(id_type="OBJECT", name=obj.name)
+    bag = held.layers.new("Layer").strips.new(type="KEYFRAME").channelbag(slot, ensure=True)
+    for name in bridge.names:
+        for channel, values in (("location", (0.0,) * 3), ("rotation_quaternion",
+                                                            (1.0, 0.0, 0.0, 0.0)),
+                                ("scale", (1.0,) * 3)):
+            for axis, value in enumerate(values):
+                curve = bag.fcurves.new(f'pose.bones["{name}"].{channel}', index=axis)
+                curve.keyframe_points.add(2)
+                curve.keyframe_points.foreach_set("co", [1.0, value, LAYERED_SHIFT + 24.0,
+                                                         value])
+                curve.update()
+    animation.action = None
+    for action, action_slot, start in ((held, slot, 1), (walk, walk_slot, LAYERED_SHIFT + 1)):
+        strip = animation.nla_tracks.new().strips.new(action.name, start, action)
+        strip.action_slot = action_slot
+    return obj, LAYERED_SHIFT
+
+
+def _retargeted_tangle(source, scene):
+    """(rig, 0): the tangle holding its rest pose in its own action, every bone following the same bone
+    of another tangle keyed with the walk through a Copy Transforms constraint (a retarget
+    set-up): the walk only exists through the constraints."""
+    bridge, poses = sampled_poses(source, scene, FRAMES[:24])
+    rest = along_parent_x_rest(bridge, np.zeros(len(bridge.names)))
+    target = rig_with_rest(source, bridge, rest, poses, FRAMES[:24], "Walker")
+    still = np.repeat(rest[None], 2, axis=0)
+    obj = rig_with_rest(source, bridge, rest, still, FRAMES[[0, 23]], "Follower")
+    for name in bridge.names:
+        constraint = obj.pose.bones[name].constraints.new("COPY_TRANSFORMS")
+        constraint.target, constraint.subtarget = target, name
+    return obj, 0
+
+
+def _snapshot(obj, scene):
+    """What a neutral pose must leave as it was: the scene's frame, the file's scenes and
+    objects, the armature's pose channels, NLA and the keys of every action."""
+    animation = obj.animation_data
+    return (scene.frame_current, scene.frame_subframe, len(bpy.data.scenes),
+            len(bpy.data.objects), len(bpy.data.actions),
+            [tuple(np.array(bone.matrix_basis).ravel()) for bone in obj.pose.bones],
+            animation.action, [(track.name, track.mute, [(strip.name, strip.action.name,
+                                                          strip.influence, strip.frame_start)
+                                                         for strip in track.strips])
+                               for track in animation.nla_tracks],
+            {action.name: sorted((key, co.tobytes()) for key, co in action_keys(action).items())
+             for action in bpy.data.actions})
+
+
+@pytest.mark.parametrize("rig", [_layered_tangle, _retargeted_tangle])
+def test_the_neutral_frame_is_the_pose_blender_shows(walk_scene, rig):
+    """A frame is evaluated with its NLA blending and constraints, on a copy: the scene's
+    frame, the armature and its actions are left as they were."""
+    source = walk_scene.objects["Humanoid"]
+    roles, _, _ = _structure(source)
+    obj, shift = rig(source, walk_scene)
+    assert not keys_are_the_pose(obj)
+    walk_scene.frame_set(17)
+    before = _snapshot(obj, walk_scene)
+    neutral = neutral_pose(obj)
+    assert _snapshot(obj, walk_scene) == before
+    assert isinstance(neutral.label, int) and neutral.stands and not neutral.fitted
+    bridge, poses = sampled_poses(source, walk_scene, [neutral.label - shift])
+    walk_scene.frame_set(17)
+    heads = (np.array(source.matrix_world) @ poses[0])[:, :3, 3]
+    np.testing.assert_allclose(neutral.skeleton.rest_world[:, :3, 3], heads, atol=1e-5)
+    got_roles, _, _ = _structure(obj)
+    assert got_roles == roles
+    assert _roles_panel_labels(obj)[:2] == ["Humanoid: 21 bodies",
+                                            f"Neutral pose: frame {neutral.label}"]
+    assert _snapshot(obj, walk_scene) == before
