@@ -36,6 +36,12 @@ DEFAULT_BREAK_FORCE_N = 1200.0
 GRAB_DISTANCE_M = 0.04
 LOAD_MASS_KG = 10.0
 WELD_SOLREF = [0.01, 1.0]
+# The welds' impedance (MuJoCo solimp: d0, dwidth, width, midpoint, power). MuJoCo's default
+# (0.9, 0.95) lets 5-10% of the unconstrained acceleration through, and a hand is light
+# against the box, so its wrist servo turned the box in the hand: on the lift sample the 30
+# kg box turned 10-25 degrees relative to the left hand while carried. At 0.999 it turns
+# about 1 degree.
+WELD_SOLIMP = [0.999, 0.9995, 0.001, 0.5, 2.0]
 # How fast (share of the load's weight per second) the weight comes onto the hands once the
 # load leaves what it rests on, and goes off them when it is set down: 0.25 s from floor to
 # fully carried, about the time people take to take up a load's weight.
@@ -45,8 +51,11 @@ CARRY_RATE_PER_S = 4.0
 # A wrist servo stiff enough for a free hand (kp per kg of hand) chatters against the weld of
 # a heavy load, whose weight the arms carry anyway: on the lift sample with correct joint
 # limits, full wrist gains shook a 15 kg box at 6-12 Hz with a mean holding force of 700 N
-# (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N).
-HELD_HAND_GAIN = 0.25
+# (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N). With the
+# stiff welds (WELD_SOLIMP) the box no longer turns in the hands and the hands' own tilt is
+# what is left: at half the gains the 30 kg box tilts 0.22 rad at most over the carry (0.27
+# at a quarter, 0.26 at full gains, 0.31 at twice them).
+HELD_HAND_GAIN = 0.5
 # Multiplier of the holding hands' wrist damping (kd). The chatter came from the wrists'
 # spring against the weld; their damping is kept, so the box does not sway in the hands with
 # every step: with the legs carrying the body, the 30 kg box tilted up to 0.34 rad at a
@@ -134,7 +143,7 @@ def add_load(spec, load, hand_names, prefix=""):
     for hand in hand_names:
         spec.add_equality(name=f"{prefix}grab_{hand}", type=mujoco.mjtEq.mjEQ_WELD,
                           objtype=mujoco.mjtObj.mjOBJ_BODY, name1=prefix + hand, name2=name,
-                          active=False, solref=WELD_SOLREF)
+                          active=False, solref=WELD_SOLREF, solimp=WELD_SOLIMP)
 
 
 class Hold:
