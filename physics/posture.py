@@ -1,11 +1,14 @@
 """Load-dependent posture: lean the trunk so body plus load stays balanced over the feet.
 
-Two methods, so they can be compared:
+Methods, so they can be compared:
 
 - ``whole_body`` (ours): the centre of mass of every segment plus the held load is computed
   from the simulation, and the shift the load causes is undone, mostly by moving the pelvis
   back (the root pin's point moves toward the load) and the rest by leaning the trunk (spine
   and chest targets) away from it.
+- ``whole_body_legs``: the same shift, made on the targets instead of the pin's point: the
+  pelvis target goes back (and down, so the knees bend) and the legs are solved (two-bone IK)
+  so the feet stay where the animation has them; the joint servos then carry it.
 - ``hip_offset`` (the thesis, section 5.4): the hip's centre of mass is taken as shifted
   toward the load by ``m_load * d / (m_hip + m_load)`` (the spine by half of that) and pulled
   onto its animated position, which moves the pelvis back and leans the spine.
@@ -13,9 +16,11 @@ Two methods, so they can be compared:
 
 import numpy as np
 
-from .transforms import quat_from_matrix, quat_multiply
+from .support import find_legs
+from .targets import target_from_bodies
+from .transforms import matrix_from_quat, quat_from_matrix, quat_multiply, rigid, rotation_onto
 
-POSTURE_METHODS = ("whole_body", "hip_offset", "none")
+POSTURE_METHODS = ("whole_body", "whole_body_legs", "hip_offset", "none")
 DEFAULT_POSTURE = "whole_body"
 MAX_LEAN_RAD = 0.7
 # Whole-body method: share of the load's centre-of-mass shift undone by moving the pelvis
@@ -28,6 +33,16 @@ WHOLE_BODY_HIP_SHARE = 0.9
 FEEDBACK_GAIN = 8.0
 FEEDBACK_DECAY = 0.98
 MAX_FEEDBACK_M = 0.2
+# Whole-body-legs method: how fast (m/s) the pelvis's shift for the load may change: the
+# joints' targets follow it,
+# and a shift that came with the load's weight (0.25 s, physics.load.CARRY_RATE_PER_S)
+# jerked the 30 kg box out of the hands as the body stood up with it.
+SHIFT_SPEED_MS = 0.2
+# Whole-body-legs method: the pelvis goes down by what keeps the knees where the animation has them as it goes back
+# (the thighs turn about the knees, the shins stay: the knees bend by about asin(shift /
+# thigh length), 10 degrees for 8 cm), at most this many times the shift: with a thigh near
+# horizontal (the lift's squat) keeping the knee would drop the pelvis by the thigh's length.
+MAX_DROP_PER_SHIFT = 1.0
 # Feet count as supporting while their lowest point is this close to the ground (m).
 SUPPORT_HEIGHT_M = 0.08
 
@@ -107,11 +122,14 @@ class Posture:
                 while ancestor > 0 and ancestor != self.spine:
                     ancestor = layout.parents[ancestor]
                 self.upper[body] = ancestor == self.spine
+        self._rest_local = layout.rest_local()
         self._root_site = model.site(simulation.ragdoll.named(f"{layout.names[0]}_com")).id
         self._root_site_rest = model.site_pos[self._root_site].copy()
-        self.lean_rad = 0.0
+        self.leg_chains = [[leg[role] for role in ("thigh", "shin", "foot")]
+                           for leg in find_legs(layout)]
+        self.lean_rad = self.hip_shift_m = self.pelvis_drop_m = 0.0
         self.direction = None
-        self._extra_shift = 0.0
+        self._extra_shift = self._last_shift = 0.0
 
     def centre_of_mass(self, with_load=True):
         """World centre of mass (3,) of the ragdoll, plus the load when held."""
@@ -148,12 +166,13 @@ class Posture:
 
     def update(self):
         """Measure the held load and work out this frame's lean; call before ``apply``."""
-        self.lean_rad = 0.0
+        self.lean_rad = self.hip_shift_m = 0.0
         self.direction = None
         model = self.simulation.model
         model.site_pos[self._root_site] = self._root_site_rest
         held = self.hold is not None and self.hold.held and self.available
         if not held or self.method == "none":
+            self._last_shift = 0.0
             return
         data, ids = self.simulation.data, self.simulation.ragdoll.body_ids
         load_mass, load_pos = self.hold.carried_mass_kg, data.xipos[self.hold.body]
@@ -165,7 +184,8 @@ class Posture:
             return
         self.direction = np.append(offset / distance, 0.0)
         pivot = data.xpos[ids[self.spine]]
-        if self.method == "whole_body":
+        whole_body = self.method in ("whole_body", "whole_body_legs")
+        if whole_body:
             body_mass = self.masses.sum()
             com_shift = load_mass * distance / (body_mass + load_mass)
             moved_mass = body_mass - 0.5 * self.masses[self.legs].sum() + load_mass
@@ -179,12 +199,16 @@ class Posture:
             hip_shift = load_mass * distance / (self.masses[0] + load_mass)
             spine_height = max(data.xipos[ids[self.spine]][2] - pivot[2], 0.05)
             lean = 0.5 * hip_shift / spine_height
-        if self.method == "whole_body":
+        if whole_body:
             hip_shift += self._balance_feedback()
-        root_rotation = data.xmat[ids[0]].reshape(3, 3)
-        model.site_pos[self._root_site] = (self._root_site_rest
-                                           + root_rotation.T @ (self.direction * hip_shift))
-        self.hip_shift_m = float(hip_shift)
+        if self.method == "whole_body_legs":
+            most = SHIFT_SPEED_MS * self.simulation.ragdoll.frame_dt_s
+            hip_shift = np.clip(hip_shift, self._last_shift - most, self._last_shift + most)
+        else:
+            root_rotation = data.xmat[ids[0]].reshape(3, 3)
+            model.site_pos[self._root_site] = (self._root_site_rest
+                                               + root_rotation.T @ (self.direction * hip_shift))
+        self.hip_shift_m = self._last_shift = float(hip_shift)
         self.lean_rad = float(min(lean, MAX_LEAN_RAD))
 
     def _balance_feedback(self):
@@ -201,7 +225,11 @@ class Posture:
         return self._extra_shift
 
     def apply(self, target):
-        """``target`` with this frame's lean: spine and chest turned away from the load."""
+        """``target`` with this frame's posture: with ``whole_body_legs`` the pelvis moved back
+        by the hip shift (and down so the knees bend, the legs solved so the feet stay where
+        the animation has them), then spine and chest turned away from the load."""
+        if self.method == "whole_body_legs" and self.hip_shift_m > 0.0 and self.leg_chains:
+            target = self._shift_pelvis(target)
         if not self.lean_rad:
             return target
         data, ids = self.simulation.data, self.simulation.ragdoll.body_ids
@@ -216,3 +244,79 @@ class Posture:
                                                        self.lean_rad / len(joints)))
             joint_quat[..., body - 1, :] = quat_multiply(turn, joint_quat[..., body - 1, :])
         return type(target)(joint_quat, target.root_pos, target.root_quat, target.com_pos)
+
+    def _shift_pelvis(self, target):
+        """``target`` (one frame) with the pelvis moved back along the load's direction by
+        the hip shift and down by the drop that keeps each knee where the animation has it
+        (the thigh turns about the knee; at most MAX_DROP_PER_SHIFT times the shift) or that
+        lets every leg reach its ankle, if more, and each leg's thigh and shin turned
+        (two-bone IK in the animated knee's plane) so the ankle and foot keep their animated
+        world frames."""
+        ragdoll = self.simulation.ragdoll
+        world = body_frames(ragdoll.layout, self._rest_local, target)
+        back = -self.direction * self.hip_shift_m
+        keep, reach = [], 0.0
+        for thigh, shin, foot in self.leg_chains:
+            hip, knee, ankle = world[thigh, :3, 3] + back, world[shin, :3, 3], world[foot, :3, 3]
+            upper = np.linalg.norm(knee - world[thigh, :3, 3])
+            longest = (upper + np.linalg.norm(ankle - knee)) * (1.0 - 1e-3)
+            keep.append(_drop_to_within(hip - knee, upper))
+            reach = max(reach, _drop_to_within(hip - ankle, longest))
+        drop = float(max(min(max(keep), MAX_DROP_PER_SHIFT * self.hip_shift_m), reach, 0.0))
+        self.pelvis_drop_m = drop
+        moved = world.copy()
+        moved[:, :3, 3] += back - np.array([0.0, 0.0, drop])
+        for thigh, shin, foot in self.leg_chains:
+            _two_bone(moved, thigh, shin, foot, world[foot, :3, 3])
+            for body in self._below(foot):
+                moved[body] = world[body]
+        return target_from_bodies(ragdoll, moved)
+
+    def _below(self, body):
+        """``body`` and every body under it (parents first)."""
+        found = [body]
+        for child, parent in enumerate(self.simulation.ragdoll.layout.parents):
+            if parent in found:
+                found.append(child)
+        return found
+
+
+def body_frames(layout, rest_local, target):
+    """(nb, 4, 4) world frames of the bodies of a one-frame TargetPose (forward kinematics:
+    each body is its parent's frame times its rest frame relative to it times its joint
+    rotation); ``rest_local`` is layout.rest_local()."""
+    world = np.empty((len(layout.parents), 4, 4))
+    world[0] = rigid(matrix_from_quat(target.root_quat), target.root_pos)
+    turns = rigid(matrix_from_quat(target.joint_quat), np.zeros((len(target.joint_quat), 3)))
+    for body in range(1, len(world)):
+        world[body] = world[layout.parents[body]] @ rest_local[body] @ turns[body - 1]
+    return world
+
+
+def _drop_to_within(offset, length):
+    """How far (m) a point at ``offset`` (3,) above another must go down to be ``length`` from
+    it (negative: it may rise); as far as its height when it is that far off sideways."""
+    across = min(float(np.linalg.norm(offset[:2])), length)
+    return float(offset[2] - np.sqrt(length**2 - across**2))
+
+
+def _two_bone(frames, thigh, shin, foot, goal):
+    """Turn the ``thigh`` and ``shin`` frames of ``frames`` ((nb, 4, 4), world, changed in
+    place) so the ankle (the ``foot`` body's start) reaches ``goal`` (3,), as near as the leg
+    reaches, the knee bending in the plane it bends in now; the shin starts at the new knee."""
+    hip, knee, ankle = (frames[body, :3, 3].copy() for body in (thigh, shin, foot))
+    upper, lower = np.linalg.norm(knee - hip), np.linalg.norm(ankle - knee)
+    reach = np.clip(np.linalg.norm(goal - hip), abs(upper - lower) + 1e-6, upper + lower - 1e-6)
+    axis = (goal - hip) / max(np.linalg.norm(goal - hip), 1e-9)
+    bend = knee - hip - np.dot(knee - hip, axis) * axis
+    bend = (bend / np.linalg.norm(bend) if np.linalg.norm(bend) > 1e-9
+            else frames[thigh, :3, 2])
+    along = (upper**2 - lower**2 + reach**2) / (2.0 * reach)
+    new_knee = hip + axis * along + bend * np.sqrt(max(upper**2 - along**2, 0.0))
+    new_ankle = hip + axis * reach
+    for body, start, end, old_start, old_end in ((thigh, hip, new_knee, hip, knee),
+                                                 (shin, new_knee, new_ankle, knee, ankle)):
+        turn = rotation_onto((old_end - old_start) / np.linalg.norm(old_end - old_start),
+                             (end - start) / np.linalg.norm(end - start))
+        frames[body, :3, :3] = turn @ frames[body, :3, :3]
+        frames[body, :3, 3] = start

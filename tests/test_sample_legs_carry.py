@@ -20,13 +20,13 @@ SAMPLES = os.path.join(REPO, "sample_scenes")
 
 def bake_sample(name, **settings):
     """The report of a bake of sample ``name`` to the physics rig, with ``settings`` set on
-    the armature (``load_mass_kg`` on its load)."""
+    the armature (``load_mass_kg`` on its load, ``load_posture`` as its ``posture``)."""
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, f"{name}.blend"))
     source = bpy.data.objects["Humanoid"]
     source.active_ragdoll.bake_to = "PHYSICS"
     for key, value in settings.items():
         owner = source.active_ragdoll.load if key.startswith("load_") else source.active_ragdoll
-        setattr(owner, key, value)
+        setattr(owner, key.removeprefix("load_") if key == "load_posture" else key, value)
     return bake(source, bpy.context.scene)
 
 
@@ -86,16 +86,38 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the box sways up to 12 degrees in the hands at 30 kg "
-                   "(13 at 15 kg; target 8), the knees bend no more with 30 kg than with none "
-                   "(the posture shifts the hips and leans the trunk, but never bends the "
-                   "knees), and the feet slide 4.8 cm over the 30 kg carry (target 3)")
+@pytest.mark.xfail(strict=True, reason="with the default posture (whole body, the hips' shift "
+                   "made by the pin's point) the 30 kg box tilts up to 0.22 rad (12 degrees; "
+                   "target 8) as the carrier stands up with it (frames 93-115), the knees bend "
+                   "no more than the animation's (-0.002 rad) and the feet slide 4.1 cm over "
+                   "the carry (target 3); whole_body_legs, below, bends the knees and plants "
+                   "the feet but still tilts the box 0.145 rad")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
     report = bake_sample("lift_carry", load_mass_kg=30.0)
     carry = report["load"]["carry"]
     assert carry["max_tilt_rad"] <= np.radians(8.0)
     assert carry["mean_extra_knee_flexion_rad"] > 0.05
     assert report["feet"]["net_slide_cm_max"] <= 3.0
+
+
+@pytest.mark.slow
+def test_the_legs_posture_bends_the_knees_more_for_more_mass_and_plants_the_feet():
+    """whole_body_legs makes the hips' shift on the targets (pelvis back and down, legs
+    solved to the animated feet): the knees bend more, and the hips go back further, for
+    more mass, while the combined centre of mass stays over the feet and the box in the
+    hands. The default method moves the pin's point instead and bends no knee."""
+    light, heavy = (bake_sample("lift_carry", load_mass_kg=mass, load_posture="whole_body_legs")
+                    for mass in (15.0, 30.0))
+    pin = bake_sample("lift_carry", load_mass_kg=30.0)["load"]["carry"]
+    for report in (light, heavy):
+        assert not report["fell"] and not report["load"]["dropped"]
+        assert report["load"]["com_in_support_fraction"] >= 0.95
+        assert report["load"]["carry"]["max_hand_gap_m"] <= 0.02
+    knees = [report["load"]["carry"]["mean_extra_knee_flexion_rad"] for report in (light, heavy)]
+    shifts = [report["load"]["carry"]["mean_pelvis_shift_m"] for report in (light, heavy)]
+    assert knees[1] > knees[0] > 0.05 > abs(pin["mean_extra_knee_flexion_rad"])
+    assert shifts[1] < shifts[0] < 0.0
+    assert heavy["feet"]["net_slide_cm_max"] <= 3.0
 
 
 @pytest.mark.slow

@@ -29,6 +29,9 @@ class RagdollLoadSettings(bpy.types.PropertyGroup):
             name="Posture", default=DEFAULT_POSTURE,
             items=(("whole_body", "Whole-Body COM",
                     "Lean the trunk so body plus load stay balanced over the feet"),
+                   ("whole_body_legs", "Whole-Body COM, Legs",
+                    "As Whole-Body COM, with the hips' shift made by the legs: the pelvis "
+                    "target goes back and down, the knees bend, the feet stay planted"),
                    ("hip_offset", "Hip/Spine COM Offset",
                     "The thesis' method: shift the hip's centre of mass toward the load"),
                    ("none", "None", "No posture change for the load"))),
