@@ -43,6 +43,11 @@ SHIFT_SPEED_MS = 0.2
 # thigh length), 10 degrees for 8 cm), at most this many times the shift: with a thigh near
 # horizontal (the lift's squat) keeping the knee would drop the pelvis by the thigh's length.
 MAX_DROP_PER_SHIFT = 1.0
+# A leg counts as straight when its knee is less than this off the hip-to-ankle line (m); its
+# knee then bends toward where the character faces. (Bending a leg in the plane its knee is
+# off that line once the hip has moved back flipped a straight leg's knee backwards: the
+# 30 kg carrier's knee targets jumped 15 cm as it stood up, and it hopped off the ground.)
+STRAIGHT_LEG_M = 0.01
 # Feet count as supporting while their lowest point is this close to the ground (m).
 SUPPORT_HEIGHT_M = 0.08
 
@@ -266,8 +271,14 @@ class Posture:
         self.pelvis_drop_m = drop
         moved = world.copy()
         moved[:, :3, 3] += back - np.array([0.0, 0.0, drop])
+        facing = np.append(self.simulation.facing_xy(), 0.0)
         for thigh, shin, foot in self.leg_chains:
-            _two_bone(moved, thigh, shin, foot, world[foot, :3, 3])
+            hip, knee, ankle = (world[body, :3, 3] for body in (thigh, shin, foot))
+            axis = (ankle - hip) / max(np.linalg.norm(ankle - hip), 1e-9)
+            bend = knee - hip - np.dot(knee - hip, axis) * axis
+            if np.linalg.norm(bend) < STRAIGHT_LEG_M:
+                bend = facing
+            _two_bone(moved, thigh, shin, foot, world[foot, :3, 3], bend)
             for body in self._below(foot):
                 moved[body] = world[body]
         return target_from_bodies(ragdoll, moved)
@@ -300,17 +311,17 @@ def _drop_to_within(offset, length):
     return float(offset[2] - np.sqrt(length**2 - across**2))
 
 
-def _two_bone(frames, thigh, shin, foot, goal):
+def _two_bone(frames, thigh, shin, foot, goal, bend):
     """Turn the ``thigh`` and ``shin`` frames of ``frames`` ((nb, 4, 4), world, changed in
     place) so the ankle (the ``foot`` body's start) reaches ``goal`` (3,), as near as the leg
-    reaches, the knee bending in the plane it bends in now; the shin starts at the new knee."""
+    reaches, the knee going toward ``bend`` (3,) off the hip-to-ankle line; the shin starts at
+    the new knee."""
     hip, knee, ankle = (frames[body, :3, 3].copy() for body in (thigh, shin, foot))
     upper, lower = np.linalg.norm(knee - hip), np.linalg.norm(ankle - knee)
     reach = np.clip(np.linalg.norm(goal - hip), abs(upper - lower) + 1e-6, upper + lower - 1e-6)
     axis = (goal - hip) / max(np.linalg.norm(goal - hip), 1e-9)
-    bend = knee - hip - np.dot(knee - hip, axis) * axis
-    bend = (bend / np.linalg.norm(bend) if np.linalg.norm(bend) > 1e-9
-            else frames[thigh, :3, 2])
+    bend = bend - np.dot(bend, axis) * axis
+    bend = bend / max(np.linalg.norm(bend), 1e-9)
     along = (upper**2 - lower**2 + reach**2) / (2.0 * reach)
     new_knee = hip + axis * along + bend * np.sqrt(max(upper**2 - along**2, 0.0))
     new_ankle = hip + axis * reach
