@@ -21,7 +21,7 @@ from .targets import target_from_bodies
 from .transforms import matrix_from_quat, quat_from_matrix, quat_multiply, rigid, rotation_onto
 
 POSTURE_METHODS = ("whole_body", "whole_body_legs", "hip_offset", "none")
-DEFAULT_POSTURE = "whole_body"
+DEFAULT_POSTURE = "whole_body_legs"
 MAX_LEAN_RAD = 0.7
 # Whole-body method: share of the load's centre-of-mass shift undone by moving the pelvis
 # back (the rest by leaning the trunk). Moving the hips is what people mostly do; leaning

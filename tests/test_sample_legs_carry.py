@@ -86,12 +86,11 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="with the default posture (whole body, the hips' shift "
-                   "made by the pin's point) the 30 kg box tilts up to 0.22 rad (12 degrees; "
-                   "target 8) as the carrier stands up with it (frames 93-115), the knees bend "
-                   "no more than the animation's (-0.002 rad) and the feet slide 4.1 cm over "
-                   "the carry (target 3); whole_body_legs, below, bends the knees and plants "
-                   "the feet but still tilts the box 0.145 rad")
+@pytest.mark.xfail(strict=True, reason="the knees bend (0.29 rad) and the feet stay planted "
+                   "(2.3 cm of slide), but the 30 kg box tilts up to 0.21 rad (12 degrees; "
+                   "target 8): it pitches about the line between the hands at ~2 Hz, +-8-12 "
+                   "degrees, while the carrier stands up with it (frames 91-112), held only "
+                   "by the holding wrists' servos")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
     report = bake_sample("lift_carry", load_mass_kg=30.0)
     carry = report["load"]["carry"]
@@ -101,23 +100,25 @@ def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
 
 
 @pytest.mark.slow
-def test_the_legs_posture_bends_the_knees_more_for_more_mass_and_plants_the_feet():
-    """whole_body_legs makes the hips' shift on the targets (pelvis back and down, legs
-    solved to the animated feet): the knees bend more, and the hips go back further, for
-    more mass, while the combined centre of mass stays over the feet and the box in the
-    hands. The default method moves the pin's point instead and bends no knee."""
-    light, heavy = (bake_sample("lift_carry", load_mass_kg=mass, load_posture="whole_body_legs")
-                    for mass in (15.0, 30.0))
-    pin = bake_sample("lift_carry", load_mass_kg=30.0)["load"]["carry"]
+def test_the_knees_bend_more_for_more_mass_and_the_feet_stay_planted():
+    """The default posture (whole_body_legs) makes the hips' shift on the targets (pelvis
+    back and down, legs solved to the animated feet): the knees bend more, and the hips go
+    back further, for more mass, while the combined centre of mass stays over the feet, the
+    box in the hands and the feet where they were planted. Moving the pin's point instead
+    (whole_body, the default before) bends no knee and lets the 30 kg feet slide 4 cm."""
+    light, heavy = (bake_sample("lift_carry", load_mass_kg=mass) for mass in (15.0, 30.0))
+    pin = bake_sample("lift_carry", load_mass_kg=30.0, load_posture="whole_body")
     for report in (light, heavy):
+        assert report["load"]["posture"] == "whole_body_legs"
         assert not report["fell"] and not report["load"]["dropped"]
         assert report["load"]["com_in_support_fraction"] >= 0.95
         assert report["load"]["carry"]["max_hand_gap_m"] <= 0.02
+        assert report["feet"]["net_slide_cm_max"] <= 3.0
     knees = [report["load"]["carry"]["mean_extra_knee_flexion_rad"] for report in (light, heavy)]
     shifts = [report["load"]["carry"]["mean_pelvis_shift_m"] for report in (light, heavy)]
-    assert knees[1] > knees[0] > 0.05 > abs(pin["mean_extra_knee_flexion_rad"])
+    assert knees[1] > knees[0] > 0.05 > abs(pin["load"]["carry"]["mean_extra_knee_flexion_rad"])
     assert shifts[1] < shifts[0] < 0.0
-    assert heavy["feet"]["net_slide_cm_max"] <= 3.0
+    assert pin["feet"]["net_slide_cm_max"] > 3.0
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
+from active_ragdoll.physics.posture import DEFAULT_POSTURE
 from conftest import REPO
 
 # Slow (make test-all): seven bakes of the whole lift-and-carry sample.
@@ -21,7 +22,7 @@ def lift_scene():
     return bpy.context.scene
 
 
-def _bake(scene, mass_kg, posture="whole_body"):
+def _bake(scene, mass_kg, posture=DEFAULT_POSTURE):
     source = bpy.data.objects["Humanoid"]
     source.active_ragdoll.load.load_mass_kg = mass_kg
     source.active_ragdoll.load.posture = posture
