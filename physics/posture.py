@@ -17,8 +17,8 @@ Methods, so they can be compared:
 import numpy as np
 
 from .support import find_legs
-from .targets import target_from_bodies
-from .transforms import matrix_from_quat, quat_from_matrix, quat_multiply, rigid, rotation_onto
+from .targets import body_frames, target_from_bodies
+from .transforms import quat_from_matrix, quat_multiply, rotation_onto
 
 POSTURE_METHODS = ("whole_body", "whole_body_legs", "hip_offset", "none")
 DEFAULT_POSTURE = "whole_body_legs"
@@ -290,18 +290,6 @@ class Posture:
             if parent in found:
                 found.append(child)
         return found
-
-
-def body_frames(layout, rest_local, target):
-    """(nb, 4, 4) world frames of the bodies of a one-frame TargetPose (forward kinematics:
-    each body is its parent's frame times its rest frame relative to it times its joint
-    rotation); ``rest_local`` is layout.rest_local()."""
-    world = np.empty((len(layout.parents), 4, 4))
-    world[0] = rigid(matrix_from_quat(target.root_quat), target.root_pos)
-    turns = rigid(matrix_from_quat(target.joint_quat), np.zeros((len(target.joint_quat), 3)))
-    for body in range(1, len(world)):
-        world[body] = world[layout.parents[body]] @ rest_local[body] @ turns[body - 1]
-    return world
 
 
 def _drop_to_within(offset, length):

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .transforms import quat_from_matrix, rigid_inverse
+from .transforms import matrix_from_quat, quat_from_matrix, rigid, rigid_inverse
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,3 +61,15 @@ def target_from_bodies(ragdoll, world):
     com = np.einsum("...bij,bj->...bi", world[..., :3, :3], ragdoll.com_local) + world[..., :3, 3]
     return TargetPose(quat_from_matrix(joint_rot), world[..., 0, :3, 3].copy(),
                       quat_from_matrix(world[..., 0, :3, :3]), com)
+
+
+def body_frames(layout, rest_local, target):
+    """(nb, 4, 4) world frames of the bodies of a one-frame TargetPose (forward kinematics:
+    each body is its parent's frame times its rest frame relative to it times its joint
+    rotation); ``rest_local`` is layout.rest_local()."""
+    world = np.empty((len(layout.parents), 4, 4))
+    world[0] = rigid(matrix_from_quat(target.root_quat), target.root_pos)
+    turns = rigid(matrix_from_quat(target.joint_quat), np.zeros((len(target.joint_quat), 3)))
+    for body in range(1, len(world)):
+        world[body] = world[layout.parents[body]] @ rest_local[body] @ turns[body - 1]
+    return world

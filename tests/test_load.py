@@ -7,6 +7,7 @@ import pytest
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.physics import RagdollError, Simulation, build_model
 from active_ragdoll.physics.load import LoadSpec
+from active_ragdoll.physics.targets import body_frames, target_from_bodies
 from active_ragdoll.physics.transforms import quat_exp, quat_multiply
 from blender_rigs import key_action, make_armature
 from physics_helpers import standing_simulation
@@ -61,6 +62,35 @@ def test_lean_grows_with_mass_and_keeps_balance():
     assert all(a < b for a, b in zip(leans, leans[1:])), leans
     _, _, _, support = carry(15.0)
     assert np.mean(support[10:] == 0.0) >= 0.95
+
+
+def test_the_legs_posture_moves_the_pelvis_back_and_down_and_keeps_the_feet():
+    """whole_body_legs's target: the pelvis goes back along the load's direction by the hip
+    shift and down, every leg is solved so its ankle and foot keep their world frames, and
+    the knees bend more; forward kinematics of a target gives back the same target."""
+    simulation = carry(30.0, method="whole_body_legs", frames=24)[0]
+    posture, layout = simulation.posture, simulation.ragdoll.layout
+    rest_local = layout.rest_local()
+    target = _reach_target(simulation, standing_simulation()[1])
+    before = body_frames(layout, rest_local, target)
+    again = target_from_bodies(simulation.ragdoll, before)
+    np.testing.assert_allclose(body_frames(layout, rest_local, again), before, atol=1e-9)
+    assert posture.hip_shift_m > 0.01
+    after = body_frames(layout, rest_local, posture.apply(target))
+    moved = after[0, :3, 3] - before[0, :3, 3]
+    np.testing.assert_allclose(moved[:2], -posture.direction[:2] * posture.hip_shift_m,
+                               atol=1e-9)
+    assert moved[2] == pytest.approx(-posture.pelvis_drop_m) and moved[2] < 0.0
+    for thigh, shin, foot in posture.leg_chains:
+        np.testing.assert_allclose(after[foot], before[foot], atol=1e-6)
+        bent = [np.arccos(np.clip(np.dot(*(_unit(frames[b, :3, 3] - frames[a, :3, 3])
+                                          for a, b in ((thigh, shin), (shin, foot)))), -1, 1))
+                for frames in (before, after)]
+        assert bent[1] > bent[0] + 0.05
+
+
+def _unit(vector):
+    return vector / np.linalg.norm(vector)
 
 
 def test_far_too_heavy_load_breaks_the_hold_without_exploding():

@@ -122,6 +122,31 @@ def test_the_knees_bend_more_for_more_mass_and_the_feet_stay_planted():
 
 
 @pytest.mark.slow
+def test_the_carry_figures_are_what_the_baked_box_and_bones_show():
+    """load.carry's tilt and knee flexion, measured again on the baked box object and the
+    baked physics rig against the animated armature, over the carried frames (the last
+    ``frames`` of the sample, which carries the box to its end)."""
+    report = bake_sample("lift_carry", load_mass_kg=30.0)
+    carry, scene = report["load"]["carry"], bpy.context.scene
+    rig, source = bpy.data.objects[report["physics_rig"]], bpy.data.objects["Humanoid"]
+    box = bpy.data.objects[f"{report['load']['object']}_physics"]
+
+    def flexion(armature, side):
+        hip, knee, ankle = (np.array(armature.matrix_world @ armature.pose.bones[name].head)
+                            for name in (f"thigh.{side}", f"shin.{side}", f"foot.{side}"))
+        thigh, shin = knee - hip, ankle - knee
+        return np.arccos(thigh @ shin / np.linalg.norm(thigh) / np.linalg.norm(shin))
+
+    tilts, knees = [], []
+    for frame in range(report["frame_end"] - carry["frames"] + 1, report["frame_end"] + 1):
+        scene.frame_set(frame)
+        tilts.append(np.arccos(np.clip(box.matrix_world.to_3x3().normalized()[2][2], -1, 1)))
+        knees += [flexion(rig, side) - flexion(source, side) for side in "LR"]
+    assert max(tilts) == pytest.approx(carry["max_tilt_rad"], abs=0.02)
+    assert np.mean(knees) == pytest.approx(carry["mean_extra_knee_flexion_rad"], abs=0.01)
+
+
+@pytest.mark.slow
 def test_stairs_and_terrain_put_their_weight_on_the_feet():
     for name in ("stairs", "terrain"):
         new, old = bake_sample(name), bake_sample(name, assist=1.0)
