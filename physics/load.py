@@ -53,8 +53,9 @@ CARRY_RATE_PER_S = 4.0
 # limits, full wrist gains shook a 15 kg box at 6-12 Hz with a mean holding force of 700 N
 # (its weight is 147 N); at a quarter, 156 N (and 317 N for 30 kg, weight 294 N). With the
 # stiff welds (WELD_SOLIMP) the box no longer turns in the hands and the hands' own tilt is
-# what is left: at half the gains the 30 kg box tilts 0.22 rad at most over the carry (0.27
-# at a quarter, 0.26 at full gains, 0.31 at twice them).
+# what is left: with the hips' shift made by the pin's point, at half the gains the 30 kg box
+# tilts 0.22 rad at most over the carry (0.27 at a quarter, 0.26 at full gains, 0.31 at
+# twice them); with the legs' posture 0.21 (0.21 at 0.35, 0.27 at full gains).
 HELD_HAND_GAIN = 0.5
 # Multiplier of the holding hands' wrist damping (kd). The chatter came from the wrists'
 # spring against the weld; their damping is kept, so the box does not sway in the hands with
