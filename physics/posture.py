@@ -2,11 +2,11 @@
 
 Methods, so they can be compared:
 
-- ``whole_body`` (ours): the centre of mass of every segment plus the held load is computed
+- ``whole_body``: the centre of mass of every segment plus the held load is computed
   from the simulation, and the shift the load causes is undone, mostly by moving the pelvis
   back (the root pin's point moves toward the load) and the rest by leaning the trunk (spine
   and chest targets) away from it.
-- ``whole_body_legs``: the same shift, made on the targets instead of the pin's point: the
+- ``whole_body_legs`` (ours, the default): the same shift, made on the targets instead of the pin's point: the
   pelvis target goes back (and down, so the knees bend) and the legs are solved (two-bone IK)
   so the feet stay where the animation has them; the joint servos then carry it.
 - ``hip_offset`` (the thesis, section 5.4): the hip's centre of mass is taken as shifted
