@@ -6,9 +6,10 @@ Methods, so they can be compared:
   from the simulation, and the shift the load causes is undone, mostly by moving the pelvis
   back (the root pin's point moves toward the load) and the rest by leaning the trunk (spine
   and chest targets) away from it.
-- ``whole_body_legs`` (ours, the default): the same shift, made on the targets instead of the pin's point: the
-  pelvis target goes back (and down, so the knees bend) and the legs are solved (two-bone IK)
-  so the feet stay where the animation has them; the joint servos then carry it.
+- ``whole_body_legs`` (ours, the default): the same shift, made on the targets instead of
+  the pin's point: the pelvis target goes back (and down, so the knees bend) and the legs
+  are solved (two-bone IK) so the feet stay where the animation has them; the joint servos
+  then carry it.
 - ``hip_offset`` (the thesis, section 5.4): the hip's centre of mass is taken as shifted
   toward the load by ``m_load * d / (m_hip + m_load)`` (the spine by half of that) and pulled
   onto its animated position, which moves the pelvis back and leans the spine.
