@@ -35,14 +35,16 @@ FEEDBACK_GAIN = 8.0
 FEEDBACK_DECAY = 0.98
 MAX_FEEDBACK_M = 0.2
 # Whole-body-legs method: how fast (m/s) the pelvis's shift for the load may change: the
-# joints' targets follow it,
-# and a shift that came with the load's weight (0.25 s, physics.load.CARRY_RATE_PER_S)
-# jerked the 30 kg box out of the hands as the body stood up with it.
+# joints' targets follow it, and a shift as fast as the load's weight comes onto the hands
+# (0.25 s, physics.load.CARRY_RATE_PER_S) pushes the feet: on the lift sample the 30 kg
+# carrier's planted feet slipped 0.33 cm per frame on average without the limit, 0.26 with
+# it, and lost contact in 2 frames instead of 1.
 SHIFT_SPEED_MS = 0.2
-# Whole-body-legs method: the pelvis goes down by what keeps the knees where the animation has them as it goes back
-# (the thighs turn about the knees, the shins stay: the knees bend by about asin(shift /
-# thigh length), 10 degrees for 8 cm), at most this many times the shift: with a thigh near
-# horizontal (the lift's squat) keeping the knee would drop the pelvis by the thigh's length.
+# Whole-body-legs method: the pelvis goes down by what keeps the knees where the animation
+# has them as it goes back (the thighs turn about the knees, the shins stay: the knees bend
+# by about asin(shift / thigh length), 10 degrees for 8 cm), at most this many times the
+# shift: with a thigh near horizontal (the lift's squat) keeping the knee would drop the
+# pelvis by the thigh's length.
 MAX_DROP_PER_SHIFT = 1.0
 # A leg counts as straight when its knee is less than this off the hip-to-ankle line (m); its
 # knee then bends toward where the character faces. (Bending a leg in the plane its knee is
