@@ -20,13 +20,13 @@ SAMPLES = os.path.join(REPO, "sample_scenes")
 
 def bake_sample(name, **settings):
     """The report of a bake of sample ``name`` to the physics rig, with ``settings`` set on
-    the armature (``load_mass_kg`` on its load)."""
+    the armature (``load_mass_kg`` on its load, ``load_posture`` as its ``posture``)."""
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, f"{name}.blend"))
     source = bpy.data.objects["Humanoid"]
     source.active_ragdoll.bake_to = "PHYSICS"
     for key, value in settings.items():
         owner = source.active_ragdoll.load if key.startswith("load_") else source.active_ragdoll
-        setattr(owner, key, value)
+        setattr(owner, key.removeprefix("load_") if key == "load_posture" else key, value)
     return bake(source, bpy.context.scene)
 
 
@@ -87,16 +87,64 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the box sways up to 12 degrees in the hands at 30 kg "
-                   "(13 at 15 kg; target 8), the knees bend no more with 30 kg than with none "
-                   "(the posture shifts the hips and leans the trunk, but never bends the "
-                   "knees), and the feet slide 4.8 cm over the 30 kg carry (target 3)")
+@pytest.mark.xfail(strict=True, reason="the knees bend (0.29 rad) and the feet stay planted "
+                   "(2.3 cm of slide), but the 30 kg box tilts up to 0.21 rad (12 degrees; "
+                   "target 8): it pitches about the line between the hands at ~2 Hz, +-8-12 "
+                   "degrees, while the carrier stands up with it (frames 91-112), held only "
+                   "by the holding wrists' servos")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
     report = bake_sample("lift_carry", load_mass_kg=30.0)
     carry = report["load"]["carry"]
     assert carry["max_tilt_rad"] <= np.radians(8.0)
     assert carry["mean_extra_knee_flexion_rad"] > 0.05
     assert report["feet"]["net_slide_cm_max"] <= 3.0
+
+
+@pytest.mark.slow
+def test_the_knees_bend_more_for_more_mass_and_the_feet_stay_planted():
+    """The default posture (whole_body_legs) makes the hips' shift on the targets (pelvis
+    back and down, legs solved to the animated feet): the knees bend more, and the hips go
+    back further, for more mass, while the combined centre of mass stays over the feet, the
+    box in the hands and the feet where they were planted. Moving the pin's point instead
+    (whole_body, the default before) bends no knee and lets the 30 kg feet slide 4 cm."""
+    light, heavy = (bake_sample("lift_carry", load_mass_kg=mass) for mass in (15.0, 30.0))
+    pin = bake_sample("lift_carry", load_mass_kg=30.0, load_posture="whole_body")
+    for report in (light, heavy):
+        assert report["load"]["posture"] == "whole_body_legs"
+        assert not report["fell"] and not report["load"]["dropped"]
+        assert report["load"]["com_in_support_fraction"] >= 0.95
+        assert report["load"]["carry"]["max_hand_gap_m"] <= 0.02
+        assert report["feet"]["net_slide_cm_max"] <= 3.0
+    knees = [report["load"]["carry"]["mean_extra_knee_flexion_rad"] for report in (light, heavy)]
+    shifts = [report["load"]["carry"]["mean_pelvis_shift_m"] for report in (light, heavy)]
+    assert knees[1] > knees[0] > 0.05 > abs(pin["load"]["carry"]["mean_extra_knee_flexion_rad"])
+    assert shifts[1] < shifts[0] < 0.0
+    assert pin["feet"]["net_slide_cm_max"] > 3.0
+
+
+@pytest.mark.slow
+def test_the_carry_figures_are_what_the_baked_box_and_bones_show():
+    """load.carry's tilt and knee flexion, measured again on the baked box object and the
+    baked physics rig against the animated armature, over the carried frames (the last
+    ``frames`` of the sample, which carries the box to its end)."""
+    report = bake_sample("lift_carry", load_mass_kg=30.0)
+    carry, scene = report["load"]["carry"], bpy.context.scene
+    rig, source = bpy.data.objects[report["physics_rig"]], bpy.data.objects["Humanoid"]
+    box = bpy.data.objects[f"{report['load']['object']}_physics"]
+
+    def flexion(armature, side):
+        hip, knee, ankle = (np.array(armature.matrix_world @ armature.pose.bones[name].head)
+                            for name in (f"thigh.{side}", f"shin.{side}", f"foot.{side}"))
+        thigh, shin = knee - hip, ankle - knee
+        return np.arccos(thigh @ shin / np.linalg.norm(thigh) / np.linalg.norm(shin))
+
+    tilts, knees = [], []
+    for frame in range(report["frame_end"] - carry["frames"] + 1, report["frame_end"] + 1):
+        scene.frame_set(frame)
+        tilts.append(np.arccos(np.clip(box.matrix_world.to_3x3().normalized()[2][2], -1, 1)))
+        knees += [flexion(rig, side) - flexion(source, side) for side in "LR"]
+    assert max(tilts) == pytest.approx(carry["max_tilt_rad"], abs=0.02)
+    assert np.mean(knees) == pytest.approx(carry["mean_extra_knee_flexion_rad"], abs=0.01)
 
 
 @pytest.mark.slow
