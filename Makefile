@@ -41,6 +41,12 @@ demo: setup
 	$(PY) -m active_ragdoll plot $(DEMO)/lift_0kg.json $(DEMO)/lift_5kg.json \
 	  $(DEMO)/lift_30kg.json --label "no load" --label "5 kg" --label "30 kg" \
 	  --out $(DEMO)/lift_loads_plot.png
+	@# Stairs, from the side: the animation walks on the flat floor through the steps (top),
+	@# the ragdoll climbs onto each tread (bottom); docs/stairs_sheet.png is it.
+	$(PY) -m active_ragdoll bake sample_scenes/stairs.blend --out $(DEMO)/stairs.blend \
+	  --report $(DEMO)/stairs.json
+	$(PY) -m active_ragdoll render $(DEMO)/stairs.blend --view side \
+	  --frames 40,64,88,112,140,164 --out $(DEMO)/stairs_sheet.png
 	@# A fall and get-up: ball_hit with a 10 kg ball at 10 m/s (frames picked from the
 	@# report's get_up event: hit, fall, rest, get-up, standing); docs/get_up_sheet.png is it.
 	$(PY) -m active_ragdoll bake sample_scenes/ball_hit.blend --out $(DEMO)/get_up.blend \
@@ -51,7 +57,7 @@ demo: setup
 	@echo "demo files:"; ls -1 $(DEMO)/walk_baked.blend $(DEMO)/report.json \
 	  $(DEMO)/walk_sheet.png $(DEMO)/walk_plot.png $(DEMO)/lift_*kg.json \
 	  $(DEMO)/lift_sheet.png $(DEMO)/lift_loads_plot.png $(DEMO)/two_walkers_sheet.png \
-	  $(DEMO)/get_up.json $(DEMO)/get_up_sheet.png
+	  $(DEMO)/stairs_sheet.png $(DEMO)/get_up.json $(DEMO)/get_up_sheet.png
 
 # The suite without the long scenarios (pytest's `slow` marker); test-all runs every test.
 test: setup

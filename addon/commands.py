@@ -13,6 +13,7 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from .bake import REPORT_VERSION, bake_together
 from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
                            progress_printer, save_blend, sha256)
+from .contact_sheet import VIEWS
 from .export import export_mjcf
 from .physics_rig import find_physics_rig, ragdoll_sources
 from .report_json import strict_json
@@ -104,6 +105,9 @@ def build_parser():
     render.add_argument("--armature")
     render.add_argument("--frames", help="comma-separated frames (default: 6 across the range)")
     render.add_argument("--out", required=True, help="PNG file to write")
+    render.add_argument("--view", choices=VIEWS, default="three-quarter",
+                        help="camera: beside, in front and above (default), or level from the "
+                             "side, which shows the feet against stairs and ground")
 
     plot = commands.add_parser(
         "plot", parents=[debug],
@@ -319,7 +323,7 @@ def _render(args):
                   if other is not source and find_physics_rig(other) is not None]
     with OutputFiles([args.out], "render") as files:
         files.write(args.out, lambda path: render_contact_sheet(
-            scene, source, rig, frames, path, companions=companions))
+            scene, source, rig, frames, path, companions=companions, view=args.view))
         files.commit()
     shown = "".join(f", with '{other.name}'" for other, _ in companions)
     print(f"wrote {args.out} (top: animation, bottom: ragdoll{shown}; frames "

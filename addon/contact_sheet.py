@@ -29,6 +29,10 @@ PROJECTILE_COLOR = (0.9, 0.15, 0.15, 1.0)
 PROJECTILE_KEY = "active_ragdoll_projectile"
 # Camera offset from the character's root (m): beside it, a little in front and above.
 CAMERA_OFFSET = Vector((3.6, -1.6, 0.2))
+# The "side" view: this far to the character's left of the way its root travels over the
+# sheet, level with the root, so the feet show against stairs and ground in profile.
+SIDE_DISTANCE_M = 4.2
+VIEWS = ("three-quarter", "side")
 
 
 def default_frames(first, last, count=6):
@@ -102,10 +106,27 @@ def row_objects(scene, source):
     return target, ragdoll
 
 
-def _render_frame(scene, frame, path, camera, source, root_bone):
+def _side_offset(scene, source, root_bone, frames):
+    """Camera offset (Vector) to the left of the way the root travels from the first of
+    ``frames`` to the last (the armature's +X when it does not travel)."""
+    roots = []
+    for frame in (frames[0], frames[-1]):
+        scene.frame_set(frame)
+        roots.append(source.matrix_world @ source.pose.bones[root_bone].head)
+    travel = roots[1] - roots[0]
+    travel.z = 0.0
+    if travel.length < 0.1:
+        left = source.matrix_world.to_3x3() @ Vector((1.0, 0.0, 0.0))
+    else:
+        left = Vector((-travel.y, travel.x, 0.0))
+    left.z = 0.0
+    return left.normalized() * SIDE_DISTANCE_M
+
+
+def _render_frame(scene, frame, path, camera, source, root_bone, offset):
     scene.frame_set(frame)
     root = source.matrix_world @ source.pose.bones[root_bone].head
-    camera.location = root + CAMERA_OFFSET
+    camera.location = root + offset
     camera.rotation_euler = (root - camera.location).to_track_quat("-Z", "Y").to_euler()
     scene.render.filepath = path
     bpy.ops.render.render(write_still=True)
@@ -118,12 +139,16 @@ def _render_frame(scene, frame, path, camera, source, root_bone):
 
 
 def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240,
-                         companions=()):
+                         companions=(), view="three-quarter"):
     """Render ``frames`` of ``source`` (top) and its physics ``rig`` (bottom) into one PNG.
 
     ``companions``: (armature, physics rig) pairs of other characters to show in the same
     rows, such as those baked in one world with ``source``; the camera follows ``source``.
+    ``view``: one of VIEWS, "three-quarter" (beside, in front and above) or "side" (level,
+    to the left of the way the character goes).
     """
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, not {view!r}")
     layout = RagdollSession(source, scene).layout
     body = character_meshes(scene, source)
     track = ragdoll_track(source)
@@ -177,8 +202,10 @@ def render_contact_sheet(scene, source, rig, frames, path, width=320, height=240
                     obj.color = color
                 if playing:
                     track.mute = color == TARGET_COLOR
+                offset = (CAMERA_OFFSET if view == "three-quarter"
+                          else _side_offset(scene, followed, layout.names[0], frames))
                 tiles = [_render_frame(scene, f, os.path.join(folder, f"{f}.png"), camera,
-                                       followed, layout.names[0]) for f in frames]
+                                       followed, layout.names[0], offset) for f in frames]
                 rows.append(np.concatenate(tiles, axis=1))
         _save_png(np.concatenate(rows[::-1], axis=0), path)
     finally:

@@ -141,6 +141,13 @@ def test_render_contact_sheet(tmp_path):
     assert (width, height) == (3 * 320, 2 * 240)
     outside = run_cli("render", str(baked), "--frames", "1,9999", "--out", str(sheet))
     assert outside.returncode == 2 and "outside" in outside.stderr
+    side = tmp_path / "side.png"
+    result = run_cli("render", str(baked), "--frames", "1,20,40", "--view", "side", "--out",
+                     str(side))
+    assert result.returncode == 0, result.stderr
+    assert side.read_bytes()[16:24] == data[16:24] and side.read_bytes() != data
+    unknown = run_cli("render", str(baked), "--view", "top", "--out", str(side))
+    assert unknown.returncode == 2 and "--view" in unknown.stderr
 
 
 @pytest.mark.slow

@@ -183,3 +183,14 @@ def test_render_refuses_frames_outside_the_bake_and_bad_paths(bakes, tmp_path):
     scene = os.path.join(os.path.dirname(baked), "carry.blend")
     unbaked = run_cli("render", scene, "--out", str(tmp_path / "s.png"))
     assert unbaked.returncode == 1 and "bake it first" in unbaked.stderr
+
+
+def test_the_side_view_looks_from_the_walkers_left():
+    """The side view's camera stands to the left of the way the root travels over the sheet:
+    the sample walks along -Y (facing -Y, its left at +X), so the camera is at +X, level."""
+    from active_ragdoll.addon.contact_sheet import SIDE_DISTANCE_M, _side_offset
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "walk.blend"))
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    offset = _side_offset(scene, source, source.pose.bones[0].name, [1, 60])
+    assert np.allclose(np.array(offset), [SIDE_DISTANCE_M, 0.0, 0.0], atol=0.05 * SIDE_DISTANCE_M)
