@@ -122,3 +122,9 @@ SUPPORT_SHARE = {
     "thigh": 0.5,
     "shin": 0.5,
 }
+
+# How far behind the ankle a foot's heel reaches, in foot bone lengths (ankle to ball): the
+# ankle lies about a quarter of the foot's length in front of the heel and the ball about
+# 70% (Winter, "Biomechanics and Motor Control of Human Movement", 4th ed., table 4.1
+# foot landmarks), so the heel is ~0.5 bone lengths back; 0.4 keeps it inside the shoe.
+HEEL_BACK_FRACTION = 0.4

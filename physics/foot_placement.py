@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .anthropometry import HEEL_BACK_FRACTION
 from .environment import ENVIRONMENT_GROUP
 from .segments import bone_side
 from .settings import Setting, by_name
@@ -48,6 +49,9 @@ FOOT_SHIFT_SPEED_MS = 1.8
 # and lifting the foot over a riser early in its swing asked for 25 (600 deg/s), which the
 # baked knee followed. The foot then reaches its height a frame later.
 KNEE_SPEED_DEG_S = 400.0
+# A standing foot rests along the ground from its heel to its toe tip where that is no steeper
+# than this (a 20 degree slope); steeper is a step's edge, where it stands flat on the higher.
+MAX_SOLE_SLOPE = np.tan(np.radians(20.0))
 # A foot swings once its ankle and its lowest sole point are SWING_START_M above the other
 # foot's, fully from SWING_RAMP_M higher (the sample walk's foot rises ~15 cm at mid-swing).
 SWING_START_M = 0.01
@@ -212,6 +216,32 @@ class FootPlacer:
         norm = np.linalg.norm(forward)
         return points, (forward / norm if norm > 1e-6 else None)
 
+    def _rest_on_ground(self, frames, leg, points, forward, limit, sole, sole_normal):
+        """(height m, normal (3,)) a standing foot is placed at: its sole along the line from
+        the ground under its heel to the ground under its toe tip, raised where the ground
+        under its ankle or ball is higher than that line. Where that line is steeper than
+        MAX_SOLE_SLOPE (a step's edge, not a slope), the highest ground under the sole
+        (``sole``, ``sole_normal``) as a flat foot. (Flat at the highest point, a foot on the
+        terrain sample's bumps was 3 cm above the ground under its heel; the simulated foot
+        rested tilted, lower, and its leg's joint targets were short.)"""
+        if forward is None:
+            return sole, sole_normal
+        heel = points[0] - forward * HEEL_BACK_FRACTION * self.lengths[leg["foot"]]
+        along = np.array([(point - points[0])[:2] @ forward[:2] for point in (heel, *points)])
+        grounds = [self.surface_below(point, above_m=limit)[0] for point in (heel, *points)]
+        if any(ground is None or ground > limit for ground in grounds):
+            return sole, sole_normal
+        grounds = np.array(grounds)
+        span = along[-1] - along[0]
+        slope = (grounds[-1] - grounds[0]) / span if span > 1e-6 else 0.0
+        if abs(slope) > MAX_SOLE_SLOPE:
+            return sole, sole_normal
+        line = grounds[0] + slope * (along - along[0])
+        height = line[1] + max(0.0, float(np.max(grounds - line)))
+        side = np.cross(np.array([0.0, 0.0, 1.0]), forward)
+        normal = np.array([0.0, 0.0, 1.0]) - slope * forward + (sole_normal @ side) * side
+        return height, normal / np.linalg.norm(normal)
+
     def _swing_weights(self, frames):
         """(legs,) how far each foot is into its swing in the animation: 0 (standing) to 1.
 
@@ -263,8 +293,11 @@ class FootPlacer:
                                                     above_m=limit)
                 if ahead is not None and ahead <= limit and ahead > sole:
                     stepping = max(stepping, ahead + STEP_CLEARANCE_M)
-            heights.append(sole + swing * (stepping - sole) + self.settings.foot_offset_m)
-            normals.append(best_normal)
+            standing, normal = self._rest_on_ground(frames, leg, points, forward, limit,
+                                                    sole, best_normal)
+            heights.append(standing + swing * (stepping - standing)
+                           + self.settings.foot_offset_m)
+            normals.append(normal)
         heights = self._swinging_feet_follow(np.array(heights), swings, previous)
         if previous.body_shift is None:
             body_shift, body_rate = min(heights), 0.0

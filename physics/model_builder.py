@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .anthropometry import HEEL_BACK_FRACTION
 from .config import AIR_DENSITY_KG_M3, GRAVITY_MS2
 from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
@@ -44,11 +45,6 @@ DRAG_SETTINGS = (
             source="off: still air pushes a walker with under 1 N, and MuJoCo's drag model "
                    "doubles the cost of a step", soft_maximum=5000.0),
 )
-# How far behind the ankle a foot's heel reaches, in foot bone lengths (ankle to ball): the
-# ankle lies about a quarter of the foot's length in front of the heel and the ball about
-# 70% (Winter, "Biomechanics and Motor Control of Human Movement", 4th ed., table 4.1
-# foot landmarks), so the heel is ~0.5 bone lengths back; 0.4 keeps it inside the shoe.
-HEEL_BACK_FRACTION = 0.4
 # Joint-limit time constant (s) and damping ratio. MuJoCo's default 0.02 s lets a limb run far
 # past its cone (an elbow driven by 60 N*m: 26 degrees); with 4 ms a servo driving a joint
 # 30 degrees past its cone at full strength is stopped within 4 degrees of it

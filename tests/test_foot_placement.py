@@ -94,3 +94,32 @@ def test_a_swinging_foot_rises_over_the_edge_with_the_knee_turning_smoothly():
                                               * np.linalg.norm(shin, axis=-1))
     flexion = np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
     assert np.abs(np.diff(flexion)).max() <= KNEE_SPEED_DEG_S / FPS + 1e-6
+
+
+def test_a_standing_foot_rests_along_a_slope_not_flat_on_its_highest_point():
+    """On ground rising 10 degrees ahead, a standing foot is pitched along it with its ankle
+    on the ground's line (it used to stand flat at the height under its toe tip, 3.5 cm up,
+    its heel hanging); over a step's edge it stands flat on the higher tread."""
+    skeleton = make_skeleton()
+    config = RagdollConfig()
+    slope = np.radians(10.0)
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(slope), np.sin(slope)],
+                     [0.0, -np.sin(slope), np.cos(slope)]])
+    half = np.array([1.0, 2.0, 0.5])
+    ramp = ColliderSpec("Ramp", "box", rigid(turn, -turn @ np.array([0.0, 0.0, half[2]])),
+                        half_extents_m=half)
+    ragdoll = build_model(plan_bodies(skeleton, config.total_mass_kg), config, FPS,
+                          colliders=[ramp])
+    placer = FootPlacer(ragdoll, FootPlacementSettings())
+    world = glide(skeleton, 0.0, 2)
+    placed, surfaces = placer.place(world)
+    assert np.abs(surfaces).max() < 0.005, "the ankle stays on the ground's line"
+    foot = next(leg["foot"] for leg in placer.legs)
+    pitch = np.degrees(np.arcsin(placed[0, foot, 2, 1]) - np.arcsin(world[0, foot, 2, 1]))
+    assert abs(pitch - 10.0) < 1.0, f"the foot is pitched {pitch:.1f} degrees, not 10"
+
+    placer, skeleton = placer_before_a_step()
+    world = glide(skeleton, 0.0, 2)
+    world[:, :, 1, 3] += EDGE_Y_M + 0.05
+    placed, surfaces = placer.place(world)
+    assert np.allclose(surfaces[-1], RISER_M), "straddling the edge, it stands on the tread"

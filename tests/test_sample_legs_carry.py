@@ -214,7 +214,7 @@ def test_stairs_keep_a_foot_down_with_the_pin_under_a_tenth_of_the_weight():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="planted-foot slip is 0.47 cm per frame on the stairs "
-                   "and 0.57 on the terrain (target 0.3): as on the walk, the stance foot "
+                   "and 0.43 on the terrain (target 0.3): as on the walk, the stance foot "
                    "moves with the pelvis's 2 cm stride-long tracking error, and the ground "
                    "force on it spikes at each frame's start")
 def test_stairs_and_terrain_feet_slip_less_than_3_mm_per_frame():
@@ -224,13 +224,10 @@ def test_stairs_and_terrain_feet_slip_less_than_3_mm_per_frame():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="on the terrain a planted foot floats more than 1 cm "
-                   "above the ground in 15% of its planted frames, both feet are in the air in "
-                   "27 frames where the animation has one planted, and a stance foot slides "
-                   "13 cm (frames 111-124): the body pops 3-6 cm above its target in double "
-                   "stances, and the stance foot leaves the ground before the other lands; "
-                   "foot placement stands a foot flat at the highest ground under its sole "
-                   "while the simulated foot rests tilted on lower ground, 3 cm below its "
-                   "target")
+                   "above the ground in 9.7% of its planted frames, both feet are in the air "
+                   "in 24 frames where the animation has one planted, and a stance foot "
+                   "slides 4.3 cm: the body pops 1.5-4 cm off the ground in the double "
+                   "stances at frames 45-47, 58-61, 98-99, 150-152 and 164-166")
 def test_terrain_keeps_a_foot_on_the_ground_whenever_the_animation_does():
     feet = bake_sample("terrain")["feet"]
     assert feet["frames_without_contact"] == 0
