@@ -24,6 +24,7 @@ from .anthropometry import HEEL_BACK_FRACTION
 from .environment import ENVIRONMENT_GROUP
 from .segments import bone_side
 from .settings import Setting, by_name
+from .transforms import rotation_onto
 
 
 LOOK_AHEAD_M = 0.25
@@ -119,17 +120,6 @@ def _angle_deg(a, b):
     """Angle between vectors ``a`` and ``b`` (3,), degrees."""
     cosine = np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
     return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
-
-
-def _rotation_between(a, b):
-    """Rotation matrix (3, 3) turning unit vector a onto unit vector b (shortest arc)."""
-    axis = np.cross(a, b)
-    sine, cosine = np.linalg.norm(axis), float(np.dot(a, b))
-    if sine < 1e-9:
-        return np.eye(3)
-    axis /= sine
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + sine * k + (1 - cosine) * k @ k
 
 
 class FootPlacer:
@@ -367,9 +357,9 @@ class FootPlacer:
                                                      (shin, new_knee, new_ankle, knee, ankle)):
             old = (old_end - old_start) / np.linalg.norm(old_end - old_start)
             new = (end - start) / np.linalg.norm(end - start)
-            frames[bone, :3, :3] = _rotation_between(old, new) @ frames[bone, :3, :3]
+            frames[bone, :3, :3] = rotation_onto(old, new) @ frames[bone, :3, :3]
             frames[bone, :3, 3] = start
-        tilt = _rotation_between(np.array([0.0, 0.0, 1.0]), normal / np.linalg.norm(normal))
+        tilt = rotation_onto(np.array([0.0, 0.0, 1.0]), normal / np.linalg.norm(normal))
         for bone in self._descendants_of(foot):
             offset = frames[bone, :3, 3] - ankle
             frames[bone, :3, 3] = new_ankle + tilt @ offset
