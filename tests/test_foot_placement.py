@@ -123,3 +123,18 @@ def test_a_standing_foot_rests_along_a_slope_not_flat_on_its_highest_point():
     world[:, :, 1, 3] += EDGE_Y_M + 0.05
     placed, surfaces = placer.place(world)
     assert np.allclose(surfaces[-1], RISER_M), "straddling the edge, it stands on the tread"
+
+
+def test_live_preview_places_each_frame_as_the_bake_places_the_range():
+    """Live preview places one frame at a time, handing each frame's PlacedFeet to the next;
+    a bake places the whole range. Both give the same targets, frame by frame."""
+    placer, skeleton = placer_before_a_step()
+    world = glide(skeleton, 1.0, 25, lift_left_m=0.1)
+    baked, _ = placer.place(world)
+    state = None
+    for frame in range(len(world)):
+        live = world[frame].copy()
+        state = placer.place_one(live, state)
+        if frame == 0:
+            continue
+        assert np.allclose(live, baked[frame], atol=1e-9), f"frame {frame}"
