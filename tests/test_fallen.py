@@ -142,6 +142,7 @@ def test_after_the_get_up_the_walk_goes_on_offset_by_a_constant():
         "ball_hit_scene", os.path.join(REPO, "sample_scenes", "world_scenes.py"))
     scenes = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(scenes)
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     source = scenes.build_ball_hit_scene(duration_s=16.0)
     scene = bpy.context.scene
     source.active_ragdoll.bake_to = "PHYSICS"
