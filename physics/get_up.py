@@ -154,7 +154,7 @@ class GetUp:
         self._rest_frame = None
         self._still_s = 0.0
         self._catch_up_at = None
-        self.simulation.help_limit = None
+        self.simulation.set_help_limit(None)
         was_rising = self.state == "rising"
         self.state = "down"
         if was_rising:
@@ -262,7 +262,7 @@ class GetUp:
         self._started_s = now
         self._help = []
         self.state = "rising"
-        self.simulation.help_limit = simulation.base_config.assist
+        self.simulation.set_help_limit(simulation.base_config.assist)
         self.events.append({
             "fall_frame": self._fall_frame, "rest_frame": self._rest_frame, "lying": lying,
             "start_frame": int(frame) + 1, "standing_frame": None, "offset_m": None,
@@ -308,7 +308,7 @@ class GetUp:
             self._close_event(failed=True)
         event = self.events[-1]
         self.state = "failed"
-        self.simulation.help_limit = None
+        self.simulation.set_help_limit(None)
         self.warnings.append(
             f"The get-up that started at frame {event['start_frame']} did not bring the "
             f"character up by frame {int(frame)} (something over or against the body?): it "
@@ -348,7 +348,7 @@ class GetUp:
                    for pose, when in ((animated, now), (animated_next, now + frame_dt))]
         if now + frame_dt - self._blend_from_s >= blend:
             self.state = "up"
-            self.simulation.help_limit = None
+            self.simulation.set_help_limit(None)
             self._catch_up_at = now + CATCH_UP_S
         return blended[0], blended[1]
 

@@ -10,8 +10,8 @@ from .features import (BalanceFeature, BallFeature, FootPlacementFeature, FrameI
                        LoadFeature)
 from .load import HELD_HAND_DAMPING, HELD_HAND_GAIN
 from .posture import DEFAULT_POSTURE
-from .support import (ASSIST_SETTLE_PER_S, LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST,
-                      LegSupport, find_legs)
+from .support import (ASSIST_SETTLE_PER_S, LEG_JOINT_DAMPING, LEG_JOINT_STIFFNESS,
+                      LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST, LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
                          quat_log, quat_multiply, quat_nlerp, rigid)
 from .targets import TargetPose, target_from_bodies, target_from_world
@@ -62,7 +62,7 @@ class Simulation:
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
         self.features = []
         # While set (a get-up), the root pin's share (0..1) whatever the contacts: no more
-        # while the limbs lie on the ground than while the feet stand on it; physics.get_up.
+        # while the limbs lie on the ground than while the feet stand on it; set_help_limit.
         self.help_limit = None
         self._reach_m = None
         legs = find_legs(ragdoll.layout) if ragdoll.layout.humanoid else []
@@ -89,6 +89,11 @@ class Simulation:
         (it is integrated implicitly; a clamped damper chatters and destabilises light
         bodies such as feet and toes). The root's orientation is damped the same way.
 
+        While the stance legs' springs carry the body (physics.support), the leg joints
+        keep support.LEG_JOINT_STIFFNESS and LEG_JOINT_DAMPING of their kp and kd at assist
+        0, rising in proportion to the assist to the full gains at assist 1, and full during
+        a get-up (set_help_limit).
+
         With ``keep_base`` the change is temporary (the weak balance scaling the strengths)
         and ``base_config`` keeps the user's gains. ``weight_support`` overrides the pin
         strength that scales the pin's weight support (default: ``config.pin_strength``).
@@ -109,7 +114,13 @@ class Simulation:
             hands = np.asarray(self.hold.hand_indices, dtype=int) - 1
             multiplier[hands] *= HELD_HAND_GAIN
             damping[hands] *= HELD_HAND_DAMPING
-        kp = config.kp * control_mass * multiplier
+        stiffness = multiplier.copy()
+        if self.support is not None and config.pin_strength > 0.0 and self.help_limit is None:
+            carried = 1.0 - config.assist
+            legs = self.support.leg_joints
+            stiffness[legs] *= 1.0 - (1.0 - LEG_JOINT_STIFFNESS) * carried
+            damping[legs] *= 1.0 - (1.0 - LEG_JOINT_DAMPING) * carried
+        kp = config.kp * control_mass * stiffness
         kd = config.kd * control_mass * damping
         kd = np.maximum(kd, cfg.MIN_DAMPING_RATIO * 2.0 * np.sqrt(
             kp * self.ragdoll.joint_inertia_kgm2))
@@ -144,6 +155,16 @@ class Simulation:
             limit = weight * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * body_mass * cfg.GRAVITY_MS2
             self._set_servo(actuators, k, c, -limit, limit)
         self._pin_feedforward = 2.0 * cfg.PIN_DAMPING_RATIO / omega
+
+    def set_help_limit(self, limit):
+        """Hold the root pin's share at ``limit`` (0..1) whatever the contacts, or None to give
+        it back to the assist and the contacts (physics.get_up). While it is held the leg
+        joints have their full gains: a get-up pushes the body up through its hips and
+        knees, mostly with no sole on the ground for the legs' springs to push from."""
+        if limit == self.help_limit:
+            return
+        self.help_limit = limit
+        self.apply_gains(self.config, keep_base=self.config is not self.base_config)
 
     def write_root_pin(self, assist):
         """Write the root pin's gains for the share ``assist`` (0..1) of the root wrench it

@@ -54,6 +54,19 @@ LEG_SPRING_LEAD_S = 2.0 * LEG_SPRING_DAMPING_RATIO / (2.0 * np.pi * LEG_SPRING_H
 # degrees counted as 60 (a leg that far over would throw the body sideways).
 MIN_LEG_UPRIGHT = 0.5
 LEG_ROLES = ("thigh", "shin", "foot", "toe")
+# Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
+# carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
+# at assist 1, where the pin carries the body and the joints hold the legs under it. At full
+# gains the leg joints were locked to the animation's velocity (the knee's damping over its
+# inertia is 0.03 ms, a fiftieth of a physics step), and every change of that velocity at a
+# frame's start kicked the feet: a foot touching down bounced the body off the ground and a
+# stance foot hopped forward. At the default assist (0.1) this keeps 0.2 of the stiffness and
+# 0.4 of the damping: planted feet slip 0.17 cm per frame on the walk (0.35 at full gains),
+# 0.27 on the stairs (0.47) and 0.22 on the terrain (0.43), and no frame has both feet in
+# the air where the animation has one planted (2 on the stairs, 24 on the terrain); a tenth
+# of the stiffness or a third of the damping more or less gave more of either.
+LEG_JOINT_STIFFNESS = 1.0 / 9.0
+LEG_JOINT_DAMPING = 1.0 / 3.0
 
 
 class LegSupport:
@@ -78,6 +91,7 @@ class LegSupport:
                                           for role in LEG_ROLES if role in leg]) for leg in legs]
         self._leg_joints = [np.array([leg[role] - 1 for role in LEG_ROLES if role in leg])
                             for leg in legs]
+        self.leg_joints = np.concatenate(self._leg_joints)
         # Each sole geom's leg, and its rank: 0 on the foot (capsule, heel), 1 on the toe.
         self._sole_owner = np.full(model.ngeom, -1)
         self._sole_rank = np.zeros(model.ngeom, dtype=int)

@@ -41,14 +41,18 @@ def test_two_characters_bake_together_and_collide():
 
     walker_report, bystander_report = bake_together([walker, bystander], scene)
     # The walker runs into the bystander, which is pushed well off the spot it holds; the
-    # walker's toe catches the bystander's shin and, its legs carrying it, it trips and falls.
-    assert bystander_report["tracking"]["max_root_position_error_m"] > 0.2
-    assert walker_report["tracking"]["max_root_position_error_m"] > 0.2
-    for report in (walker_report, bystander_report):
-        assert report["world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
-    assert not bystander_report["fell"]
+    # walker's toe catches the bystander's shin, and it stumbles (its pelvis down to 60% of
+    # its height) and is held back off its walk: both only after they touch.
     first_touch = min(impact["frame"] for impact in walker_report["impacts"])
-    assert walker_report["fell"] and walker_report["fall_frame"] > first_touch
+    for report, pushed in ((walker_report, 0.2), (bystander_report, 0.2)):
+        assert report["world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
+        error = np.array(report["per_frame"]["root_position_error_m"])
+        frames = np.arange(report["frame_start"], report["frame_end"] + 1)
+        assert error[frames < first_touch].max() < 0.06
+        assert error[frames >= first_touch].max() > pushed
+    assert not bystander_report["fell"]
+    heights = np.array(walker_report["per_frame"]["root_height_m"])
+    assert heights.min() < 0.7 * heights[0], "the walker stumbles"
     rig = bpy.data.objects["Bystander_ragdoll"]
     values = np.concatenate([v for v in _baked_keys(bystander).values()])
     assert np.isfinite(values).all()

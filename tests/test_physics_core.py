@@ -91,12 +91,18 @@ def test_settings_are_validated():
 
 
 def test_controlled_ragdoll_stands():
+    """It stands as posed, its legs carrying it; only the feet's joints give to the ground
+    (the leg joints keep a fifth of their stiffness, physics.support): the toes lie 0.14 rad
+    flatter than posed, the ankles 0.04."""
     simulation, target = standing_simulation()
     rest_height = target.root_pos[2]
     log = run_frames(simulation, [target] * 72)
     summary = log.summary()
     assert summary["root_height_m"]["min"] > 0.95 * rest_height
-    assert summary["tracking"]["mean_joint_error_rad"] < 0.01
+    errors = {name: bone["mean_error_rad"] for name, bone in summary["bones"].items()}
+    assert max(error for name, error in errors.items()
+               if not name.startswith(("foot", "toe"))) < 0.01
+    assert max(errors.values()) < 0.2
     assert not summary["fell"]
 
 

@@ -41,15 +41,13 @@ def test_the_walk_is_carried_by_its_legs_where_the_pin_carried_half():
     feet = new["feet"]
     assert feet["net_slide_cm_max"] <= 3.0
     assert feet["floating_share"] <= 0.05
-    assert feet["frames_without_contact"] <= 2
+    assert feet["frames_without_contact"] == 0
 
 
-@pytest.mark.xfail(strict=True, reason="planted-foot slip on the walk is 0.35 cm per frame "
-                   "(target 0.3): the stance foot moves with the pelvis, which runs up to 2 cm "
-                   "ahead of and behind its target over a stride, and the ground's force on "
-                   "it spikes to 3-5 times the weight at the start of every other frame and "
-                   "falls to zero within it")
 def test_the_walks_planted_feet_slip_less_than_3_mm_per_frame():
+    """0.17 cm per frame. With the leg joints at their full gains (assist 1 keeps them) the
+    joints were locked to the animation's velocity, and each change of it at a frame's start
+    kicked the stance foot forward off the ground: 0.35."""
     assert bake_sample("walk")["feet"]["slip_cm_per_frame"]["mean"] <= 0.3
 
 
@@ -87,11 +85,13 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the knees bend (0.29 rad) and the feet stay planted "
-                   "(2.3 cm of slide), but the 30 kg box tilts up to 0.21 rad (12 degrees; "
-                   "target 8): it pitches about the line between the hands at ~2 Hz, +-8-12 "
-                   "degrees, while the carrier stands up with it (frames 91-112), held only "
-                   "by the holding wrists' servos")
+@pytest.mark.xfail(strict=True, reason="the knees bend (0.27 rad) and the feet stay planted "
+                   "(2.3 cm of slide), but the 30 kg box tilts up to 0.24 rad (14 degrees; "
+                   "target 8) at frame 112, as the carrier stands up from the squat: its trunk "
+                   "turns up to 10 degrees further back than animated (the posture's lean is 5 "
+                   "of them) and the forearms and the box with it, and the box pitches +-5 "
+                   "degrees at 3-4 Hz on the held wrists (stiffer or more damped wrists shook "
+                   "it more, or dropped it)")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
     report = bake_sample("lift_carry", load_mass_kg=30.0)
     carry = report["load"]["carry"]
@@ -150,7 +150,7 @@ def test_the_carry_figures_are_what_the_baked_box_and_bones_show():
 @pytest.mark.slow
 def test_stairs_and_terrain_put_their_weight_on_the_feet():
     """The ground carries most of the weight where the old pin carried more than half. (The
-    terrain's slide, counted over every planted frame, is in the terrain xfail below.)"""
+    terrain's foot figures are in the terrain test below.)"""
     for name, ground in (("stairs", 0.8), ("terrain", 0.75)):
         new, old = bake_sample(name), bake_sample(name, assist=1.0)
         assert not new["fell"]
@@ -183,8 +183,9 @@ def test_the_stairs_are_climbed_on_the_treads_without_knee_snaps():
     Before foot placement eased the body up each riser, the body was thrown 20 cm above its
     target at every step: the planted feet floated in 52% of the frames, no foot touched
     anything in 104, the knees turned by up to 61 degrees in a frame (27 times), and the pin
-    gave 54% of the weight. (No foot down at 2 frames and the pin's 10.4% are the strict
-    xfail below.)
+    gave 54% of the weight. With the leg joints at full gains no sole touched the landing in
+    2 frames (the body bounced where the ground's force spiked at a frame's start) and the
+    pin gave 10.4% of the weight.
     """
     report = bake_sample("stairs")
     steps = [o for o in bpy.data.objects if o.name.startswith("Step")]
@@ -194,42 +195,23 @@ def test_the_stairs_are_climbed_on_the_treads_without_knee_snaps():
     feet = report["feet"]
     assert feet["planted_foot_frames"] > 200, "the climb's planted frames are all counted"
     assert feet["floating_share"] <= 0.05
-    assert feet["frames_without_contact"] <= 2
+    assert feet["frames_without_contact"] == 0
     assert feet["net_slide_cm_max"] <= 3.0
-    assert report["external_help"]["mean_fraction_of_weight"] <= 0.11
+    assert feet["slip_cm_per_frame"]["mean"] <= 0.3
+    assert report["external_help"]["mean_fraction_of_weight"] <= 0.10
     snaps = np.abs(np.diff(baked_knee_flexion(report), axis=0))
     assert snaps.max() <= 20.0, f"a knee turned {snaps.max():.0f} degrees in one frame"
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on the stairs no sole touches the landing at the end "
-                   "of frames 164 and 165 (both 0.8 mm clear: the body bounces where the "
-                   "ground's force spikes at a frame's start), and the pin gives 10.4% of the "
-                   "weight (target 10%)")
-def test_stairs_keep_a_foot_down_with_the_pin_under_a_tenth_of_the_weight():
-    report = bake_sample("stairs")
-    assert report["feet"]["frames_without_contact"] == 0
-    assert report["external_help"]["mean_fraction_of_weight"] <= 0.10
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="planted-foot slip is 0.47 cm per frame on the stairs "
-                   "and 0.43 on the terrain (target 0.3): as on the walk, the stance foot "
-                   "moves with the pelvis's 2 cm stride-long tracking error, and the ground "
-                   "force on it spikes at each frame's start")
-def test_stairs_and_terrain_feet_slip_less_than_3_mm_per_frame():
-    for name in ("stairs", "terrain"):
-        assert bake_sample(name)["feet"]["slip_cm_per_frame"]["mean"] <= 0.3, name
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on the terrain a planted foot floats more than 1 cm "
-                   "above the ground in 9.7% of its planted frames, both feet are in the air "
-                   "in 24 frames where the animation has one planted, and a stance foot "
-                   "slides 4.3 cm: the body pops 1.5-4 cm off the ground in the double "
-                   "stances at frames 45-47, 58-61, 98-99, 150-152 and 164-166")
 def test_terrain_keeps_a_foot_on_the_ground_whenever_the_animation_does():
+    """A planted foot floats more than 1 cm above the ground in 1.6% of its planted frames,
+    no frame has both feet in the air where the animation has one planted, a stance foot
+    slides 2.2 cm at most and slips 0.22 cm per frame. With the leg joints at full gains the
+    body popped 1.5-4 cm off the ground after heel strikes (a foot landing on a leg locked to
+    the animation's velocity bounced): 9.7%, 24 frames, 4.3 cm and 0.43."""
     feet = bake_sample("terrain")["feet"]
     assert feet["frames_without_contact"] == 0
     assert feet["floating_share"] <= 0.05
     assert feet["net_slide_cm_max"] <= 3.0
+    assert feet["slip_cm_per_frame"]["mean"] <= 0.3
