@@ -227,7 +227,8 @@ def chain_frames(skeleton):
     turned, by the smallest rotation, so +Y points from its head to one child's head (the
     child that goes on most nearly in line with the parent's chain; for a root, the
     farthest). A bone with a chain keeps its length while the span to that child's head is
-    within CHAIN_TOLERANCE of it, else takes the span. Frames and lengths then depend only on
+    within CHAIN_TOLERANCE of it, else takes the span; a root always takes the span (where
+    its tail goes is the importer's choice). Frames and lengths then depend only on
     the heads and the bones' lengths, so capsules, recognition and joint frames do not depend
     on the bones' local axes (up to CHAIN_MAX_ANGLE_DEG).
 
@@ -271,7 +272,7 @@ def chain_frames(skeleton):
             offsets[bone] = rest[bone, :3, :3].T @ frames[bone, :3, :3]
             turned = True
         span = float(np.linalg.norm(heads[child] - heads[bone]))
-        if abs(span - length) > CHAIN_TOLERANCE * length:
+        if abs(span - length) > CHAIN_TOLERANCE * length or skeleton.parents[bone] < 0:
             lengths[bone] = span
     if not turned:
         if np.array_equal(lengths, skeleton.lengths_m):

@@ -28,12 +28,6 @@ FRAMES = np.arange(1, 121)
 BVH_FRAMES = np.arange(1, 49)  # 1.6 s of the march: a step of each leg
 MAX_POSITION_M = 0.01
 MAX_ANGLE_RAD = 0.02
-# The same motion on rigs whose rest poses differ only by floating-point rounding: compared
-# with the root pin carrying the body (assist 1), a contracting control. With the legs
-# carrying it, a stance that begins one physics step earlier on one rig than on the other
-# grows the rounding: the walk's bones agree within 1 cm, but a toe differs by up to 0.09 rad
-# and a foot by 0.04 for a frame.
-COMPARED_ASSIST = 1.0
 CASES = 5  # random cases per kind of rest pose
 
 
@@ -45,8 +39,8 @@ def _angle(a, b):
 
 def _baked(obj, scene, frames=FRAMES):
     """(report, (F, n, 4, 4) world frames of the physics rig's bones at ``frames``), baked
-    with the assist COMPARED_ASSIST."""
-    obj.active_ragdoll.assist = COMPARED_ASSIST
+    with the default settings onto the physics rig only (the armature keeps its animation)."""
+    obj.active_ragdoll.bake_to = "PHYSICS"
     report = bake(obj, scene, int(frames[0]), int(frames[-1]))
     _, world = world_bone_frames(bpy.data.objects[report["physics_rig"]], scene, frames)
     return report, world
@@ -218,6 +212,12 @@ def test_a_mid_stride_neutral_frame_is_stood_up(walk_scene):
 
 @pytest.mark.slow
 def test_walk_on_rigs_of_any_rest_pose_bakes_as_on_the_standing_rig(walk_scene):
+    """Default settings (the legs carrying the body). Bones turned at random about their
+    heads, the animation keyed so every segment moves as before (a leaf only about its own
+    axis: its tail is all that says where its segment lies, so turning it otherwise moves
+    the segment), the whole rest lying on its back, or every bone along its parent's X
+    axis: the same roles, bodies and masses, and bones within 1 cm and 0.02 rad of the
+    standing rig's bake at every frame."""
     source = walk_scene.objects["Humanoid"]
     bridge, poses = sampled_poses(source, walk_scene, FRAMES)
     reference, expected = _baked(source, walk_scene)
@@ -459,3 +459,4 @@ def test_the_neutral_frame_is_the_pose_blender_shows(walk_scene, rig):
     assert _roles_panel_labels(obj)[:2] == ["Humanoid: 21 bodies",
                                             f"Neutral pose: frame {neutral.label}"]
     assert _snapshot(obj, walk_scene) == before
+
