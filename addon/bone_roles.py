@@ -1,5 +1,6 @@
 """Detected bone roles of an armature for the panel (in its neutral pose), cached per rest
-pose, overrides and neutral-frame setting."""
+pose, overrides and neutral-frame setting, and per animation where the neutral pose is a
+frame of it."""
 
 from dataclasses import dataclass, replace
 
@@ -9,12 +10,13 @@ from ..physics import RagdollError, plan_bodies
 from ..physics.recognition import feature_availability
 from ..physics.segments import UNSIMULATED_ROLES
 from .armature_io import ArmatureBridge
-from .neutral_io import EvaluationRefused, neutral_pose, neutral_warning
+from .neutral_io import EvaluationRefused, animation_signature, neutral_pose, neutral_warning
 from .settings_io import role_overrides
 from .session import rest_signature
 
 _cache = {}
-_pending = set()
+# {armature name: the timer function registered to work out its RoleSummary}
+_pending = {}
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,8 @@ def role_summary(obj):
     key = (rest_signature(obj).tobytes(), tuple(sorted(overrides.items())),
            float(settings.total_mass_kg), settings.use_neutral_frame, settings.neutral_frame)
     cached = _cache.get(obj.name)
-    if cached is not None and cached[0] == key:
+    if cached is not None and cached[0] == key and (
+            cached[1].neutral == "rest" or cached[2] == animation_signature(obj)):
         return cached[1]
     try:
         neutral = neutral_pose(obj, ArmatureBridge(obj), overrides)
@@ -66,7 +69,7 @@ def role_summary(obj):
     else:
         summary = replace(_summarise(neutral.skeleton.names, layout), neutral=neutral.label,
                           neutral_warning=neutral_warning(obj, neutral))
-    _cache[obj.name] = (key, summary)
+    _cache[obj.name] = (key, summary, animation_signature(obj))
     return summary
 
 
@@ -77,7 +80,7 @@ def _summarise_later(name):
         return
 
     def run():
-        _pending.discard(name)
+        _pending.pop(name, None)
         obj = bpy.data.objects.get(name)
         if obj is not None and obj.type == "ARMATURE":
             role_summary(obj)
@@ -85,7 +88,7 @@ def _summarise_later(name):
                 for area in window.screen.areas:
                     area.tag_redraw()
 
-    _pending.add(name)
+    _pending[name] = run
     bpy.app.timers.register(run, first_interval=0.0)
 
 

@@ -11,6 +11,8 @@ there): pose_at_frames then raises EvaluationRefused and the panel evaluates lat
 (addon/bone_roles.py).
 """
 
+import hashlib
+
 import bpy
 import mathutils
 import numpy as np
@@ -59,6 +61,42 @@ def keys_are_the_pose(source):
             return False
     return not any(not constraint.mute and constraint.influence > 0.0
                    for pose_bone in source.pose.bones for constraint in pose_bone.constraints)
+
+
+def animation_signature(source, values=True):
+    """Bytes that change when what a neutral frame is read from changes: the keys of every
+    action in play (with ``values``, their values and handles; else only how many there are
+    on which curves: 0.2 ms instead of 6 on the walk), the NLA strips' placing, influence
+    and muting, the bone constraints' targets and influence, and the drivers' expressions.
+    A neutral pose from a frame is worked out again when it changes (a rest-pose neutral
+    never depends on it)."""
+    digest = hashlib.sha256()
+    animation = source.animation_data
+    if animation is not None:
+        digest.update(repr((animation.action_influence, animation.action_blend_type,
+                            [(track.mute, [(strip.name, strip.mute, strip.frame_start,
+                                            strip.frame_end, strip.influence, strip.blend_type)
+                                           for strip in track.strips])
+                             for track in animation.nla_tracks],
+                            [(driver.data_path, driver.array_index, driver.driver.expression)
+                             for driver in animation.drivers])).encode())
+        for action, curves in _curves_in_play(source):
+            digest.update(action.name.encode())
+            if not values:
+                digest.update(repr([len(curve.keyframe_points) for curve in curves]).encode())
+                continue
+            for curve in curves:
+                digest.update(f"{curve.data_path}[{curve.array_index}]".encode())
+                keys = np.empty(len(curve.keyframe_points) * 2, dtype=np.float32)
+                for name in ("co", "handle_left", "handle_right"):
+                    curve.keyframe_points.foreach_get(name, keys)
+                    digest.update(keys.tobytes())
+    digest.update(repr([(bone.name, constraint.type, constraint.mute, constraint.influence,
+                         getattr(getattr(constraint, "target", None), "name", None),
+                         getattr(constraint, "subtarget", None))
+                        for bone in source.pose.bones
+                        for constraint in bone.constraints]).encode())
+    return digest.digest()
 
 
 def keyed_frames(source, limit=CANDIDATE_FRAMES):

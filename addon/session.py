@@ -14,7 +14,7 @@ from ..physics.load import LOAD_SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
 from .ball.io import read_ball
 from .load.io import read_load
-from .neutral_io import neutral_pose, neutral_warning
+from .neutral_io import animation_signature, neutral_pose, neutral_warning
 from .props import prop_features, prop_signature
 from .settings_io import all_settings, config_from_object, read_settings, role_overrides
 from .world.get_up_io import get_up_signature
@@ -110,6 +110,8 @@ class RagdollSession:
         self._rest_signature = rest_signature(source)
         self._load_signature = load_signature(source)
         self._neutral_signature = neutral_signature(source)
+        self._animation_signature = (None if self.neutral.label == "rest"
+                                     else animation_signature(source, values=False))
         self._get_up_signature = get_up_signature(source)
         self._prop_signature = prop_signature(source)
         # Every setting, as baked: the ragdoll's from the config (which may be given).
@@ -144,7 +146,9 @@ class RagdollSession:
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
         scale, mass, physics rate, pinned bones, the neutral frame setting, which get-up
-        actions are assigned and the props' settings may not. Cheap enough for every frame.
+        actions are assigned and the props' settings may not, nor the animation's make-up
+        (strips, curves, key counts) where the neutral pose is a frame of it. Cheap enough
+        for every frame.
         """
         return (self.fps == fps
                 and (config == self.config
@@ -153,7 +157,10 @@ class RagdollSession:
                 and load_signature(source) == self._load_signature
                 and neutral_signature(source) == self._neutral_signature
                 and get_up_signature(source) == self._get_up_signature
-                and prop_signature(source) == self._prop_signature)
+                and prop_signature(source) == self._prop_signature
+                and (self._animation_signature is None
+                     or animation_signature(source, values=False)
+                     == self._animation_signature))
 
     def update_load_settings(self, source):
         """Apply load mass, break force, reach and posture method changes without a rebuild."""

@@ -460,3 +460,96 @@ def test_the_neutral_frame_is_the_pose_blender_shows(walk_scene, rig):
                                             f"Neutral pose: frame {neutral.label}"]
     assert _snapshot(obj, walk_scene) == before
 
+
+def test_a_driver_reading_the_armature_itself_is_evaluated_at_the_neutral_frame(walk_scene):
+    """A driver whose variable reads a property of the armature itself (keyed, so it changes
+    from frame to frame) is evaluated on the copy at the candidate frame, from the copy's
+    own property, not from the armature at the scene's frame: the neutral pose is the pose
+    Blender shows at that frame."""
+    source = walk_scene.objects["Humanoid"]
+    bridge, poses = sampled_poses(source, walk_scene, FRAMES[:24])
+    rest = along_parent_x_rest(bridge, np.zeros(len(bridge.names)))
+    obj = rig_with_rest(source, bridge, rest, poses, FRAMES[:24], "Driven")
+    obj["lift"] = 0.0
+    for frame in FRAMES[:24]:
+        obj["lift"] = float(frame)
+        obj.keyframe_insert('["lift"]', frame=int(frame))
+    path = 'pose.bones["toe.L"].location'
+    bag = obj.animation_data.action.layers[0].strips[0].channelbag(obj.animation_data.action_slot)
+    bag.fcurves.remove(next(curve for curve in bag.fcurves
+                            if curve.data_path == path and curve.array_index == 0))
+    driver = obj.driver_add(path, 0).driver
+    variable = driver.variables.new()
+    variable.name, variable.type = "lift", "SINGLE_PROP"
+    variable.targets[0].id_type, variable.targets[0].id = "OBJECT", obj
+    variable.targets[0].data_path = '["lift"]'
+    driver.expression = "lift * 0.002"
+    assert not keys_are_the_pose(obj)
+    walk_scene.frame_set(17)
+    neutral = neutral_pose(obj)
+    assert isinstance(neutral.label, int) and neutral.label != 17 and neutral.stands
+    assert walk_scene.frame_current == 17
+    _, shown = world_bone_frames(obj, walk_scene, [neutral.label, 17])
+    np.testing.assert_allclose(neutral.skeleton.rest_world[:, :3, 3], shown[0, :, :3, 3],
+                               atol=1e-5)
+    toe = bridge.names.index("toe.L")
+    assert np.linalg.norm(shown[0, toe, :3, 3] - shown[1, toe, :3, 3]) > 0.02, (
+        "the driver moves the toe between the two frames")
+
+
+def test_the_roles_panel_works_out_a_neutral_pose_refused_while_drawing_from_a_timer(
+        walk_scene, monkeypatch):
+    """A neutral frame that needs the animation evaluated on a copy cannot be worked out
+    while the panel draws (Blender refuses new scenes there; the bpy module's panels are
+    drawn by the test, where nothing refuses, so the refusal is what pose_at_frames turns it
+    into): the panel says it is evaluating, a timer is registered with Blender once, and
+    when it runs (as Blender's event loop runs it) the panel names the frame."""
+    from active_ragdoll.addon import bone_roles, neutral_io
+
+    source = walk_scene.objects["Humanoid"]
+    obj, _ = _layered_tangle(source, walk_scene)
+    evaluate, drawing = neutral_io.pose_at_frames, [False]
+
+    def pose_at_frames(*args):
+        if drawing[0]:
+            raise neutral_io.EvaluationRefused("Writing to ID classes in this context is not "
+                                               "allowed")
+        return evaluate(*args)
+
+    def draw():
+        drawing[0] = True
+        try:
+            return _roles_panel_labels(obj)
+        finally:
+            drawing[0] = False
+
+    monkeypatch.setattr(neutral_io, "pose_at_frames", pose_at_frames)
+    bone_roles._cache.pop(obj.name, None)  # an earlier test drew the same rig
+    assert draw() == ["Neutral pose: evaluating the animation..."]
+    run = bone_roles._pending[obj.name]
+    assert bpy.app.timers.is_registered(run)
+    assert draw() == ["Neutral pose: evaluating the animation..."]
+    assert bone_roles._pending[obj.name] is run, "one timer however often the panel draws"
+    bpy.app.timers.unregister(run)
+    run()
+    assert obj.name not in bone_roles._pending
+    labels = draw()
+    assert labels[0] == "Humanoid: 21 bodies"
+    assert labels[1] == f"Neutral pose: frame {neutral_pose(obj).label}"
+
+
+def test_the_roles_panel_follows_the_animation_its_neutral_frame_comes_from(walk_scene):
+    """The panel's summary, and a live session, are kept while the rig and its animation
+    stay as they are; muting the NLA track that holds the walk leaves only the tangle's held
+    rest, which does not stand: the panel says so and the session no longer fits (the
+    panel's cache once kept the walk's frame)."""
+    source = walk_scene.objects["Humanoid"]
+    obj, _ = _layered_tangle(source, walk_scene)
+    labels = _roles_panel_labels(obj)
+    assert labels[1].startswith("Neutral pose: frame ")
+    assert _roles_panel_labels(obj) == labels
+    session = RagdollSession(obj, walk_scene, fps=24.0)
+    assert session.matches(obj, 24.0, session.config)
+    obj.animation_data.nla_tracks[1].mute = True
+    assert _roles_panel_labels(obj)[:2] != labels[:2]
+    assert not session.matches(obj, 24.0, session.config)
