@@ -47,6 +47,9 @@ FIRST_CHUNK_FRAMES = 24
 CHUNK_ROWS = 128
 # Frames read per call while a run reads everything first (progress is shown between calls).
 READ_BATCH_FRAMES = 100
+# Frames whose controls a frame-by-frame run plans at once (64 x 25 steps x 149 controls is
+# 1.9 MB for one character).
+PLAN_FRAMES = 64
 
 
 @dataclass(eq=False)
@@ -259,17 +262,44 @@ def _simulate_interactive(simulations, frames, characters, collider_poses, progr
     world.reset(int(frames[0]), [character.targets[0] for character in characters])
     for record in records:
         record.record(0)
+    planned = _PlannedRows(world, characters)
     for index in range(1, len(frames)):
         for name, poses in collider_poses.items():
             simulations[0].set_mocap_pose(name, poses[index])
         world.step_frame([character.targets[index - 1] for character in characters],
                          [character.targets[index] for character in characters],
-                         [bool(character.grabs[index - 1]) for character in characters])
+                         [bool(character.grabs[index - 1]) for character in characters],
+                         planned.rows(index - 1))
         for record in records:
             record.record(index)
         if index % 50 == 0:
             progress(0.3 + 0.65 * index / len(frames), f"simulating frame {frames[index]}")
     return records
+
+
+class _PlannedRows:
+    """The controls of the characters' own targets, planned PLAN_FRAMES frames at a time in
+    one vectorised pass (World.control_rows), for World.step_frame to use in the frames no
+    feature changes: planning one frame at a time cost 0.3 ms a frame on the walk.
+
+    Args:
+        world: the physics.world.World.
+        characters: each character's frames read (``targets``: many-frame TargetPose).
+    """
+
+    def __init__(self, world, characters):
+        self.world, self.characters = world, characters
+        self._start, self._rows = 0, np.zeros((0,))
+
+    def rows(self, index):
+        """(substeps, nu) controls from frame index ``index`` to the next."""
+        if not self._start <= index < self._start + len(self._rows):
+            stop = min(index + PLAN_FRAMES, len(self.characters[0].targets) - 1)
+            self._start = index
+            self._rows = self.world.control_rows(
+                [character.targets[index:stop] for character in self.characters],
+                [character.targets[index + 1:stop + 1] for character in self.characters])
+        return self._rows[index - self._start]
 
 
 def _simulate(simulations, frames, characters, progress, chunk_rows=256):

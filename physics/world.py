@@ -120,26 +120,36 @@ class World:
             simulation.control_rows(target, next_target, out=rows)
         return rows
 
-    def step_frame(self, targets, next_targets, grabs=None):
+    def step_frame(self, targets, next_targets, grabs=None, planned=None):
         """Advance one animation frame; each character tracks from its target to the next.
 
         Args:
             targets, next_targets: one TargetPose per character.
             grabs: each character's grab switch this frame (default: all off).
+            planned: optional (substeps, nu) controls of these very targets (control_rows,
+                planned ahead for many frames at once), used when no feature changes them.
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
         """
         grabs = [False] * len(self.simulations) if grabs is None else grabs
         rows = self._frame_rows
-        watchers = []
+        watchers, stepped, changed = [], [], planned is None
         for simulation, target, next_target, grab in zip(self.simulations, targets,
                                                          next_targets, grabs, strict=True):
-            target, next_target, watcher = simulation.before_frame(target, next_target, grab)
-            simulation.control_rows(target, next_target, out=rows)
-            simulation.add_leg_support(rows, target, next_target)
+            adjusted, adjusted_next, watcher = simulation.before_frame(target, next_target,
+                                                                       grab)
+            changed = changed or adjusted is not target or adjusted_next is not next_target
+            stepped.append((adjusted, adjusted_next))
             if watcher is not None:
                 watchers.append(watcher)
+        if changed:
+            for simulation, (target, next_target) in zip(self.simulations, stepped):
+                simulation.control_rows(target, next_target, out=rows)
+        else:
+            rows[:] = planned
+        for simulation, (target, next_target) in zip(self.simulations, stepped):
+            simulation.add_leg_support(rows, target, next_target)
         if len(watchers) > 1:
             def after_substep():
                 for watcher in watchers:
