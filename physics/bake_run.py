@@ -27,6 +27,7 @@ A frame source is any object with:
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -269,7 +270,7 @@ def _simulate_interactive(simulations, frames, characters, collider_poses, progr
         world.step_frame([character.targets[index - 1] for character in characters],
                          [character.targets[index] for character in characters],
                          [bool(character.grabs[index - 1]) for character in characters],
-                         planned.rows(index - 1))
+                         partial(planned.rows, index - 1))
         for record in records:
             record.record(index)
         if index % 50 == 0:
@@ -280,7 +281,9 @@ def _simulate_interactive(simulations, frames, characters, collider_poses, progr
 class _PlannedRows:
     """The controls of the characters' own targets, planned PLAN_FRAMES frames at a time in
     one vectorised pass (World.control_rows), for World.step_frame to use in the frames no
-    feature changes: planning one frame at a time cost 0.3 ms a frame on the walk.
+    feature changes: planning one frame at a time cost 0.3 ms a frame on the walk. The
+    controls hold the joints' damping (the velocity feed-forward), so a change of gains (a
+    blow that makes the body limp, a grab) plans again from that frame.
 
     Args:
         world: the physics.world.World.
@@ -289,13 +292,15 @@ class _PlannedRows:
 
     def __init__(self, world, characters):
         self.world, self.characters = world, characters
-        self._start, self._rows = 0, np.zeros((0,))
+        self._start, self._rows, self._gains = 0, np.zeros((0,)), None
 
     def rows(self, index):
-        """(substeps, nu) controls from frame index ``index`` to the next."""
-        if not self._start <= index < self._start + len(self._rows):
+        """(substeps, nu) controls from frame index ``index`` to the next, with the gains
+        as they are now."""
+        gains = [simulation.control_gains() for simulation in self.world.simulations]
+        if gains != self._gains or not self._start <= index < self._start + len(self._rows):
             stop = min(index + PLAN_FRAMES, len(self.characters[0].targets) - 1)
-            self._start = index
+            self._start, self._gains = index, gains
             self._rows = self.world.control_rows(
                 [character.targets[index:stop] for character in self.characters],
                 [character.targets[index + 1:stop + 1] for character in self.characters])

@@ -115,7 +115,8 @@ class Simulation:
             multiplier[hands] *= HELD_HAND_GAIN
             damping[hands] *= HELD_HAND_DAMPING
         stiffness = multiplier.copy()
-        if self.support is not None and config.pin_strength > 0.0 and self.help_limit is None:
+        if (self.support is not None and self.base_config.pin_strength > 0.0
+                and self.help_limit is None):
             carried = 1.0 - config.assist
             legs = self.support.leg_joints
             stiffness[legs] *= 1.0 - (1.0 - LEG_JOINT_STIFFNESS) * carried
@@ -395,6 +396,12 @@ class Simulation:
             if np.linalg.norm(facing) > 1e-6:
                 return facing
         return -data.xmat[self.ragdoll.body_ids[0]].reshape(3, 3)[:2, 1]
+
+    def control_gains(self):
+        """What control_rows reads besides the targets (the joints' damping, the pins'
+        feed-forward leads), as bytes: equal bytes plan equal controls."""
+        return (self.joint_kd.tobytes()
+                + np.array([self._root_rot_feedforward, self._pin_feedforward]).tobytes())
 
     def control_rows(self, target, next_target, out=None):
         """(..., substeps, nu) actuator controls for the frame(s) from ``target`` to ``next_target``.

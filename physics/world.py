@@ -126,8 +126,9 @@ class World:
         Args:
             targets, next_targets: one TargetPose per character.
             grabs: each character's grab switch this frame (default: all off).
-            planned: optional (substeps, nu) controls of these very targets (control_rows,
-                planned ahead for many frames at once), used when no feature changes them.
+            planned: optional callable giving the (substeps, nu) controls of these very
+                targets (control_rows, planned ahead for many frames at once with the gains
+                as they are when it is called), used when no feature changes the targets.
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
@@ -147,7 +148,7 @@ class World:
             for simulation, (target, next_target) in zip(self.simulations, stepped):
                 simulation.control_rows(target, next_target, out=rows)
         else:
-            rows[:] = planned
+            rows[:] = planned()
         for simulation, (target, next_target) in zip(self.simulations, stepped):
             simulation.add_leg_support(rows, target, next_target)
         if len(watchers) > 1:

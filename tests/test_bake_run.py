@@ -4,10 +4,13 @@ The frame source here is plain numpy (the test humanoid swinging its arms), so t
 also show that the bake engine needs nothing from Blender.
 """
 
+from functools import partial
+
 import numpy as np
 import pytest
 
 from active_ragdoll.physics import RagdollConfig, Simulation, TargetPose, build_model
+from active_ragdoll.physics import bake_run
 from active_ragdoll.physics.bake_run import CharacterFrames, run_bake
 from active_ragdoll.physics.balance import BalanceSettings
 from active_ragdoll.physics.projectile import ProjectileSpec
@@ -92,3 +95,33 @@ def test_air_drag_is_a_feature_and_a_shared_world_takes_the_strongest():
     windy = build_world([CharacterSpec(layout, config, (DragFeature(1.0),), "A/"),
                          CharacterSpec(layout, config, (DragFeature(3.0),), "B/")], 24)
     assert windy.model.opt.density == 3.0 * AIR_DENSITY_KG_M3
+
+
+def test_a_frame_by_frame_run_steps_the_controls_each_frame_would_get_alone():
+    """Controls planned for many frames at once are the ones each frame computes alone, with
+    the gains of that frame: the velocity feed-forward holds the joints' damping, and a blow
+    that makes the body limp (its damping 20 times less) once kicked a leg with the damping
+    planned before it (800 N*m at the hip, the body turned over)."""
+    targets = arm_swing_targets(FRAMES, amplitude_deg=40.0)
+
+    def run(planned, limp_at=20):
+        simulation, _ = standing_simulation(RagdollConfig(assist=0.1))
+        world = simulation.world
+        world.reset(1, [targets[0]])
+        source = ListSource(targets)
+        plan = bake_run._PlannedRows(world, source.characters())
+        controls = []
+        for index in range(1, FRAMES):
+            if index == limp_at:
+                config = simulation.base_config
+                simulation.apply_gains(config.with_values(kp=config.kp * 0.05,
+                                                          kd=config.kd * 0.05), keep_base=True)
+            world.step_frame([targets[index - 1]], [targets[index]], None,
+                             partial(plan.rows, index - 1) if planned else None)
+            controls.append(world.data.ctrl.copy())
+        return np.array(controls), world.data.qpos.copy()
+
+    planned, planned_end = run(True)
+    alone, alone_end = run(False)
+    np.testing.assert_array_equal(planned, alone)
+    np.testing.assert_array_equal(planned_end, alone_end)
