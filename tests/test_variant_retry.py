@@ -14,9 +14,17 @@ from conftest import WALK_BLEND
 
 
 def bake_processes():
-    """This process's running variant bakes (children running the extension's bake)."""
-    return [child for child in psutil.Process().children(recursive=True)
-            if "bake" in child.cmdline()]
+    """This process's running variant bakes (children running the extension's bake). A child
+    killed but not yet reaped (a zombie) or gone meanwhile is not running: asking a zombie
+    for its command line raised psutil.ZombieProcess and failed a fresh-clone CI run."""
+    running = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if child.status() != psutil.STATUS_ZOMBIE and "bake" in child.cmdline():
+                running.append(child)
+        except (psutil.NoSuchProcess, psutil.ZombieProcess):
+            continue
+    return running
 
 
 @pytest.mark.slow
