@@ -7,7 +7,7 @@ import numpy as np
 from . import anthropometry, recognition, segments
 from .config import MIN_BONE_LENGTH_M
 from .errors import RagdollError
-from .skeleton import Skeleton
+from .skeleton import Skeleton, parents_first
 from .transforms import rigid_inverse
 
 BILATERAL_ROLES = ("clavicle", "upper_arm", "forearm", "hand", "thigh", "shin", "foot", "toe")
@@ -103,14 +103,14 @@ def plan_bodies(skeleton, total_mass_kg, min_bone_length_m=MIN_BONE_LENGTH_M,
 
     nearest = _nearest_ancestors(body_parents, candidate)
     tree_of = np.full(len(names), -1)
-    for index in _parents_first(nearest, np.flatnonzero(candidate)):
+    for index in parents_first(nearest, np.flatnonzero(candidate)):
         tree_of[index] = index if nearest[index] < 0 else tree_of[nearest[index]]
     if bone_roles.humanoid and candidate[bone_roles.pelvis]:
         root = tree_of[bone_roles.pelvis]
     else:
         trees, sizes = np.unique(tree_of[candidate], return_counts=True)
         root = trees[np.argmax(sizes)]
-    bones = np.array(_parents_first(nearest, np.flatnonzero(candidate & (tree_of == root))))
+    bones = np.array(parents_first(nearest, np.flatnonzero(candidate & (tree_of == root))))
     short = simulable & (skeleton.lengths_m < min_bone_length_m)
     if len(bones) == 1 and np.count_nonzero(short) > 1:
         rest = skeleton.rest_world
@@ -162,21 +162,6 @@ def _nearest_ancestors(body_parents, keep):
             parent = body_parents[parent]
         nearest[index] = parent
     return nearest
-
-
-def _parents_first(parents, bones):
-    """``bones`` in skeleton order if that puts parents first, else sorted by depth."""
-    bones = [int(b) for b in bones]
-    if all(parents[b] < b for b in bones):
-        return sorted(bones)
-
-    def depth(bone):
-        steps = 0
-        while parents[bone] >= 0:
-            bone, steps = parents[bone], steps + 1
-        return steps
-
-    return sorted(bones, key=lambda b: (depth(b), b))
 
 
 def _child_reach(skeleton, bones, parents):

@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .recognition import recognise
+from .skeleton import parents_first
 from .transforms import rotation_onto
 
 # A pose stands when the legs' and trunk's bones point along the body's axis this well on
@@ -186,7 +187,7 @@ def stand_up(skeleton, bone_roles):
     if min(cosines) >= np.cos(np.radians(STAND_TOLERANCE_DEG)):
         return None
     stood = world.copy()
-    for bone in _parents_first(parents):
+    for bone in parents_first(parents, range(len(parents))):
         parent = parents[bone]
         if parent >= 0:
             stood[bone] = stood[parent] @ np.linalg.solve(world[parent], world[bone])
@@ -200,17 +201,6 @@ def stand_up(skeleton, bone_roles):
             continue
         stood[bone, :3, :3] = turn @ stood[bone, :3, :3]
     return stood
-
-
-def _parents_first(parents):
-    """Bone indices ordered so that every parent comes before its children."""
-    depth = np.zeros(len(parents), dtype=int)
-    for bone in range(len(parents)):
-        parent = parents[bone]
-        while parent >= 0:
-            depth[bone] += 1
-            parent = parents[parent]
-    return [int(bone) for bone in np.argsort(depth, kind="stable")]
 
 
 def pose_skeleton(skeleton, world):

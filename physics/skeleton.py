@@ -52,3 +52,19 @@ class Skeleton:
             return self.names.index(bone_name)
         except ValueError:
             raise RagdollError(f"Armature '{self.name}' has no bone '{bone_name}'") from None
+
+
+def parents_first(parents, bones):
+    """``bones`` (indices into ``parents``, -1 for a root) in skeleton order if that puts
+    parents first, else sorted by depth."""
+    bones = [int(b) for b in bones]
+    if all(parents[b] < b for b in bones):
+        return sorted(bones)
+
+    def depth(bone):
+        steps = 0
+        while parents[bone] >= 0:
+            bone, steps = parents[bone], steps + 1
+        return steps
+
+    return sorted(bones, key=lambda b: (depth(b), b))
