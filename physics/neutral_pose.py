@@ -92,16 +92,21 @@ def standing_score(skeleton, bone_roles):
         return -np.inf
     roles = np.array(bone_roles.roles)
     direction = skeleton.rest_world[:, :3, 1]
-    legs = direction[np.isin(roles, LEG_ROLES)]
-    trunk = direction[np.isin(roles, TRUNK_ROLES)]
-    if not len(legs) or not len(trunk):
+    legs, trunk = np.isin(roles, LEG_ROLES), np.isin(roles, TRUNK_ROLES)
+    axis = _trunk_axis(direction, legs, trunk)
+    if axis is None:
         return -np.inf
-    axis = trunk.mean(axis=0) - legs.mean(axis=0)
+    return float(np.mean(np.concatenate([-(direction[legs] @ axis), direction[trunk] @ axis])))
+
+
+def _trunk_axis(direction, legs, trunk):
+    """Unit body axis (3,): the mean of the trunk bones' directions (n, 3) minus the legs'
+    (``legs``, ``trunk``: (n,) masks); None without both or when they cancel out."""
+    if not legs.any() or not trunk.any():
+        return None
+    axis = direction[trunk].mean(axis=0) - direction[legs].mean(axis=0)
     norm = np.linalg.norm(axis)
-    if norm < 1e-9:
-        return -np.inf
-    axis /= norm
-    return float(np.mean(np.concatenate([-(legs @ axis), trunk @ axis])))
+    return None if norm < 1e-9 else axis / norm
 
 
 def _body_axis(skeleton, bone_roles):
@@ -111,17 +116,13 @@ def _body_axis(skeleton, bone_roles):
     perpendicular to up) crossed with up, so a character with its left along +X and up along
     +Z faces -Y, as Blender's front view shows it."""
     roles, sides = np.array(bone_roles.roles), np.array(bone_roles.sides)
-    direction = skeleton.rest_world[:, :3, 1]
     heads = skeleton.rest_world[:, :3, 3]
-    legs, trunk = np.isin(roles, LEG_ROLES), np.isin(roles, TRUNK_ROLES)
     thighs = {side: np.flatnonzero((roles == "thigh") & (sides == side)) for side in "LR"}
-    if not legs.any() or not trunk.any() or not all(len(t) for t in thighs.values()):
+    up = _trunk_axis(skeleton.rest_world[:, :3, 1], np.isin(roles, LEG_ROLES),
+                     np.isin(roles, TRUNK_ROLES))
+    if up is None or not all(len(t) for t in thighs.values()):
         return None
-    up = direction[trunk].mean(axis=0) - direction[legs].mean(axis=0)
     left = heads[thighs["L"]].mean(axis=0) - heads[thighs["R"]].mean(axis=0)
-    if np.linalg.norm(up) < 1e-9:
-        return None
-    up /= np.linalg.norm(up)
     left -= (left @ up) * up
     if np.linalg.norm(left) < 1e-9:
         return None
