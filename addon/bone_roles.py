@@ -56,7 +56,7 @@ def role_summary(obj):
            float(settings.total_mass_kg), settings.use_neutral_frame, settings.neutral_frame)
     cached = _cache.get(obj.name)
     if cached is not None and cached[0] == key and (
-            cached[1].neutral == "rest" or cached[2] == animation_signature(obj)):
+            cached[2] is None or cached[2] == animation_signature(obj)):
         return cached[1]
     try:
         neutral = neutral_pose(obj, ArmatureBridge(obj), overrides)
@@ -69,7 +69,8 @@ def role_summary(obj):
     else:
         summary = replace(_summarise(neutral.skeleton.names, layout), neutral=neutral.label,
                           neutral_warning=neutral_warning(obj, neutral))
-    _cache[obj.name] = (key, summary, animation_signature(obj))
+    animation = None if summary.neutral == "rest" else animation_signature(obj)
+    _cache[obj.name] = (key, summary, animation)
     return summary
 
 
