@@ -1,9 +1,16 @@
 """Fingerprints of every sample scene's baked keys: what a refactor must leave unchanged.
 
+The keys depend on the CPU as well as on the Blender version: numpy and MuJoCo pick their
+SIMD code by the CPU, and the walk turns the last-bit differences of an AVX-512 machine into
+other keys than an AVX2 machine's. So fingerprints are kept per Blender version and CPU kind
+(``cpu_kind``), and a bake matches when it equals those of any kind recorded for its version.
+
 ``python tests/key_hashes.py --record`` bakes every sample scene and writes the fingerprints
-of the running Blender version into ``tests/data/key_hashes.json``; ``test_key_hashes.py``
-compares against them. Record again only in a commit that means to change the physics, and
-say so in its message.
+of the running Blender version and CPU kind into ``tests/data/key_hashes.json``, dropping
+the other kinds' for that version (they no longer hold once the physics changed);
+``--record-cpu`` adds or replaces only this CPU kind's, for a machine whose bakes of the
+same code differ. ``test_key_hashes.py`` compares against them. Record again only in a
+commit that means to change the physics, and say so in its message.
 """
 
 import atexit
@@ -22,6 +29,17 @@ def blender_version():
     import bpy
 
     return ".".join(map(str, bpy.app.version))
+
+
+def cpu_kind():
+    """The CPU kind that a bake's last bits depend on, e.g. 'x86_64-avx512'."""
+    import platform
+
+    from numpy.core._multiarray_umath import __cpu_features__ as features
+
+    level = next((name for flag, name in (("AVX512_SKX", "avx512"), ("AVX2", "avx2"))
+                  if features.get(flag)), "base")
+    return f"{platform.machine()}-{level}"
 
 
 def action_fingerprint(action):
@@ -59,7 +77,8 @@ def bake_scene_fingerprints(name):
 
 
 def recorded():
-    """{Blender version: {scene: {action: fingerprint}}} from tests/data/key_hashes.json."""
+    """{Blender version: {CPU kind: {scene: {action: fingerprint}}}} from
+    tests/data/key_hashes.json ('x86_64-earlier': recorded before kinds were told apart)."""
     if not os.path.exists(HASHES):
         return {}
     with open(HASHES, encoding="utf-8") as stream:
@@ -67,7 +86,7 @@ def recorded():
 
 
 def main():
-    if sys.argv[1:] != ["--record"]:
+    if sys.argv[1:] not in (["--record"], ["--record-cpu"]):
         print(__doc__)
         return 2
     sys.path.insert(0, TESTS)
@@ -77,12 +96,14 @@ def main():
 
     active_ragdoll.register()
     table = recorded()
-    table[blender_version()] = {name: bake_scene_fingerprints(name) for name in SCENES}
+    kinds = table.get(blender_version(), {}) if sys.argv[1] == "--record-cpu" else {}
+    kinds[cpu_kind()] = {name: bake_scene_fingerprints(name) for name in SCENES}
+    table[blender_version()] = kinds
     os.makedirs(os.path.dirname(HASHES), exist_ok=True)
     with open(HASHES, "w", encoding="utf-8") as stream:
         json.dump(table, stream, indent=1, sort_keys=True)
         stream.write("\n")
-    print(f"recorded {blender_version()} in {HASHES}")
+    print(f"recorded {blender_version()} on {cpu_kind()} in {HASHES}")
     return 0
 
 

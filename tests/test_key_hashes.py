@@ -1,13 +1,13 @@
 """Every sample scene bakes to the same keys as recorded: a refactor changes no physics.
 
-The fingerprints are per Blender version (tests/data/key_hashes.json, written by
-``python tests/key_hashes.py --record``); a commit that means to change the physics records
-them again and says so.
+The fingerprints are per Blender version and CPU kind (tests/data/key_hashes.json, written
+by ``python tests/key_hashes.py --record``; see key_hashes.py for why the CPU matters); a
+commit that means to change the physics records them again and says so.
 """
 
 import pytest
 
-from key_hashes import SCENES, bake_scene_fingerprints, blender_version, recorded
+from key_hashes import SCENES, bake_scene_fingerprints, blender_version, cpu_kind, recorded
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -17,7 +17,13 @@ def test_sample_scene_bakes_to_the_recorded_keys(scene):
         pytest.skip(f"no key fingerprints recorded for Blender {blender_version()}: "
                     "run python tests/key_hashes.py --record with it")
     got = bake_scene_fingerprints(scene)
-    assert got == table[scene], (
-        f"the bake of {scene}.blend changed keys of {sorted(k for k in got if got[k] != table[scene].get(k))}: "
+    if any(got == kind.get(scene) for kind in table.values()):
+        return
+    nearest = table.get(cpu_kind(), next(iter(table.values())))[scene]
+    assert got == nearest, (
+        f"the bake of {scene}.blend changed keys of "
+        f"{sorted(k for k in got if got[k] != nearest.get(k))} against every CPU kind recorded "
+        f"for Blender {blender_version()} ({', '.join(sorted(table))}; this is {cpu_kind()}): "
         "if the physics is meant to change, record again (python tests/key_hashes.py --record) "
-        "and say so in the commit")
+        "and say so in the commit; if only this CPU kind bakes other last bits of the same "
+        "code, add it (--record-cpu) in a commit of its own")
