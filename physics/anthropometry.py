@@ -91,6 +91,49 @@ JOINT_CONE_DEG = {
     "generic": 90.0,
 }
 
+# Range of motion (degrees) per axis of the joint at the head of a bone of this role, about
+# the limb's own axes in the neutral (standing) pose: (flexion, extension, abduction,
+# adduction, twist either way). Flexion turns the bone toward FLEXION_DIRECTION (the knee's
+# shin backward, the ankle's foot down), abduction away from the body's midline (for the
+# trunk and head: to either side), twist is about the bone's own axis. Same source as
+# JOINT_CONE_DEG (AAOS normal adult ranges): thoracolumbar flexion 80, extension 25, lateral
+# bending 35, rotation 45 (split here between the spine and chest bones); cervical 45 / 45 /
+# 45, rotation 60; hip flexion 120, extension 30, abduction 45, adduction 30, rotation 45;
+# knee flexion 140; ankle plantarflexion 50, inversion 35; MTP flexion 40, extension 70;
+# elbow flexion 150, forearm rotation 80-90; wrist flexion 80, extension 70. The ankle's
+# dorsiflexion is the cone's 50, not the 20 of a straight knee: weight-bearing with the knee
+# bent it reaches 40-45 (Bennell et al., "Intra-rater and inter-rater reliability of a
+# weight-bearing lunge measure of ankle dorsiflexion", Aust. J. Physiother. 44(3), 1998), and
+# the stairs sample's placed feet ask 55 of it. A hand bone twists 45: rigs carry part of the
+# forearm's rotation in the hand (the lift sample asks 39).
+# Where a rig's neutral cannot say which way a joint bends (the palm's facing, an arm
+# resting along the body or along the shoulders) the range is the larger of the two ways.
+# Hinge joints keep 10 degrees for what the knee and elbow do not do (hyperextension, side
+# bending), as the neutral pose's knee or elbow is rarely exactly straight. A role missing
+# here (generic bones) keeps its cone only.
+JOINT_RANGE_DEG = {
+    "spine": (45.0, 25.0, 25.0, 25.0, 30.0),
+    "chest": (35.0, 25.0, 25.0, 25.0, 30.0),
+    "neck": (45.0, 45.0, 45.0, 45.0, 60.0),
+    "head": (30.0, 30.0, 30.0, 30.0, 30.0),
+    "clavicle": (30.0, 30.0, 30.0, 30.0, 30.0),
+    "upper_arm": (170.0, 60.0, 170.0, 170.0, 90.0),
+    "forearm": (150.0, 10.0, 10.0, 10.0, 90.0),
+    "hand": (80.0, 80.0, 80.0, 80.0, 45.0),
+    "thigh": (120.0, 30.0, 45.0, 30.0, 45.0),
+    "shin": (140.0, 10.0, 10.0, 10.0, 30.0),
+    "foot": (50.0, 50.0, 30.0, 30.0, 35.0),
+    "toe": (40.0, 70.0, 15.0, 15.0, 15.0),
+}
+
+# Which way flexion turns a bone of this role in the neutral pose, in the body's own axes:
+# "forward", "back" or "down" (the character's up and forward come from its neutral pose).
+FLEXION_DIRECTION = {
+    "spine": "forward", "chest": "forward", "neck": "forward", "head": "forward",
+    "clavicle": "forward", "upper_arm": "forward", "forearm": "forward", "hand": "forward",
+    "thigh": "forward", "shin": "back", "foot": "down", "toe": "down",
+}
+
 # Strength of each joint (N*m), the joint at the head of a bone of this role: peak isometric
 # torque of healthy adult males, rounded. Sources: Anderson, Madigan & Nussbaum, "Maximum
 # voluntary joint torque as a function of joint angle and angular velocity", J. Biomechanics

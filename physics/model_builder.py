@@ -10,7 +10,9 @@ MuJoCo's own actuators, so nothing but target updates runs in Python during a st
   velocity forward (``+kd*omega_target``), together the thesis' PD torque;
 - at the root, an SO(3) servo on the root's orientation and three position servos pulling the
   root's centre of mass toward the target's (the thesis' root force/torque);
-- optional per-bone pins: three position servos on a bone's centre of mass.
+- optional per-bone pins: three position servos on a bone's centre of mass;
+- per humanoid joint, its anatomical range per axis (physics.joint_ranges): one-sided
+  springs inside the ball joint's cone.
 
 Several characters can share one model (``build_world``): each one's bodies, joints,
 actuators, load and balls carry its own name prefix, and they collide with each other and
@@ -27,6 +29,7 @@ from .config import AIR_DENSITY_KG_M3, GRAVITY_MS2
 from .balance import RAGDOLL_GROUP
 from .environment import ENVIRONMENT_GROUP, add_colliders
 from .features import BallFeature, BuildContext, LoadFeature
+from .joint_ranges import AXIS_NAMES, joint_ranges
 from .settings import Setting
 from .support import find_legs
 from .transforms import quat_from_matrix
@@ -50,6 +53,11 @@ DRAG_SETTINGS = (
 # 30 degrees past its cone at full strength is stopped within 4 degrees of it
 # (tests/test_joint_limits.py).
 LIMIT_SOLREF = [0.004, 1.0]
+# Most torque a per-axis range spring pushes back with, in multiples of its joint's strength
+# (layout.strength_nm, N*m): a joint started far outside its range (a pose keyed past it)
+# comes back instead of being flung. Uncapped, a knee started 98 degrees past its range took
+# 8000 N*m, whipped its toe to 400 rad/s in one step and MuJoCo reset the simulation.
+RANGE_SPRING_STRENGTHS = 2.0
 
 
 @dataclass(eq=False)
@@ -86,6 +94,9 @@ class RagdollModel:
         root_qpos_adr: qpos address of the root's free joint (position, then quaternion).
         root_dof_adr: dof address of the root's free joint (linear, then angular).
         geoms: (ng,) geom ids of this character's body capsules.
+        joint_ranges: physics.joint_ranges.JointRanges of its joints.
+        range_actuators: (k,) actuator ids of its per-axis range springs, in
+            ``joint_ranges.bounds()`` order.
     """
 
     layout: object
@@ -113,6 +124,8 @@ class RagdollModel:
     root_qpos_adr: int
     root_dof_adr: int
     geoms: np.ndarray
+    joint_ranges: object
+    range_actuators: np.ndarray
 
     def named(self, name):
         """The model's name of this character's element ``name`` (a bone, 'load', ...)."""
@@ -217,6 +230,7 @@ def build_world(characters, fps, colliders=(), drag=0.0):
         pinned.append([body for body in range(1, len(names))
                        if character.config.bone_pin.get(names[body], 0.0) > 0])
         _add_actuators(spec, names, pinned[-1], character.prefix)
+        _add_range_springs(spec, character.layout, character.prefix)
         _add_leg_springs(spec, character.layout, character.prefix)
     mocap = add_colliders(spec, colliders)
     _exclude_rest_contacts(spec, characters)
@@ -249,6 +263,11 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
              in enumerate(zip(names, layout.roles)) if role == "foot" and layout.humanoid}
     feet += list(heels.values())
     root_dofs = root.dofadr[0] + np.arange(3, 6)
+    ranges = joint_ranges(layout)
+    range_actuators = np.array([model.actuator(_range_spring_name(names[body], axis, sign)).id
+                                for body, axis, sign, _ in ranges.bounds()], dtype=int)
+    _set_range_stiffness(spec, model, inertia, ranges, range_actuators,
+                         np.array([j.dofadr[0] for j in joints], dtype=int), layout.strength_nm)
     return RagdollModel(
         layout=layout,
         spec=spec,
@@ -280,6 +299,8 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
         root_qpos_adr=int(root.qposadr[0]),
         root_dof_adr=int(root.dofadr[0]),
         geoms=np.array([model.geom(f"{name}_geom").id for name in names], dtype=int),
+        joint_ranges=ranges,
+        range_actuators=range_actuators,
     )
 
 
@@ -410,6 +431,54 @@ def _add_actuators(spec, bone_names, pinned, prefix):
             pin.set_to_position(kp=1.0, kv=0.0)
             pin.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             pin.forcerange = [-1.0, 1.0]
+
+
+def _range_spring_name(body_name, axis, sign):
+    return f"{body_name}_range_{AXIS_NAMES[axis]}_{'max' if sign > 0 else 'min'}"
+
+
+def _add_range_springs(spec, layout, prefix):
+    """Per finite bound of the layout's joint ranges, a one-sided spring on its ball joint.
+
+    The actuator's length is the joint's rotation vector along the axis (its gear), so its
+    affine bias ``k*(bound - angle) - b*omega``, clamped to push only back into the range,
+    is zero inside the range and a stiff damped spring past the bound. Its gains depend on
+    the compiled inertia (_set_range_stiffness); ctrl plays no part.
+    """
+    ranges = joint_ranges(layout)
+    for body, axis, sign, _ in ranges.bounds():
+        name = prefix + layout.names[body]
+        spring = spec.add_actuator(name=_range_spring_name(name, axis, sign),
+                                   target=f"{name}_joint", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                                   gear=[*ranges.axes[body, axis], 0.0, 0.0, 0.0])
+        spring.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        spring.gainprm[0] = 0.0
+        spring.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        spring.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        spring.forcerange = [0.0, 1.0] if sign < 0 else [-1.0, 0.0]
+
+
+def _set_range_stiffness(spec, model, inertia, ranges, actuators, joint_dofs, strength_nm):
+    """Give each range spring the stiffness and damping of a MuJoCo limit (LIMIT_SOLREF's
+    time constant, at least two physics steps, critically damped) for the joint's inertia
+    about its axis in the rest pose, pushing only back into the range and at most
+    RANGE_SPRING_STRENGTHS times the joint's strength; written into the compiled ``model``
+    and the ``spec`` (MJCF export)."""
+    tau = max(LIMIT_SOLREF[0], 2.0 * model.opt.timestep)
+    for actuator, (body, axis, sign, bound) in zip(actuators, ranges.bounds()):
+        dofs = joint_dofs[body - 1] + np.arange(3)
+        direction = ranges.axes[body, axis]
+        axis_inertia = float(direction @ inertia[np.ix_(dofs, dofs)] @ direction)
+        stiffness = axis_inertia / tau**2
+        damping = 2.0 * axis_inertia / tau
+        bias = [stiffness * bound, -stiffness, -damping]
+        most = RANGE_SPRING_STRENGTHS * float(strength_nm[body])
+        force = [0.0, most] if sign < 0 else [-most, 0.0]
+        model.actuator_biasprm[actuator, :3] = bias
+        model.actuator_forcerange[actuator] = force
+        spring = spec.actuator(model.actuator(actuator).name)
+        spring.biasprm[:3] = bias
+        spring.forcerange = force
 
 
 def _add_leg_springs(spec, layout, prefix):

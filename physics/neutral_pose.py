@@ -109,7 +109,7 @@ def _trunk_axis(direction, legs, trunk):
     return None if norm < 1e-9 else axis / norm
 
 
-def _body_axis(skeleton, bone_roles):
+def body_axes(skeleton, bone_roles):
     """(up (3,), forward (3,)) unit axes of a humanoid pose, or None when degenerate.
 
     Up is standing_score's axis; forward is left (left thigh's head minus the right's, made
@@ -141,7 +141,7 @@ def stand_up(skeleton, bone_roles):
     the pose (the foot on the ground), so a foot bone that runs down to the ball keeps that
     slope. The pelvis turns so that its spine starts straight above it. Every other bone
     (clavicles, upper arms, fingers) keeps its pose relative to its parent and moves with
-    it. The axes come from the pose itself (_body_axis), so the result does not depend on
+    it. The axes come from the pose itself (body_axes), so the result does not depend on
     the pose's orientation.
 
     Args:
@@ -153,7 +153,7 @@ def stand_up(skeleton, bone_roles):
         turning or the pose has no body axis (not a humanoid, legs and trunk that cancel
         out, no left and right thigh).
     """
-    axes = _body_axis(skeleton, bone_roles) if bone_roles.humanoid else None
+    axes = body_axes(skeleton, bone_roles) if bone_roles.humanoid else None
     if axes is None:
         return None
     up, forward = axes

@@ -62,9 +62,10 @@ def axis_angle(axis, degrees):
 
 
 def live_humanoid(scene):
-    """The test humanoid raising its left arm over frames 1-24, in live preview at frame 1."""
+    """The test humanoid raising its left arm forward over frames 1-24, in live preview at
+    frame 1 (the rig's upper arm flexes about its -X)."""
     obj = make_armature()
-    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), 80))]})
+    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), -80))]})
     scene.frame_start, scene.frame_end = 1, 48
     scene.frame_set(1)
     assert bpy.ops.ragdoll.live(armature=obj.name) == {"FINISHED"}

@@ -33,9 +33,11 @@ def _refuse_constant(token):
 
 
 def arm_raiser(scene):
-    """The test humanoid raising its left arm ARM_DEG degrees over frames 1-24."""
+    """The test humanoid raising its left arm forward ARM_DEG degrees over frames 1-24 (the
+    rig's upper arm flexes about its -X; about +X it would swing back past the shoulder's
+    60 degrees of extension)."""
     obj = make_armature()
-    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), ARM_DEG))]})
+    key_action(obj, {"upper_arm.L": [(1, (1, 0, 0, 0)), (24, axis_angle((1, 0, 0), -ARM_DEG))]})
     scene.frame_start, scene.frame_end = 1, 24
     return obj
 

@@ -86,12 +86,21 @@ def _joint_angle(data, qpos_adr):
     return 2.0 * np.arccos(min(w, 1.0))
 
 
+def _flexion(simulation, bone, angle):
+    """(4,) joint quaternion of ``bone`` flexed by ``angle`` (rad) about its flexion axis
+    (physics.joint_ranges: the direction in which its cone, not a per-axis range, limits it
+    for these bones; the spine's flexion range is 45 of its cone's 60 degrees)."""
+    axis = simulation.ragdoll.joint_ranges.axes[body_index(simulation, bone), 0]
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
 @pytest.mark.parametrize("bone", ["shin.L", "forearm.R", "upper_arm.L", "spine"])
-def test_passive_joint_posed_at_80_percent_of_its_cone_stays_there(bone):
+def test_passive_joint_flexed_to_80_percent_of_its_range_stays_there(bone):
     simulation, qpos_adr, _, cone = _floating_passive(bone)
     model, data = simulation.model, simulation.data
-    angle = 0.8 * cone
-    data.qpos[qpos_adr:qpos_adr + 4] = [np.cos(angle / 2), np.sin(angle / 2), 0.0, 0.0]
+    flexion = simulation.ragdoll.joint_ranges.upper_rad[body_index(simulation, bone), 0]
+    angle = 0.8 * (cone if np.isnan(flexion) else min(cone, flexion))
+    data.qpos[qpos_adr:qpos_adr + 4] = _flexion(simulation, bone, angle)
     data.qvel[:] = 0.0
     mujoco.mj_forward(model, data)
     for _ in range(600):
@@ -103,8 +112,8 @@ def test_passive_joint_posed_at_80_percent_of_its_cone_stays_there(bone):
 
 @pytest.mark.parametrize("bone", ["shin.L", "forearm.R", "thigh.R", "hand.L"])
 def test_joint_driven_past_its_cone_is_stopped_near_it(bone):
-    """The default servo drives the joint toward a target 30 degrees past its cone for 3 s
-    (the legs' servos are heavily damped: they take ~2 s to get there)."""
+    """The default servo drives the joint toward a target flexed 30 degrees past its cone for
+    3 s (the legs' servos are heavily damped: they take ~2 s to get there)."""
     simulation, _ = standing_simulation()
     model, data = simulation.model, simulation.data
     model.opt.gravity[:] = 0.0
@@ -114,7 +123,7 @@ def test_joint_driven_past_its_cone_is_stopped_near_it(bone):
     cone = simulation.ragdoll.layout.cone_rad[body]
     target = target_from_world(simulation.ragdoll, make_skeleton().rest_world)
     beyond = min(cone + np.deg2rad(30.0), np.deg2rad(179.0))
-    target.joint_quat[body - 1] = [np.cos(beyond / 2), np.sin(beyond / 2), 0.0, 0.0]
+    target.joint_quat[body - 1] = _flexion(simulation, bone, beyond)
     angles = []
     for _ in range(72):
         simulation.step_frame(target, target)
