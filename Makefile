@@ -52,7 +52,7 @@ demo: setup
 	$(PY) -m active_ragdoll bake sample_scenes/ball_hit.blend --out $(DEMO)/get_up.blend \
 	  --report $(DEMO)/get_up.json --set ball_mass_kg=10 --set ball_speed_ms=10 --end 300
 	$(PY) -m active_ragdoll render $(DEMO)/get_up.blend \
-	  --frames 46,54,62,121,150,170,190,200,214,280 --out $(DEMO)/get_up_sheet_rgba.png
+	  --frames 46,54,62,124,153,173,193,203,217,280 --out $(DEMO)/get_up_sheet_rgba.png
 	$(PY) tools/flatten_png.py $(DEMO)/get_up_sheet_rgba.png $(DEMO)/get_up_sheet.png
 	@echo "demo files:"; ls -1 $(DEMO)/walk_baked.blend $(DEMO)/report.json \
 	  $(DEMO)/walk_sheet.png $(DEMO)/walk_plot.png $(DEMO)/lift_*kg.json \
