@@ -13,7 +13,11 @@ joint also gets a range per axis of its neutral pose (``anthropometry.JOINT_RANG
 The angle about each axis is that component of the joint's rotation vector (the log of its
 quaternion, which is what MuJoCo reads as the length of a ball joint's actuator with that
 gear), so the axes depend only on the neutral pose's chains, never on the bones' rolls or
-local axes. physics.model_builder turns each bound into a one-sided spring.
+local axes. The table's ranges are about a standing body; a neutral pose that is not
+standing straight (the artist's mid-stride frame, a knee bent 51 degrees) has its ranges
+moved by how far each joint is from ``neutral_pose.stand_up``'s pose, so that knee still
+straightens and bends as far as a knee does. physics.model_builder turns each bound into a
+one-sided spring.
 """
 
 from dataclasses import dataclass
@@ -21,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .anthropometry import FLEXION_DIRECTION, JOINT_RANGE_DEG
-from .neutral_pose import body_axes
+from .neutral_pose import STAND_TOLERANCE_DEG, body_axes, stand_up
+from .transforms import quat_from_matrix, quat_log
 
 AXIS_NAMES = ("flexion", "abduction", "twist")
 
@@ -33,9 +38,10 @@ class JointRanges:
     Attributes:
         axes: (nb, 3, 3) per body, rows flexion, abduction and twist: unit axes in the body's
             frame (the joint's frame in the neutral pose). The root's rows are unused.
-        lower_rad, upper_rad: (nb, 3) range per axis, radians (lower <= 0 <= upper); a bound
-            is NaN where the joint's cone alone limits it (the root, generic bones, bones
-            with the rig's own limit, directions as wide as the cone).
+        lower_rad, upper_rad: (nb, 3) range per axis about the neutral pose, radians (lower
+            <= 0 <= upper: the neutral pose is always inside); a bound is NaN where the
+            joint's cone alone limits it (the root, generic bones, bones with the rig's own
+            limit, directions as wide as the cone).
     """
 
     axes: np.ndarray
@@ -64,6 +70,7 @@ def joint_ranges(layout):
     left = np.cross(up, forward)
     directions = {"forward": forward, "back": -forward, "down": -up}
     rest = layout.skeleton.rest_world[layout.bones]
+    bent = _bend_from_standing(layout)
     limited_by_rig = np.isfinite(layout.skeleton.rotation_limit_rad[layout.bones])
     for body in range(1, count):
         role = layout.roles[body]
@@ -80,10 +87,39 @@ def joint_ranges(layout):
         axes[body] = np.stack([flexion, abduction, twist]) @ rotation
         flex, extend, abduct, adduct, turn = np.deg2rad(JOINT_RANGE_DEG[role])
         cone = layout.cone_rad[body]
+        offsets = axes[body] @ bent[body]
         for axis, low, high in ((0, extend, flex), (1, adduct, abduct), (2, turn, turn)):
-            lower[body, axis] = -low if low < cone else np.nan
+            low, high = min(-low - offsets[axis], 0.0), max(high - offsets[axis], 0.0)
+            lower[body, axis] = low if -low < cone else np.nan
             upper[body, axis] = high if high < cone else np.nan
     return JointRanges(axes, lower, upper)
+
+
+def _bend_from_standing(layout):
+    """(nb, 3) rotation vector (radians, body frame) of each joint's neutral pose from the
+    same joint stood up (``neutral_pose.stand_up``), zero where it is within
+    STAND_TOLERANCE_DEG of that. To first order a joint's angle from standing is its angle
+    from the neutral plus this; exactly so for a bend about one axis (a knee).
+
+    Joints within the tolerance keep the table's ranges about the neutral itself: the stood-
+    up pose is a construction (its body axis is the trunk's direction minus the legs', which
+    a bent leg tilts, and the feet stand at a slope to it), so a few degrees from it say
+    nothing, and the sample rig, whose knees rest bent 5.1 degrees, would have its feet's
+    ranges moved 6 degrees past what the stairs' placed feet ask."""
+    bent = np.zeros((len(layout.bones), 3))
+    stood = stand_up(layout.skeleton, layout.bone_roles)
+    if stood is None:
+        return bent
+    neutral = layout.skeleton.rest_world[layout.bones, :3, :3]
+    standing = stood[layout.bones, :3, :3]
+    for body in range(1, len(layout.bones)):
+        parent = layout.parents[body]
+        local_neutral = neutral[parent].T @ neutral[body]
+        local_standing = standing[parent].T @ standing[body]
+        turn = quat_log(quat_from_matrix(local_standing.T @ local_neutral))
+        if np.linalg.norm(turn) > np.radians(STAND_TOLERANCE_DEG):
+            bent[body] = turn
+    return bent
 
 
 def _unit(vector, fallback):

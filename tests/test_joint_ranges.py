@@ -219,3 +219,25 @@ def test_an_animation_keyed_far_outside_a_range_is_held_at_the_range(bone, axis,
     assert fastest < 30.0, f"a joint spun at {fastest:.0f} rad/s"
     assert np.all(np.diff(angles[:24]) < 0.5), f"{bone} did not head back: {angles[:24]}"
     assert max(angles[-12:]) < 12.0, f"{bone} stayed {max(angles[-12:]):.1f} degrees past"
+
+
+def test_a_bent_neutral_pose_moves_the_ranges_by_its_bend():
+    """A neutral pose with the left knee bent 50 degrees (an artist's mid-stride frame):
+    the knee's ranges are about the stood-up leg, so it still straightens to 10 degrees of
+    hyperextension and bends to 140 in all. Centred on the bent knee, it could not have
+    straightened past 40 degrees: the walk baked from frame 53 as its neutral ran 8-18 cm
+    from the same walk with the rest pose as neutral (1.4-6.3 cm now, as with cones only)."""
+    from test_rest_pose import _turned_below
+
+    skeleton = make_skeleton()
+    knee = skeleton.names.index("shin.L")
+    bent = _turned_below(skeleton, knee, rotation("X", 50.0)[:3, :3])
+    _, standing_lower, standing_upper, names = _world_ranges(skeleton)
+    _, lower, upper, bent_names = _world_ranges(bent)
+    assert bent_names == names
+    shin = names.index("shin.L")
+    assert np.rad2deg(lower[shin, 0]) == pytest.approx(-60.0, abs=0.5)
+    assert np.rad2deg(upper[shin, 0]) == pytest.approx(90.0, abs=0.5)
+    others = [body for body in range(len(names)) if names[body] != "shin.L"]
+    np.testing.assert_allclose(lower[others], standing_lower[others], atol=1e-6)
+    np.testing.assert_allclose(upper[others], standing_upper[others], atol=1e-6)
