@@ -14,6 +14,7 @@ A package ``addon/<name>/`` whose ``__init__.py`` defines ``PROP = Prop(...)`` i
 docs/DESIGN.md, "How to add a prop", walks through one.
 """
 
+import functools
 import importlib
 import pkgutil
 from dataclasses import dataclass
@@ -42,8 +43,11 @@ class Prop:
     classes: tuple = ()
 
 
+@functools.cache
 def props():
-    """Every Prop of the extension's packages, by package name."""
+    """Every Prop of the extension's packages, by package name. Cached: the packages do
+    not change while the extension is loaded, and scanning them took 0.8 ms, on every frame
+    of a live preview (prop_signature)."""
     found = []
     package = importlib.import_module(__package__)
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda info: info.name):
