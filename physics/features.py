@@ -9,7 +9,8 @@ thrown at it, the weak balance that lets it fall) is one object that
 - changes the whole range's animated targets before the run (``adapt_targets``: foot
   placement);
 - changes the targets and the state before each animation frame (``before_frame``);
-- may watch every physics step of the frame (``substep_watcher``);
+- may watch every physics step of the frame (``substep_watcher``), and set joint torques
+  for the next step there (the load's levelling grip, physics.grip);
 - looks at the frame once it is stepped (``after_frame``);
 - records what it needs frame by frame and reports it (``recorder``).
 
@@ -26,6 +27,7 @@ from .balance import WeakBalance
 from .config import AIR_DENSITY_KG_M3
 from .foot_placement import FootPlacer
 from .get_up import GetUp
+from .grip import LevelGrip
 from .load import LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 from .projectile import Thrower, add_projectile
@@ -133,7 +135,8 @@ class LoadFeature(Feature):
 
     def __init__(self, load, posture_method=DEFAULT_POSTURE):
         self.load, self.posture_method = load, posture_method
-        self.hold = self.posture = None
+        self.hold = self.posture = self.grip = None
+        self._grip_watcher = None
 
     def add_to_spec(self, spec, layout, prefix, context):
         hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]
@@ -145,6 +148,7 @@ class LoadFeature(Feature):
     def attach(self, simulation):
         self.hold = Hold(simulation, self.load)
         self.posture = Posture(simulation, self.hold, self.posture_method)
+        self.grip = LevelGrip(simulation, self.hold)
 
     def before_frame(self, simulation, target, next_target, inputs):
         was_held = self.hold.held
@@ -152,7 +156,11 @@ class LoadFeature(Feature):
         if self.hold.held != was_held:
             simulation.apply_gains(simulation.config, keep_base=True)
         self.posture.update()
+        self._grip_watcher = self.grip.watcher(target)
         return self.posture.apply(target), self.posture.apply(next_target)
+
+    def substep_watcher(self, simulation):
+        return self._grip_watcher
 
     def recorder(self, simulation, frames):
         return LoadRecorder(self, simulation, frames)

@@ -161,6 +161,7 @@ class Hold:
         self.load = load
         self.body = model.body(named(LOAD_BODY)).id
         self._dof = int(model.jnt_dofadr[model.body_jntadr[self.body]])
+        self.spin_dofs = self._dof + np.arange(3, 6)  # the load's angular velocity, own frame
         self.geom = model.geom(named(LOAD_GEOM)).id
         layout = simulation.ragdoll.layout
         self.hands = [name for name, role in zip(layout.names, layout.roles) if role == "hand"]

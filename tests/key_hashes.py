@@ -3,14 +3,16 @@
 The keys depend on the CPU as well as on the Blender version: numpy and MuJoCo pick their
 SIMD code by the CPU, and the walk turns the last-bit differences of an AVX-512 machine into
 other keys than an AVX2 machine's. So fingerprints are kept per Blender version and CPU kind
-(``cpu_kind``), and a bake matches when it equals those of any kind recorded for its version.
+(``cpu_kind``): a bake must equal its own kind's; on a kind not recorded, it passes when it
+equals another kind's and is skipped otherwise.
 
 ``python tests/key_hashes.py --record`` bakes every sample scene and writes the fingerprints
-of the running Blender version and CPU kind into ``tests/data/key_hashes.json``, dropping
-the other kinds' for that version (they no longer hold once the physics changed);
-``--record-cpu`` adds or replaces only this CPU kind's, for a machine whose bakes of the
-same code differ. ``test_key_hashes.py`` compares against them. Record again only in a
-commit that means to change the physics, and say so in its message.
+of the running Blender version and CPU kind into ``tests/data/key_hashes.json``; of the
+other kinds' it drops the scenes whose keys changed here (the physics changed for them) and
+keeps the rest (same keys here, same physics there). ``--record-cpu`` adds or replaces only
+this CPU kind's, for a machine whose bakes of the same code differ. ``test_key_hashes.py``
+compares against them. Record again only in a commit that means to change the physics, and
+say so in its message.
 """
 
 import atexit
@@ -96,8 +98,14 @@ def main():
 
     active_ragdoll.register()
     table = recorded()
-    kinds = table.get(blender_version(), {}) if sys.argv[1] == "--record-cpu" else {}
-    kinds[cpu_kind()] = {name: bake_scene_fingerprints(name) for name in SCENES}
+    kinds = table.get(blender_version(), {})
+    baked = {name: bake_scene_fingerprints(name) for name in SCENES}
+    if sys.argv[1] == "--record":
+        before = kinds.get(cpu_kind(), {})
+        changed = {name for name in SCENES if before.get(name) != baked[name]}
+        kinds = {kind: {name: keys for name, keys in scenes.items() if name not in changed}
+                 for kind, scenes in kinds.items()}
+    kinds[cpu_kind()] = baked
     table[blender_version()] = kinds
     os.makedirs(os.path.dirname(HASHES), exist_ok=True)
     with open(HASHES, "w", encoding="utf-8") as stream:

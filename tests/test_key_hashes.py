@@ -17,13 +17,16 @@ def test_sample_scene_bakes_to_the_recorded_keys(scene):
         pytest.skip(f"no key fingerprints recorded for Blender {blender_version()}: "
                     "run python tests/key_hashes.py --record with it")
     got = bake_scene_fingerprints(scene)
-    if any(got == kind.get(scene) for kind in table.values()):
+    mine = table.get(cpu_kind(), {}).get(scene)
+    if mine is not None:
+        assert got == mine, (
+            f"the bake of {scene}.blend changed keys of "
+            f"{sorted(k for k in got if got[k] != mine.get(k))} (Blender {blender_version()}, "
+            f"CPU kind {cpu_kind()}): if the physics is meant to change, record again "
+            "(python tests/key_hashes.py --record) and say so in the commit")
         return
-    nearest = table.get(cpu_kind(), next(iter(table.values())))[scene]
-    assert got == nearest, (
-        f"the bake of {scene}.blend changed keys of "
-        f"{sorted(k for k in got if got[k] != nearest.get(k))} against every CPU kind recorded "
-        f"for Blender {blender_version()} ({', '.join(sorted(table))}; this is {cpu_kind()}): "
-        "if the physics is meant to change, record again (python tests/key_hashes.py --record) "
-        "and say so in the commit; if only this CPU kind bakes other last bits of the same "
-        "code, add it (--record-cpu) in a commit of its own")
+    if not any(got == kind.get(scene) for kind in table.values()):
+        pytest.skip(f"no fingerprints of {scene}.blend recorded for CPU kind {cpu_kind()} "
+                    f"with Blender {blender_version()}, and the other kinds' "
+                    f"({', '.join(sorted(table))}) differ, as other CPUs' last bits do: "
+                    "python tests/key_hashes.py --record-cpu on this machine records them")

@@ -26,8 +26,9 @@ def _reach_target(simulation, rest):
     return type(rest)(joint, rest.root_pos, rest.root_quat, rest.com_pos)
 
 
-def carry(mass_kg, method="whole_body", frames=48, grab=True):
-    """Hold a box in outstretched arms for ``frames``; returns the simulation and per-frame data."""
+def _reaching_with_box(mass_kg, method="whole_body"):
+    """(simulation, target): the standing humanoid reaching out to a box of ``mass_kg``
+    between its hands, reset to that pose."""
     simulation, rest = standing_simulation()
     pose = np.eye(4)
     pose[:3, 3] = BOX_CENTRE
@@ -37,6 +38,12 @@ def carry(mass_kg, method="whole_body", frames=48, grab=True):
     simulation.attach_load(load, method)
     target = _reach_target(simulation, rest)
     simulation.reset(1, target)
+    return simulation, target
+
+
+def carry(mass_kg, method="whole_body", frames=48, grab=True):
+    """Hold a box in outstretched arms for ``frames``; returns the simulation and per-frame data."""
+    simulation, target = _reaching_with_box(mass_kg, method)
     heights, leans, support = [], [], []
     for _ in range(frames):
         simulation.step_frame(target, target, grab=grab)
@@ -233,3 +240,40 @@ def test_convex_hull_load_is_carried(empty_scene):
     obj.active_ragdoll.load.use_box = False
     report = bake(obj, empty_scene)
     assert report["load"]["held_frames"] >= 45 and not report["load"]["dropped"]
+
+
+def _tilt_deg(simulation):
+    """Angle (degrees) of the load's up axis from the vertical."""
+    return float(np.degrees(np.arccos(np.clip(simulation.load_pose()[2, 2], -1.0, 1.0))))
+
+
+def _knocked_tilts(mass_kg):
+    """Tilts (degrees) of a box held in outstretched arms, frame by frame, after a 40 N*m
+    twist about the line between the hands for 0.2 s (once its weight is on the hands)."""
+    simulation, target = _reaching_with_box(mass_kg)
+    while simulation.hold.carried_share < 1.0 or simulation.frame < 24:
+        simulation.step_frame(target, target, grab=True)
+    hold, data = simulation.hold, simulation.data
+    hands = data.xpos[simulation.ragdoll.body_ids[hold.hand_indices]]
+    line = (hands[1] - hands[0]) / np.linalg.norm(hands[1] - hands[0])
+    tilts = []
+    for frame in range(36):
+        data.xfrc_applied[hold.body, 3:] = 40.0 * line if frame < 5 else 0.0
+        simulation.step_frame(target, target, grab=True)
+        tilts.append(_tilt_deg(simulation))
+    assert [event for event, *_ in hold.events] == ["grabbed"]
+    return np.array(tilts)
+
+
+def test_the_levelling_grip_holds_a_knocked_box_level(monkeypatch):
+    """A 20 kg box held at arm's length, twisted about the line between the hands (which
+    only the wrists hold): with the levelling grip (physics.grip) it turns less and settles
+    back; with the grip's spring and damper off it turns further and still rocks."""
+    from active_ragdoll.physics import grip
+
+    levelled = _knocked_tilts(20.0)
+    monkeypatch.setattr(grip, "LEVEL_GAIN", 0.0)
+    monkeypatch.setattr(grip, "LEVEL_DAMPING_RATIO", 0.0)
+    loose = _knocked_tilts(20.0)
+    assert levelled.max() < 0.7 * loose.max(), (levelled.max(), loose.max())
+    assert levelled[-12:].max() < loose[-12:].max()

@@ -85,19 +85,16 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the knees bend (0.27 rad) and the feet stay planted "
-                   "(2.3 cm of slide), but the 30 kg box tilts up to 0.24 rad (14 degrees; "
-                   "target 8) at frame 112, as the carrier stands up from the squat: its trunk "
-                   "turns up to 10 degrees further back than animated (the posture's lean is 5 "
-                   "of them) and the forearms and the box with it, and the box pitches +-5 "
-                   "degrees at 3-4 Hz on the held wrists (stiffer or more damped wrists shook "
-                   "it more, or dropped it)")
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
-    report = bake_sample("lift_carry", load_mass_kg=30.0)
-    carry = report["load"]["carry"]
-    assert carry["max_tilt_rad"] <= np.radians(8.0)
-    assert carry["mean_extra_knee_flexion_rad"] > 0.05
-    assert report["feet"]["net_slide_cm_max"] <= 3.0
+    """The levelling grip (physics.grip) keeps the box within 8 degrees of level at 15 and
+    30 kg; without it the box tilted 9.0 and 13.7 degrees as the carrier stood up."""
+    for mass in (15.0, 30.0):
+        report = bake_sample("lift_carry", load_mass_kg=mass)
+        carry = report["load"]["carry"]
+        assert carry["max_tilt_rad"] <= np.radians(8.0), (mass, carry["max_tilt_rad"])
+        assert carry["mean_extra_knee_flexion_rad"] > 0.05
+        assert carry["max_hand_gap_m"] <= 0.02
+        assert report["feet"]["net_slide_cm_max"] <= 3.0
 
 
 @pytest.mark.slow
