@@ -88,7 +88,8 @@ def generated_rigify_rig():
 
 RIGIFY_RISES_TOO_FAST = (
     "Measured: the generated Rigify rig falls on its back and gets up (rest 53, start 72, "
-    "standing 146), but its pelvis (DEF-spine's head) rises at 1.64 m/s for a few frames "
+    "standing 146), but its pelvis (DEF-spine's head) rises at 1.53 m/s for a few frames "
+    "(1.64 before the per-axis joint ranges) "
     "(target 1.5) at the middle of the turn from sitting onto hands and knees: rendered, "
     "the hips come off the floor onto the knees with the trunk still upright (a tall kneel) "
     "before it tips forward onto its hands. The test humanoid's peak there is 1.34 m/s. "
@@ -103,7 +104,7 @@ RIGIFY_RISES_TOO_FAST = (
 def test_a_generated_rigify_rig_knocked_down_gets_up_and_stands(rigify):
     """Measured: the ball thrown at frame 25 breaks its balance at frame 29; at rest on its
     back from frame 53, it gets up from frame 72 and stands at frame 146 (3.9 s from rest);
-    the pelvis rises at most 1.64 m/s (see the xfail), no body faster than 4.6 m/s."""
+    the pelvis rises at most 1.53 m/s (see the xfail), no body faster than 4.6 m/s."""
     rig = generated_rigify_rig()
     report, _, heads = knocked_down(rig, rigify, "DEF-spine.003", 24.0)
     assert report["simulated_bones"][0] == "DEF-spine"
