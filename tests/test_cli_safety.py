@@ -253,12 +253,14 @@ def _fill(disk, free_bytes):
 @pytest.mark.slow
 @pytest.mark.parametrize("failing", ["blend", "report"])
 def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk, failing):
-    measured = tmp_path / "measured.blend"
+    """The blend (about 350 KB) or the report (about 16 KB) does not fit on the small disk.
+    For the report the blend goes to the roomy disk: Blender 4.5 writes the same bake's blend
+    a few KB larger or smaller from run to run, so a disk left room for one measured blend
+    and not for the report was sometimes too small for the blend itself."""
     args = ("bake", WALK_BLEND, "--start", "1", "--end", "30")
-    assert cli(*args, "--out", str(measured)).returncode == 0
-    size = measured.stat().st_size
-    _fill(small_disk, 100_000 if failing == "blend" else size + 8192)
-    blend, report_path = small_disk / "out.blend", small_disk / "out.json"
+    _fill(small_disk, 100_000 if failing == "blend" else 4096)
+    folder = small_disk if failing == "blend" else tmp_path
+    blend, report_path = folder / "out.blend", small_disk / "out.json"
     result = cli(*args, "--out", str(blend), "--report", str(report_path))
     assert result.returncode == 1, result.stderr
     named = blend if failing == "blend" else report_path
@@ -266,6 +268,7 @@ def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk,
         f"error: Cannot write '{named}': disk full: free some space or write elsewhere"]
     assert "Traceback" not in result.stderr
     assert os.listdir(small_disk) == ["filler"]
+    assert not blend.exists(), "no blend without its report"
 
 
 @pytest.mark.parametrize("setting, message", [
