@@ -14,6 +14,7 @@ import re
 import shutil
 import signal
 import tempfile
+import time
 
 try:
     import fcntl
@@ -176,6 +177,18 @@ def _keep_aside(path):
     return backup
 
 
+def _holder(handle, wait_s=0.2):
+    """Who holds the lock file open as ``handle``, as it wrote itself there ("bake (process
+    N)"), or "process". The holder writes its name just after it takes the lock, so a name
+    still empty is read again for up to ``wait_s`` seconds."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        holder = os.pread(handle, 200, 0).decode("utf-8", "replace").strip()
+        if holder or time.monotonic() >= deadline:
+            return holder or "process"
+        time.sleep(0.005)
+
+
 def _lock(path, writer):
     """Take the lock file ``.NAME.lock`` beside ``path`` without waiting; returns
     ``(lock_path, handle)``, or ``(None, None)`` where there is no flock (Windows)."""
@@ -188,7 +201,7 @@ def _lock(path, writer):
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as error:
-            holder = os.read(handle, 200).decode("utf-8", "replace").strip() or "process"
+            holder = _holder(handle)
             os.close(handle)
             if error.errno not in (errno.EAGAIN, errno.EACCES):
                 raise cannot_write(path, f"cannot lock it ({error.strerror})",
