@@ -129,11 +129,15 @@ def test_terminated_sweep_stops_its_bakes_and_writes_nothing(tmp_path):
          "--load-mass", "0,5,15,30", "--jobs", "2"], cwd=REPO, text=True,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     parent = psutil.Process(process.pid)
-    deadline = time.monotonic() + 60
-    while not parent.children() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 120
+    while (not parent.children() and process.poll() is None
+           and time.monotonic() < deadline):
         time.sleep(0.1)
     bakes = parent.children()
-    assert bakes
+    if not bakes:
+        process.kill()
+        _, stderr = process.communicate(timeout=60)
+        pytest.fail(f"the sweep started no bake (exit {process.returncode}): {stderr[-2000:]}")
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 143
