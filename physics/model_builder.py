@@ -223,14 +223,15 @@ def build_world(characters, fps, colliders=(), drag=0.0):
     name = characters[0].layout.skeleton.name if len(characters) == 1 else "world"
     spec = _make_spec(name, frame_dt / substeps, ground=not colliders)
     spec.option.density = AIR_DENSITY_KG_M3 * drag
-    pinned = []
+    pinned, ranges = [], []
     for character in characters:
         _add_bodies(spec, character.layout, character.prefix)
         names = character.layout.names
         pinned.append([body for body in range(1, len(names))
                        if character.config.bone_pin.get(names[body], 0.0) > 0])
         _add_actuators(spec, names, pinned[-1], character.prefix)
-        _add_range_springs(spec, character.layout, character.prefix)
+        ranges.append(joint_ranges(character.layout))
+        _add_range_springs(spec, character.layout, ranges[-1], character.prefix)
         _add_leg_springs(spec, character.layout, character.prefix)
     mocap = add_colliders(spec, colliders)
     _exclude_rest_contacts(spec, characters)
@@ -242,12 +243,14 @@ def build_world(characters, fps, colliders=(), drag=0.0):
     inertia = _rest_inertia(model)
     mocap_ids = {name: model.body(body).mocapid[0] for name, body in mocap.items()}
     ragdolls = tuple(
-        _locate_character(spec, model, inertia, character, pins, substeps, frame_dt, mocap_ids)
-        for character, pins in zip(characters, pinned))
+        _locate_character(spec, model, inertia, character, pins, joints, substeps, frame_dt,
+                          mocap_ids)
+        for character, pins, joints in zip(characters, pinned, ranges))
     return WorldModel(spec, model, ragdolls, substeps, frame_dt)
 
 
-def _locate_character(spec, model, inertia, character, pinned, substeps, frame_dt, mocap):
+def _locate_character(spec, model, inertia, character, pinned, ranges, substeps, frame_dt,
+                      mocap):
     """RagdollModel of one character: where its parts are in the compiled ``model``."""
     layout, prefix = character.layout, character.prefix
     names = [prefix + name for name in layout.names]
@@ -263,7 +266,6 @@ def _locate_character(spec, model, inertia, character, pinned, substeps, frame_d
              in enumerate(zip(names, layout.roles)) if role == "foot" and layout.humanoid}
     feet += list(heels.values())
     root_dofs = root.dofadr[0] + np.arange(3, 6)
-    ranges = joint_ranges(layout)
     range_actuators = np.array([model.actuator(_range_spring_name(names[body], axis, sign)).id
                                 for body, axis, sign, _ in ranges.bounds()], dtype=int)
     _set_range_stiffness(spec, model, inertia, ranges, range_actuators,
@@ -437,15 +439,15 @@ def _range_spring_name(body_name, axis, sign):
     return f"{body_name}_range_{AXIS_NAMES[axis]}_{'max' if sign > 0 else 'min'}"
 
 
-def _add_range_springs(spec, layout, prefix):
-    """Per finite bound of the layout's joint ranges, a one-sided spring on its ball joint.
+def _add_range_springs(spec, layout, ranges, prefix):
+    """Per finite bound of ``ranges`` (the layout's JointRanges), a one-sided spring on its
+    ball joint.
 
     The actuator's length is the joint's rotation vector along the axis (its gear), so its
     affine bias ``k*(bound - angle) - b*omega``, clamped to push only back into the range,
     is zero inside the range and a stiff damped spring past the bound. Its gains depend on
     the compiled inertia (_set_range_stiffness); ctrl plays no part.
     """
-    ranges = joint_ranges(layout)
     for body, axis, sign, _ in ranges.bounds():
         name = prefix + layout.names[body]
         spring = spec.add_actuator(name=_range_spring_name(name, axis, sign),
