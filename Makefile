@@ -71,11 +71,12 @@ test-all: setup
 test-matrix: setup
 	$(PYTHON) tools/test_matrix.py
 
-# One validated zip per platform in dist/, with MuJoCo's PyPI wheels (cached in .cache/wheels/).
+# One validated zip per platform in dist/, with MuJoCo's PyPI wheels (cached in .cache/wheels/),
+# and dist/index.json + index.html: dist/ is an extension repository Blender can update from.
 # A subset builds with e.g. `make dist DIST_PLATFORMS="linux-x64 windows-x64"`.
 DIST_PLATFORMS ?= linux-x64 windows-x64 macos-arm64 macos-x64
 dist: setup
-	rm -f dist/*.zip
+	rm -f dist/*.zip dist/index.json dist/index.html
 	$(PY) tools/build_dist.py --out dist $(addprefix --platform ,$(DIST_PLATFORMS))
 
 bench: setup

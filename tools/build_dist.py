@@ -9,16 +9,23 @@ its wheels, builds it with Blender's own builder (``blender_ext.py build --split
 inside the bpy module), validates the zip with Blender's validator and checks that its wheels
 match the declared platform. numpy is not bundled: Blender ships it.
 
+When every platform is built, the output folder is also an extension repository that Blender
+can install and update from: ``index.json`` (and an ``index.html`` listing) written by Blender's
+own generator (``blender_ext.py server-generate``) for the zips in it. Serve the folder from any
+static web host and add the URL of its ``index.json`` in Blender (see the README).
+
 Only ``mujoco-core`` is bundled: since MuJoCo 4 the ``mujoco`` wheel holds metadata only, and
 its other requirements (glfw, pyopengl, mujoco-studio) are for MuJoCo's own viewer.
 
 Every platform is attempted; the exit status is 1 if any could not be built, and the message
-names the platform and the wheel that is missing.
+names the platform and the wheel that is missing. Then no index is written (and an old one is
+removed), so a folder with missing platforms is never published as a repository.
 """
 
 import argparse
 import hashlib
 import importlib.util
+import json
 import os
 import re
 import shutil
@@ -43,6 +50,8 @@ PYTHON_VERSIONS = ("3.11", "3.13")
 # by Blender's builder anyway, these are just too big to copy.
 STAGE_IGNORE = (".git", ".venv", ".venvs", ".cache", "dist", "out", "__pycache__",
                 "*.egg-info", ".pytest_cache")
+# What Blender's generator writes into the repository folder.
+INDEX_FILES = ("index.json", "index.html")
 
 
 class DistError(Exception):
@@ -198,6 +207,49 @@ def build_platform(platform, out, cache, blender_ext, blender_ext_module, requir
     return archive
 
 
+def _zip_version(archive):
+    """(id, version) from the manifest inside an extension zip; None if it is not one."""
+    try:
+        with zipfile.ZipFile(archive) as package:
+            manifest = tomllib.loads(package.read("blender_manifest.toml").decode("utf-8"))
+        return manifest["id"], manifest["version"]
+    except (zipfile.BadZipFile, KeyError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return None
+
+
+def remove_index(out):
+    """Remove the repository index from ``out`` (a folder that must not be published)."""
+    for name in INDEX_FILES:
+        path = os.path.join(out, name)
+        if os.path.exists(path):
+            os.remove(path)
+
+
+def write_index(out, archives, blender_ext):
+    """Write ``out``'s repository index with Blender's generator; returns its path.
+
+    ``archives`` are the zips this run built. The index lists every zip in ``out``, so any
+    other zip there (another version, which Blender would offer as an update or reject as a
+    duplicate, or no extension at all) raises DistError, as does any error or warning of the
+    generator.
+    """
+    package_id, version = _zip_version(archives[0])
+    stale = sorted(name for name in os.listdir(out) if name.endswith(".zip")
+                   and _zip_version(os.path.join(out, name)) != (package_id, version))
+    if stale:
+        raise DistError(f"{out} holds zips that are not {package_id} {version}: "
+                        f"{', '.join(stale)}; remove them (make dist does) so the repository "
+                        "index lists one version")
+    output = run_blender_ext(blender_ext, "server-generate", "--repo-dir", out, "--html",
+                             "--output-type", "JSON")
+    messages = [json.loads(line) for line in output.splitlines() if line.strip()]
+    problems = [f"{kind}: {message}" for kind, message in messages if kind != "STATUS"]
+    if problems:
+        raise DistError("Blender's repository generator refused the folder:\n"
+                        + "\n".join(problems))
+    return os.path.join(out, INDEX_FILES[0])
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default=os.path.join(REPO, "dist"), help="output folder")
@@ -216,6 +268,7 @@ def main(argv=None):
         print(f"error: {error}", file=sys.stderr)
         return 1
     failed = []
+    archives = []
     for platform in platforms:
         try:
             archive = build_platform(platform, args.out, args.cache, blender_ext, module,
@@ -224,11 +277,22 @@ def main(argv=None):
             failed.append(platform)
             print(f"error: {platform}: {error}", file=sys.stderr)
             continue
+        archives.append(archive)
         size_mb = os.path.getsize(archive) / 1e6
         print(f"{platform}: {os.path.relpath(archive)} ({size_mb:.1f} MB), validated")
     if failed:
-        print(f"error: not built: {', '.join(failed)}", file=sys.stderr)
+        remove_index(args.out)
+        print(f"error: not built: {', '.join(failed)}; no repository index written",
+              file=sys.stderr)
         return 1
+    try:
+        index = write_index(args.out, archives, blender_ext)
+    except DistError as error:
+        remove_index(args.out)
+        print(f"error: repository index not written: {error}", file=sys.stderr)
+        return 1
+    print(f"repository: {os.path.relpath(index)} and index.html, for the zips in "
+          f"{os.path.relpath(args.out)}")
     return 0
 
 
