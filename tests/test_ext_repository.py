@@ -98,6 +98,23 @@ def test_a_zip_of_another_version_in_the_folder_stops_the_index(builds, tmp_path
     assert not (out / "index.json").exists() and not (out / "index.html").exists()
 
 
+def test_a_platform_that_fails_leaves_no_index(builds, tmp_path):
+    """The old index goes as the run starts: it must not outlive the zips it lists."""
+    served, _, _, _ = builds
+    out = tmp_path / "dist"
+    shutil.copytree(served, out)
+    empty = tmp_path / "no-wheels"
+    empty.mkdir()
+    env = dict(os.environ, PIP_NO_INDEX="1", PIP_FIND_LINKS=str(empty))
+    result = subprocess.run([sys.executable, os.path.join(REPO, "tools", "build_dist.py"),
+                             "--platform", "windows-x64", "--out", str(out),
+                             "--cache", str(tmp_path / "cache")],
+                            capture_output=True, text=True, env=env, timeout=600)
+    assert result.returncode == 1
+    assert "not built: windows-x64; no repository index written" in result.stderr, result.stderr
+    assert not (out / "index.json").exists() and not (out / "index.html").exists()
+
+
 def test_blender_installs_from_the_repository_and_upgrades(builds, tmp_path):
     served, following, version, next_version = builds
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender-user"))

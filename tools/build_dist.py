@@ -18,8 +18,9 @@ Only ``mujoco-core`` is bundled: since MuJoCo 4 the ``mujoco`` wheel holds metad
 its other requirements (glfw, pyopengl, mujoco-studio) are for MuJoCo's own viewer.
 
 Every platform is attempted; the exit status is 1 if any could not be built, and the message
-names the platform and the wheel that is missing. Then no index is written (and an old one is
-removed), so a folder with missing platforms is never published as a repository.
+names the platform and the wheel that is missing. Then no index is written (an old one is
+removed when the run starts), so a folder with missing platforms is never published as a
+repository.
 """
 
 import argparse
@@ -260,6 +261,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     platforms = args.platform or list(PLATFORM_TAGS)
     os.makedirs(args.out, exist_ok=True)
+    # An old index must not outlive the zips it describes, whatever stops this run.
+    remove_index(args.out)
     try:
         requirement = f"mujoco-core=={mujoco_version()}"
         blender_ext = blender_ext_path()
@@ -281,7 +284,6 @@ def main(argv=None):
         size_mb = os.path.getsize(archive) / 1e6
         print(f"{platform}: {os.path.relpath(archive)} ({size_mb:.1f} MB), validated")
     if failed:
-        remove_index(args.out)
         print(f"error: not built: {', '.join(failed)}; no repository index written",
               file=sys.stderr)
         return 1
