@@ -87,6 +87,9 @@ def build_parser():
                        help="folder of the outputs and their manifest.json")
     batch.add_argument("--jobs", type=int, default=None,
                        help="variants baked at once (default: one per core)")
+    batch.add_argument("--yes", action="store_true",
+                       help=f"bake a job whose sweep makes more than {MAX_VARIANTS_UNASKED} "
+                            "variants")
     batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
                        help="bake the variants on this Dask cluster")
 

@@ -9,12 +9,14 @@ files are removed on any error, KeyboardInterrupt included; a process killed out
 
 import contextlib
 import errno
+import ntpath
 import os
 import re
 import shutil
 import signal
 import tempfile
 import time
+import unicodedata
 
 try:
     import fcntl
@@ -27,6 +29,9 @@ from ..physics import RagdollError
 # Blender 5.3 removes what a failed save wrote and says only "Failed to write blendfile",
 # leaving ~100 KB free on a disk that could not take a 300 KB file: 1 MiB catches that.
 DISK_FULL_BYTES = 1024 * 1024
+# A file name longer than this (in UTF-8 bytes) leaves no room for the suffixes a command adds
+# (``_sweep_v1000.json``) under the 255-byte limit of most file systems.
+MAX_NAME_BYTES = 200
 
 
 def same_file(a, b):
@@ -38,6 +43,36 @@ def same_file(a, b):
         return os.path.samefile(a, b)
     except OSError:
         return False
+
+
+def file_name_problem(name):
+    """Why ``name`` is not a plain file name (one that names a file inside the folder it is
+    joined to, on every system), or None when it is one."""
+    if not name:
+        return "it is empty"
+    if name in (".", ".."):
+        return f"'{name}' is a folder, not a file name"
+    if "/" in name or "\\" in name:
+        return "it has a path separator (/ or \\)"
+    if os.path.isabs(name) or ntpath.isabs(name):
+        return "it is an absolute path"
+    drive = ntpath.splitdrive(name)[0]
+    if drive:
+        return f"it starts with a drive ({drive}), which Windows reads as a path"
+    control = next((c for c in name if unicodedata.category(c) == "Cc"), None)
+    if control is not None:
+        return f"it has a control character (U+{ord(control):04X})"
+    if len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:
+        return f"it is longer than {MAX_NAME_BYTES} bytes"
+    return None
+
+
+def inside_folder(path, folder):
+    """Whether ``path`` resolves (symlinks followed, as far as they exist) to a place inside
+    ``folder`` (resolved the same way)."""
+    root = os.path.realpath(folder)
+    resolved = os.path.realpath(path)
+    return resolved != root and os.path.commonpath([root, resolved]) == root
 
 
 def find_clash(inputs, outputs):

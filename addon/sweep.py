@@ -133,12 +133,8 @@ def write_sweep(scene, files, out, summary, report_paths, variants, labels, resu
     """Merge the variants into ``out`` and write their reports and the summary through
     ``files``; returns the summary's rows."""
     with tempfile.TemporaryDirectory(prefix="ragdoll-sweep-") as folder:
-        blends = []
-        for index, result in enumerate(results):
-            path = os.path.join(folder, f"variant{index + 1}.blend")
-            with open(path, "wb") as stream:
-                stream.write(result["blend"])
-            blends.append(path)
+        blends = [variant_blend_file(result, folder, index)
+                  for index, result in enumerate(results)]
         open_scene(blends[0])
         renamed = merge_variants(blends, labels)
         saved = files.write(out, lambda path: save_blend(path, out))
@@ -165,6 +161,17 @@ def write_sweep(scene, files, out, summary, report_paths, variants, labels, resu
         "sweep": {key: [v[key] for v in variants] for key in variants[0]},
         "variants": rows})
     return rows
+
+
+def variant_blend_file(result, folder, index):
+    """The path of a variant's .blend: the file it is kept in (``result["blend_file"]``, see
+    batch.py), or its ``result["blend"]`` bytes written into ``folder``."""
+    if "blend_file" in result:
+        return result["blend_file"]
+    path = os.path.join(folder, f"variant{index + 1}.blend")
+    with open(path, "wb") as stream:
+        stream.write(result["blend"])
+    return path
 
 
 def summary_row(text, values, report, seconds, path, shared):
