@@ -18,8 +18,9 @@ import pytest
 
 from conftest import REPO, WALK_BLEND
 
-from active_ragdoll.addon.batch import (MANIFEST, job_outputs, output_list, plan_job, read_jobs,
-                                        run_batch)
+from active_ragdoll.addon import batch
+from active_ragdoll.addon.batch import (MANIFEST, bake_jobs, job_outputs, keep_blend_in_file,
+                                        output_list, plan_job, read_jobs, run_batch)
 from active_ragdoll.addon.command_base import UsageError
 from active_ragdoll.addon.commands import build_parser
 from active_ragdoll.addon.variants import FOLDER_PREFIX, SweepUsageError
@@ -264,12 +265,36 @@ def test_a_batch_job_of_more_than_1000_variants_needs_yes(layout):
 
 
 def test_a_finished_variant_waits_in_a_file_not_in_memory(tmp_path):
-    from active_ragdoll.addon.batch import keep_blend_in_file
-
     result = {"blend": b"B" * 1000, "report": b"{}", "seconds": 1.0}
     keep_blend_in_file(result, str(tmp_path / "v.blend"))
     assert "blend" not in result
     assert open(result["blend_file"], "rb").read() == b"B" * 1000
+
+
+@pytest.mark.slow
+def test_the_parent_holds_no_finished_job_in_memory(layout, monkeypatch):
+    """While it bakes, the batch's own process (traced by tracemalloc) holds no more than
+    about one variant's .blend: each is in a file as soon as it is baked, and in --out as its
+    job ends (it once kept every job's bytes until the end)."""
+    jobs_file, out, _ = layout
+    names = [f"shot{index}" for index in range(5)]
+    write_jobs(jobs_file, [{"name": f'"{name}"', "scene": '"a.blend"', "end": 3}
+                           for name in names])
+    baking = {}
+
+    def traced(*args):
+        tracemalloc.reset_peak()
+        baking["start"] = tracemalloc.get_traced_memory()[0]
+        bake_jobs(*args)
+        baking["peak"] = tracemalloc.get_traced_memory()[1] - baking["start"]
+    monkeypatch.setattr(batch, "bake_jobs", traced)
+    tracemalloc.start()
+    try:
+        assert run_batch(batch_args(jobs_file, out)) == 0
+    finally:
+        tracemalloc.stop()
+    blend_bytes = max(os.path.getsize(out / name / f"{name}.blend") for name in names)
+    assert baking["peak"] < 2.5 * blend_bytes, (baking, blend_bytes)
 
 
 def _batch_process(jobs_file, out):
