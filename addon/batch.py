@@ -259,7 +259,7 @@ def run_batch(args):
     written = [("the manifest", os.path.join(folder, MANIFEST))]
     for index, job in enumerate(jobs):
         try:
-            variants, swept, common = plan_job(job, getattr(args, "yes", False))
+            variants, swept, common = plan_job(job, args.yes)
             digest = inputs_hash(job, version)
         except RagdollError as error:
             outcome[index] = {"status": "failed", "error": str(error)}

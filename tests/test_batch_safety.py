@@ -313,9 +313,11 @@ def _finished(out):
 
 
 @pytest.mark.slow
-def test_a_batch_stopped_by_sigterm_keeps_its_finished_jobs_and_resumes(layout):
+@pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)],
+                         ids=["SIGTERM", "SIGINT"])
+def test_a_stopped_batch_keeps_its_finished_jobs_and_resumes(layout, signum, status):
     jobs_file, out, _ = layout
-    names = [f"shot{index}" for index in range(6)]
+    names = [f"shot{index}" for index in range(5)]
     jobs = [{"name": f'"{name}"', "scene": '"a.blend"', "end": 4} for name in names]
     jobs[1]["sweep"] = "{kp = [700, 900]}"
     write_jobs(jobs_file, jobs)
@@ -325,9 +327,9 @@ def test_a_batch_stopped_by_sigterm_keeps_its_finished_jobs_and_resumes(layout):
     deadline = time.monotonic() + 240
     while len(_finished(out)) < 2 and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
-    process.send_signal(signal.SIGTERM)
+    process.send_signal(signum)
     stdout, stderr = process.communicate(timeout=120)
-    assert process.returncode == 143, stdout + stderr
+    assert process.returncode == status, stdout + stderr
     assert "batch: stopped;" in stderr and "run the same command again" in stderr
 
     finished = _finished(out)
