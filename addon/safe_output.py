@@ -52,10 +52,10 @@ def file_name_problem(name):
         return "it is empty"
     if name in (".", ".."):
         return f"'{name}' is a folder, not a file name"
-    if "/" in name or "\\" in name:
-        return "it has a path separator (/ or \\)"
     if os.path.isabs(name) or ntpath.isabs(name):
         return "it is an absolute path"
+    if "/" in name or "\\" in name:
+        return "it has a path separator (/ or \\)"
     drive = ntpath.splitdrive(name)[0]
     if drive:
         return f"it starts with a drive ({drive}), which Windows reads as a path"

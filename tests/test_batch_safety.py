@@ -120,6 +120,24 @@ def test_every_job_name_that_is_not_a_plain_file_name_is_refused(layout):
                 assert os.path.dirname(os.path.dirname(resolved)) == str(out), (name, path)
 
 
+@pytest.mark.parametrize("name, problem", [
+    ("../victim/keep", "it has a path separator"), ("VICTIM/keep", "it is an absolute path"),
+    ("..", "'..' is a folder"), (".", "'.' is a folder"), ("", "it is empty"),
+    ("a\nb", r"it has a control character \(U\+000A\)"),
+    ("C:keep", r"it starts with a drive \(C:\)"),
+    ("manifest.json", "it is the name of the batch's manifest")])
+def test_the_names_that_once_wrote_outside_out_are_refused_before_baking(layout, name,
+                                                                        problem):
+    jobs_file, out, victim = layout
+    name = name.replace("VICTIM", str(victim))
+    write_jobs(jobs_file, [{"name": toml_string(name), "scene": '"a.blend"', "end": 3},
+                           {"name": '"fine"', "scene": '"a.blend"', "end": 3}])
+    before = tree(jobs_file.parent)
+    with pytest.raises(UsageError, match=rf"Job 1 of .* has the name .*: {problem}"):
+        run_batch(batch_args(jobs_file, out))
+    assert tree(jobs_file.parent) == before
+
+
 def test_a_default_name_from_the_scene_is_checked_too(layout):
     jobs_file, out, _ = layout
     shutil.copy(WALK_BLEND, jobs_file.parent / "..blend")
