@@ -223,11 +223,11 @@ def run_tasks(tasks, args):
     if not tasks:
         return []
     jobs = args.jobs or default_jobs()
-    progress = Progress(len(tasks), jobs)
+    progress = Progress(len(tasks), None if args.scheduler else jobs)
     if args.scheduler:
         from .cluster import run_on_cluster
 
-        results = run_on_cluster(args.scheduler, tasks, progress.done)
+        results = run_on_cluster(args.scheduler, tasks, progress.done, progress.running)
     else:
         results = run_local(tasks, jobs, progress.done)
     progress.finish()

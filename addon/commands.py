@@ -75,8 +75,7 @@ def build_parser():
                           help="variants baked at once (default: one per core)")
     bake_cmd.add_argument("--yes", action="store_true",
                           help=f"bake a sweep of more than {MAX_VARIANTS_UNASKED} variants")
-    bake_cmd.add_argument("--scheduler", metavar="tcp://HOST:8786",
-                          help="bake the sweep's variants on this Dask cluster")
+    add_cluster_options(bake_cmd, "bake the sweep's variants on this Dask cluster")
 
     batch = commands.add_parser(
         "batch", parents=[debug],
@@ -87,8 +86,7 @@ def build_parser():
                        help="folder of the outputs and their manifest.json")
     batch.add_argument("--jobs", type=int, default=None,
                        help="variants baked at once (default: one per core)")
-    batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
-                       help="bake the variants on this Dask cluster")
+    add_cluster_options(batch, "bake the variants on this Dask cluster")
 
     export = commands.add_parser("export-mjcf", parents=[debug],
                                  help="write the ragdoll as MuJoCo MJCF XML")
@@ -120,6 +118,30 @@ def build_parser():
     plot.add_argument("--size", default="1200x900", metavar="WxH",
                       help="picture size in pixels (default 1200x900)")
     return parser
+
+
+def add_cluster_options(command, help_text):
+    """--scheduler and the TLS files of a Dask cluster (see cluster.parse_scheduler)."""
+    command.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                         help=f"{help_text} (tcp://HOST:PORT, or tls://HOST:PORT with the "
+                              "TLS files below or Dask's distributed.comm.tls config)")
+    command.add_argument("--tls-ca-file", metavar="CA.pem",
+                         help="the CA certificate that signed the cluster's certificates")
+    command.add_argument("--tls-cert", metavar="CERT.pem",
+                         help="this client's certificate, signed by that CA")
+    command.add_argument("--tls-key", metavar="KEY.pem",
+                         help="this client's private key (unless it is in --tls-cert)")
+
+
+def pick_scheduler(args):
+    """``args.scheduler`` with its TLS files as a cluster.Scheduler, or None; a bad
+    combination is a UsageError."""
+    from .cluster import parse_scheduler
+
+    try:
+        return parse_scheduler(args.scheduler, args.tls_ca_file, args.tls_cert, args.tls_key)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
 def run(argv):
@@ -234,6 +256,7 @@ def _parse_sets(pairs):
 
 def _bake(args):
     overrides = _parse_sets(args.set)
+    args.scheduler = pick_scheduler(args)
     if args.sweep or args.load_mass is not None:
         from .sweep import sweep_bake
 
@@ -284,6 +307,7 @@ def _bake(args):
 def _batch(args):
     from .batch import run_batch
 
+    args.scheduler = pick_scheduler(args)
     return run_batch(args)
 
 

@@ -88,11 +88,11 @@ def sweep_bake(args, overrides):
 def run_variants(tasks, labels, jobs, scheduler=None):
     """Bake every task (retrying a failed one once); returns the results in order, or raises
     RagdollError naming every variant that failed."""
-    progress = Progress(len(tasks), jobs)
+    progress = Progress(len(tasks), None if scheduler else jobs)
     if scheduler:
         from .cluster import run_on_cluster
 
-        results = run_on_cluster(scheduler, tasks, progress.done)
+        results = run_on_cluster(scheduler, tasks, progress.done, progress.running)
     else:
         results = run_local(tasks, jobs, progress.done)
     progress.finish()
@@ -104,10 +104,12 @@ def run_variants(tasks, labels, jobs, scheduler=None):
 
 
 class Progress:
-    """The progress line: variants done / total, running, failed, ETA."""
+    """The progress line: variants done / total, running, failed, ETA. ``jobs``: the bakes
+    at once of the local pool, or None where the runner reports what runs (``running``)."""
 
     def __init__(self, total, jobs, stream=sys.stderr):
         self.total, self.jobs, self.finished, self.failed = total, jobs, 0, 0
+        self.reported_running = 0
         self.started, self.stream = time.monotonic(), stream
         self.show()
 
@@ -116,8 +118,14 @@ class Progress:
         self.failed += isinstance(result, Exception)
         self.show()
 
+    def running(self, count):
+        """Show ``count`` variants running (a cluster's workers report when a bake starts)."""
+        self.reported_running = count
+        self.show()
+
     def show(self):
-        running = min(self.jobs, self.total - self.finished)
+        running = (self.reported_running if self.jobs is None
+                   else min(self.jobs, self.total - self.finished))
         elapsed = time.monotonic() - self.started
         eta = (f"{elapsed / self.finished * (self.total - self.finished):.0f} s"
                if self.finished else "?")

@@ -1,0 +1,322 @@
+"""--scheduler refuses what is not a Dask scheduler, clearly and in bounded time, and bakes on
+a TLS cluster that refuses clients without a certificate its CA signed. Every listener,
+scheduler and worker here is on 127.0.0.1 and stopped after its test."""
+
+import os
+import re
+import shutil
+import socket
+import ssl
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from active_ragdoll.addon import cluster
+from active_ragdoll.addon.commands import run
+from active_ragdoll.physics import RagdollError
+from conftest import REPO, WALK_BLEND
+from test_cluster import DASK, free_port
+from test_sweep import fingerprints
+
+SWEEP = ["--end", "20", "--sweep", "kp=600,700"]
+
+
+class Listener:
+    """A TCP listener on 127.0.0.1 that accepts and then answers ``reply`` (bytes), or
+    nothing when it is None; it holds its connections open until closed."""
+
+    def __init__(self, reply=None):
+        self.reply, self.connections = reply, []
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.server.settimeout(0.2)
+        self.address = f"tcp://127.0.0.1:{self.server.getsockname()[1]}"
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.serve, daemon=True)
+        self.thread.start()
+
+    def serve(self):
+        while not self.stop.is_set():
+            try:
+                connection, _ = self.server.accept()
+            except TimeoutError:
+                continue
+            self.connections.append(connection)
+            if self.reply is not None:
+                connection.sendall(self.reply)
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(timeout=5)
+        for connection in self.connections + [self.server]:
+            connection.close()
+
+
+@pytest.fixture
+def listener(request):
+    server = Listener(request.param)
+    yield server
+    server.close()
+
+
+def bounded(function, limit_s):
+    """(the exception ``function()`` raised, seconds it took); fails the test if it takes
+    more than ``limit_s`` (it goes on in a daemon thread that the test process ends)."""
+    outcome = {}
+
+    def call():
+        started = time.monotonic()
+        try:
+            function()
+        except BaseException as error:
+            outcome["error"] = error
+        outcome["seconds"] = time.monotonic() - started
+    thread = threading.Thread(target=call, daemon=True)
+    thread.start()
+    thread.join(timeout=limit_s)
+    assert not thread.is_alive(), f"still waiting after {limit_s} s"
+    return outcome.get("error"), outcome["seconds"]
+
+
+@pytest.mark.parametrize("address", ["garbage", "http://127.0.0.1:8786", "tcp://127.0.0.1:99999",
+                                     "tcp://127.0.0.1", "127.0.0.1:8786", "tls://:8786"])
+def test_a_bad_scheduler_address_is_a_usage_error_at_once(address, capsys, tmp_path):
+    started = time.monotonic()
+    status = run(["bake", WALK_BLEND, "--out", str(tmp_path / "out.blend"), *SWEEP,
+                  "--scheduler", address])
+    assert status == 2
+    assert time.monotonic() - started < 5
+    message = capsys.readouterr().err
+    assert f"--scheduler takes tcp://HOST:PORT or tls://HOST:PORT" in message, message
+    assert address in message
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("arguments, expected", [
+    (["--scheduler", "tls://127.0.0.1:8786"], "--tls-ca-file"),
+    (["--scheduler", "tcp://127.0.0.1:8786", "--tls-cert", WALK_BLEND], "needs a TLS scheduler"),
+    (["--tls-ca-file", WALK_BLEND], "needs a TLS scheduler"),
+    (["--scheduler", "tls://127.0.0.1:8786", "--tls-ca-file", "missing.pem"], "is not a file"),
+])
+def test_tls_options_that_do_not_fit_are_usage_errors(arguments, expected, capsys, tmp_path):
+    status = run(["batch", os.path.join(tmp_path, "jobs.toml"), "--out", str(tmp_path / "out"),
+                  *arguments])
+    assert status == 2
+    assert expected in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("listener", [None], indirect=True)
+def test_a_silent_listener_fails_within_the_connect_timeout(listener, monkeypatch):
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2)
+    error, seconds = bounded(lambda: cluster.run_on_cluster(
+        cluster.parse_scheduler(listener.address), [(WALK_BLEND, [])]), limit_s=20)
+    assert isinstance(error, RagdollError), error
+    assert "did not answer within 2 s" in str(error)
+    assert listener.address in str(error)
+    assert 1.5 < seconds < 6
+
+
+# b"00000000" read as a frame length is 3.01 EiB (the MemoryError of the report).
+@pytest.mark.parametrize("listener", [b"0" * 64, b"HTTP/1.1 400 Bad Request\r\n\r\n",
+                                      b"\xff" * 64], indirect=True)
+def test_a_listener_answering_junk_is_not_a_dask_scheduler(listener):
+    error, seconds = bounded(lambda: cluster.run_on_cluster(
+        cluster.parse_scheduler(listener.address), [(WALK_BLEND, [])]), limit_s=30)
+    assert isinstance(error, RagdollError), error
+    assert f"{listener.address} is not a Dask scheduler" in str(error)
+    assert seconds < 5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("listener", [b"0" * 64], indirect=True)
+def test_the_cli_names_a_junk_peer_and_writes_nothing(listener, tmp_path):
+    process = subprocess.run(
+        [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
+         str(tmp_path / "out.blend"), *SWEEP, "--scheduler", listener.address],
+        cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert process.returncode == 1
+    assert "is not a Dask scheduler" in process.stderr
+    assert "MemoryError" not in process.stderr.replace("MemoryError: Unable", "")
+    assert os.listdir(tmp_path) == []
+
+
+def openssl(*arguments, cwd):
+    subprocess.run(["openssl", *arguments], cwd=cwd, check=True, capture_output=True,
+                   timeout=60)
+
+
+def make_certificate(folder, name, ca):
+    """``name``.pem and ``name``.key in ``folder``: a certificate for 127.0.0.1 signed by the CA
+    ``ca`` (its .pem and .key there), for servers and clients alike."""
+    with open(os.path.join(folder, f"{name}.ext"), "w") as stream:
+        stream.write("basicConstraints=critical,CA:FALSE\n"
+                     "keyUsage=critical,digitalSignature,keyEncipherment\n"
+                     "extendedKeyUsage=serverAuth,clientAuth\n"
+                     "subjectAltName=IP:127.0.0.1\n"
+                     "subjectKeyIdentifier=hash\nauthorityKeyIdentifier=keyid\n")
+    openssl("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", f"/CN={name}", cwd=folder)
+    openssl("x509", "-req", "-in", f"{name}.csr", "-CA", f"{ca}.pem", "-CAkey", f"{ca}.key",
+            "-CAcreateserial", "-out", f"{name}.pem", "-days", "2", "-extfile", f"{name}.ext",
+            cwd=folder)
+
+
+def make_ca(folder, name):
+    openssl("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+            "-nodes", "-keyout", f"{name}.key", "-out", f"{name}.pem", "-days", "2",
+            "-subj", f"/CN={name}", "-addext", "basicConstraints=critical,CA:TRUE",
+            "-addext", "keyUsage=critical,keyCertSign,cRLSign", cwd=folder)
+
+
+@pytest.fixture
+def certificates(tmp_path):
+    """{name: path}: the cluster's CA, a node certificate (scheduler, workers), the client's,
+    and an intruder's from another CA."""
+    if shutil.which("openssl") is None:
+        pytest.skip("the openssl command makes the test certificates")
+    folder = tmp_path / "tls"
+    folder.mkdir()
+    make_ca(folder, "ca")
+    make_ca(folder, "other-ca")
+    for name, ca in (("node", "ca"), ("client", "ca"), ("intruder", "other-ca")):
+        make_certificate(folder, name, ca)
+    return {name: str(folder / name) for name in ("ca", "node", "client", "intruder")}
+
+
+def tls_files(certificates, name):
+    """The --tls-* options of the certificate ``name``, with the cluster's CA."""
+    return ["--tls-ca-file", certificates["ca"] + ".pem", "--tls-cert",
+            certificates[name] + ".pem", "--tls-key", certificates[name] + ".key"]
+
+
+def tls_scheduler(address, certificates, name):
+    return cluster.parse_scheduler(address, certificates["ca"] + ".pem",
+                                   certificates[name] + ".pem", certificates[name] + ".key")
+
+
+def answer_without_certificate(port, ca_file):
+    """What a TLS client that trusts ``ca_file`` but shows no certificate of its own gets
+    back for a Dask frame: the bytes, or the error that ended the connection."""
+    context = ssl.create_default_context(cafile=ca_file)
+    context.check_hostname = False
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
+            with context.wrap_socket(raw) as tls:
+                tls.sendall(b"\0" * 16)
+                return tls.recv(64)
+    except (ssl.SSLError, ConnectionError) as error:
+        return error
+
+
+def wait_for_port(port, timeout_s):
+    """Wait until something listens on 127.0.0.1:``port``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
+class ProgressReader:
+    """The progress lines of a process's stderr, read as they come (a thread)."""
+
+    def __init__(self, process):
+        self.process, self.text = process, ""
+        self.thread = threading.Thread(target=self.read, daemon=True)
+        self.thread.start()
+
+    def read(self):
+        for chunk in iter(lambda: self.process.stderr.read(1), ""):
+            self.text += chunk
+
+    def running_counts(self):
+        return [int(count) for count in re.findall(r"(\d+) running", self.text)]
+
+    def wait_for(self, pattern, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if re.search(pattern, self.text):
+                return
+            assert self.process.poll() is None, self.text
+            time.sleep(0.1)
+        raise AssertionError(f"no '{pattern}' within {timeout_s} s: {self.text!r}")
+
+
+def stop(processes):
+    for process in reversed(processes):
+        if process.poll() is None:
+            process.terminate()
+    for process in processes:
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=10)
+
+
+def listening_addresses(pid):
+    import psutil
+
+    return {connection.laddr.ip for connection in psutil.Process(pid).net_connections()
+            if connection.status == psutil.CONN_LISTEN}
+
+
+@pytest.mark.slow
+def test_a_tls_cluster_bakes_and_refuses_clients_without_its_certificate(certificates,
+                                                                           tmp_path):
+    port = free_port()
+    address = f"tls://127.0.0.1:{port}"
+    logs = open(tmp_path / "dask.log", "w")
+    processes = [subprocess.Popen(
+        [DASK, "scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", str(port),
+         "--dashboard-address", "127.0.0.1:0", *tls_files(certificates, "node")],
+        stdout=logs, stderr=logs)]
+    try:
+        wait_for_port(port, timeout_s=60)
+        refusals = {name: bounded(lambda: cluster.check_is_scheduler(
+            address, tls_scheduler(address, certificates, name).security(), 10), limit_s=30)[0]
+            for name in ("client", "intruder")}
+        assert refusals["client"] is None
+        assert "refused this client" in str(refusals["intruder"]), refusals["intruder"]
+        plain = address.replace("tls://", "tcp://")
+        refusal = bounded(lambda: cluster.check_is_scheduler(
+            plain, cluster.parse_scheduler(plain).security(), 10), limit_s=30)[0]
+        assert "refused this client" in str(refusal), refusal
+        answer = answer_without_certificate(port, certificates["ca"] + ".pem")
+        assert answer == b"" or isinstance(answer, (ssl.SSLError, ConnectionError)), answer
+        assert listening_addresses(processes[0].pid) <= {"127.0.0.1"}
+
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
+             str(tmp_path / "remote.blend"), *SWEEP, "--scheduler", address,
+             *tls_files(certificates, "client")], cwd=REPO, text=True, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE)
+        processes.append(sweep)
+        progress = ProgressReader(sweep)
+        progress.wait_for(r"0/2 done, 0 running", timeout_s=60)
+        time.sleep(2)
+        assert progress.running_counts() and max(progress.running_counts()) == 0, progress.text
+        worker = subprocess.Popen(
+            [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
+             "--dashboard-address", "127.0.0.1:0", *tls_files(certificates, "node")],
+            stdout=logs, stderr=logs)
+        processes.append(worker)
+        progress.wait_for(r"1 running", timeout_s=120)
+        sweep.wait(timeout=600)
+        progress.thread.join(timeout=10)
+        assert sweep.returncode == 0, progress.text
+        assert max(progress.running_counts()) == 1, progress.text
+        assert listening_addresses(worker.pid) <= {"127.0.0.1"}
+        with open(tmp_path / "dask.log") as stream:
+            assert re.search(r"Listening to: +tls://127\.0\.0\.1:", stream.read())
+        assert sorted(fingerprints(tmp_path / "remote.blend")) == [
+            "Humanoid_physics kp=600", "Humanoid_physics kp=700"]
+    finally:
+        stop(processes)
+        logs.close()
