@@ -196,8 +196,9 @@ def check_is_scheduler(address, security, timeout_s):
     except CommClosedError as error:
         raise RagdollError(
             f"{where} closed the connection: it is not a Dask scheduler, or it refused this "
-            f"client (a tls:// scheduler refuses a client without a certificate its CA "
-            f"signed: check --tls-ca-file, --tls-cert and --tls-key) ({error})") from None
+            f"client (a tls:// scheduler refuses a tcp:// client and one without a "
+            f"certificate its CA signed: check --tls-ca-file, --tls-cert and --tls-key) "
+            f"({error})") from None
     except OSError as error:
         raise RagdollError(f"Cannot reach {where}: {error}") from None
     except Exception as error:

@@ -17,6 +17,8 @@ from test_sweep import fingerprints
 
 DASK = os.path.join(os.path.dirname(sys.executable), "dask")
 SWEEP = ["--end", "40", "--sweep", "kp=600,700,800,900"]
+# Even with --no-dashboard, schedulers and workers serve HTTP (health, metrics) on 0.0.0.0.
+LOCAL_HTTP = "127.0.0.1:0"
 
 
 def free_port():
@@ -32,10 +34,10 @@ def cluster(tmp_path):
     logs = open(tmp_path / "dask.log", "w")
     processes = [subprocess.Popen(
         [DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
-         "--no-dashboard"], stdout=logs, stderr=logs)]
+         "--dashboard-address", LOCAL_HTTP], stdout=logs, stderr=logs)]
     workers = [subprocess.Popen(
         [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
-         "--no-dashboard"], stdout=logs, stderr=logs) for _ in range(2)]
+         "--dashboard-address", LOCAL_HTTP], stdout=logs, stderr=logs) for _ in range(2)]
     processes += workers
     try:
         with Client(address, timeout=60) as client:

@@ -18,10 +18,21 @@ from active_ragdoll.addon import cluster
 from active_ragdoll.addon.commands import run
 from active_ragdoll.physics import RagdollError
 from conftest import REPO, WALK_BLEND
-from test_cluster import DASK, free_port
+from test_cluster import DASK, LOCAL_HTTP, free_port
 from test_sweep import fingerprints
 
 SWEEP = ["--end", "20", "--sweep", "kp=600,700"]
+
+
+def test_the_readme_keeps_a_plain_cluster_on_this_machine():
+    with open(os.path.join(REPO, "README.md"), encoding="utf-8") as stream:
+        commands = re.findall(r"^(?:\.venv/bin/)?dask (?:scheduler|worker) .*?(?<!\\)$",
+                              stream.read().replace("\\\n", " "), flags=re.MULTILINE)
+    assert len(commands) == 4, commands
+    for command in commands:
+        assert "--host " in command and "--dashboard-address 127.0.0.1:" in command, command
+        if "--protocol tls" not in command and "worker tls://" not in command:
+            assert "--host 127.0.0.1" in command and "0.0.0.0" not in command, command
 
 
 class Listener:
@@ -275,7 +286,7 @@ def test_a_tls_cluster_bakes_and_refuses_clients_without_its_certificate(certifi
     logs = open(tmp_path / "dask.log", "w")
     processes = [subprocess.Popen(
         [DASK, "scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", str(port),
-         "--dashboard-address", "127.0.0.1:0", *tls_files(certificates, "node")],
+         "--dashboard-address", LOCAL_HTTP, *tls_files(certificates, "node")],
         stdout=logs, stderr=logs)]
     try:
         wait_for_port(port, timeout_s=60)
@@ -304,7 +315,7 @@ def test_a_tls_cluster_bakes_and_refuses_clients_without_its_certificate(certifi
         assert progress.running_counts() and max(progress.running_counts()) == 0, progress.text
         worker = subprocess.Popen(
             [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
-             "--dashboard-address", "127.0.0.1:0", *tls_files(certificates, "node")],
+             "--dashboard-address", LOCAL_HTTP, *tls_files(certificates, "node")],
             stdout=logs, stderr=logs)
         processes.append(worker)
         progress.wait_for(r"1 running", timeout_s=120)
