@@ -100,7 +100,7 @@ def test_a_bad_scheduler_address_is_a_usage_error_at_once(address, capsys, tmp_p
     assert status == 2
     assert time.monotonic() - started < 5
     message = capsys.readouterr().err
-    assert f"--scheduler takes tcp://HOST:PORT or tls://HOST:PORT" in message, message
+    assert "--scheduler takes tcp://HOST:PORT or tls://HOST:PORT" in message, message
     assert address in message
     assert os.listdir(tmp_path) == []
 
@@ -141,15 +141,21 @@ def test_a_listener_answering_junk_is_not_a_dask_scheduler(listener):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("listener", [b"0" * 64], indirect=True)
-def test_the_cli_names_a_junk_peer_and_writes_nothing(listener, tmp_path):
+@pytest.mark.parametrize("listener, expected", [
+    (b"0" * 64, "is not a Dask scheduler: its answer is not Dask's protocol"),
+    (None, f"accepted the connection but did not answer within {cluster.CONNECT_TIMEOUT_S} s")],
+    indirect=["listener"])
+def test_the_cli_names_a_peer_that_is_no_scheduler_in_time(listener, expected, tmp_path):
+    started = time.monotonic()
     process = subprocess.run(
         [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
          str(tmp_path / "out.blend"), *SWEEP, "--scheduler", listener.address],
-        cwd=REPO, capture_output=True, text=True, timeout=120)
+        cwd=REPO, capture_output=True, text=True, timeout=cluster.CONNECT_TIMEOUT_S + 60)
+    assert time.monotonic() - started < cluster.CONNECT_TIMEOUT_S + 30
     assert process.returncode == 1
-    assert "is not a Dask scheduler" in process.stderr
-    assert "MemoryError" not in process.stderr.replace("MemoryError: Unable", "")
+    assert f"error: {listener.address} {expected}" in process.stderr, process.stderr
+    # Nothing runs while the client connects.
+    assert re.findall(r"(\d+) running", process.stderr) == ["0"], process.stderr
     assert os.listdir(tmp_path) == []
 
 
@@ -278,11 +284,11 @@ def listening_addresses(pid):
             if connection.status == psutil.CONN_LISTEN}
 
 
-@pytest.mark.slow
-def test_a_tls_cluster_bakes_and_refuses_clients_without_its_certificate(certificates,
-                                                                           tmp_path):
+@pytest.fixture
+def tls_cluster(certificates, tmp_path):
+    """(address, port, [processes]): a TLS scheduler on 127.0.0.1 with the node certificate;
+    the processes a test appends are stopped with it."""
     port = free_port()
-    address = f"tls://127.0.0.1:{port}"
     logs = open(tmp_path / "dask.log", "w")
     processes = [subprocess.Popen(
         [DASK, "scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", str(port),
@@ -290,44 +296,57 @@ def test_a_tls_cluster_bakes_and_refuses_clients_without_its_certificate(certifi
         stdout=logs, stderr=logs)]
     try:
         wait_for_port(port, timeout_s=60)
-        refusals = {name: bounded(lambda: cluster.check_is_scheduler(
-            address, tls_scheduler(address, certificates, name).security(), 10), limit_s=30)[0]
-            for name in ("client", "intruder")}
-        assert refusals["client"] is None
-        assert "refused this client" in str(refusals["intruder"]), refusals["intruder"]
-        plain = address.replace("tls://", "tcp://")
-        refusal = bounded(lambda: cluster.check_is_scheduler(
-            plain, cluster.parse_scheduler(plain).security(), 10), limit_s=30)[0]
-        assert "refused this client" in str(refusal), refusal
-        answer = answer_without_certificate(port, certificates["ca"] + ".pem")
-        assert answer == b"" or isinstance(answer, (ssl.SSLError, ConnectionError)), answer
-        assert listening_addresses(processes[0].pid) <= {"127.0.0.1"}
+        yield f"tls://127.0.0.1:{port}", port, processes
+    finally:
+        stop(processes)
+        logs.close()
 
-        sweep = subprocess.Popen(
-            [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
-             str(tmp_path / "remote.blend"), *SWEEP, "--scheduler", address,
-             *tls_files(certificates, "client")], cwd=REPO, text=True, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE)
-        processes.append(sweep)
-        progress = ProgressReader(sweep)
-        progress.wait_for(r"0/2 done, 0 running", timeout_s=60)
-        time.sleep(2)
-        assert progress.running_counts() and max(progress.running_counts()) == 0, progress.text
+
+def identity_error(scheduler):
+    """The RagdollError of asking ``scheduler`` (a cluster.Scheduler) who it is, or None."""
+    return bounded(lambda: cluster.check_is_scheduler(
+        scheduler.address, scheduler.security(), 10), limit_s=30)[0]
+
+
+@pytest.mark.slow
+def test_a_tls_scheduler_refuses_clients_without_its_certificate(tls_cluster, certificates):
+    address, port, processes = tls_cluster
+    assert identity_error(tls_scheduler(address, certificates, "client")) is None
+    intruder = identity_error(tls_scheduler(address, certificates, "intruder"))
+    assert "refused this client" in str(intruder), intruder
+    plain = identity_error(cluster.parse_scheduler(address.replace("tls://", "tcp://")))
+    assert "refused this client" in str(plain), plain
+    answer = answer_without_certificate(port, certificates["ca"] + ".pem")
+    assert answer == b"" or isinstance(answer, (ssl.SSLError, ConnectionError)), answer
+    assert listening_addresses(processes[0].pid) <= {"127.0.0.1"}
+
+
+@pytest.mark.slow
+def test_a_tls_cluster_bakes_and_counts_what_runs(tls_cluster, certificates, tmp_path):
+    address, _, processes = tls_cluster
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
+         str(tmp_path / "remote.blend"), *SWEEP, "--scheduler", address,
+         *tls_files(certificates, "client")], cwd=REPO, text=True, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE)
+    processes.append(sweep)
+    progress = ProgressReader(sweep)
+    progress.wait_for(r"0/2 done, 0 running", timeout_s=60)
+    time.sleep(2)
+    assert max(progress.running_counts()) == 0, progress.text  # no worker yet
+    with open(tmp_path / "worker.log", "w") as logs:
         worker = subprocess.Popen(
             [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
              "--dashboard-address", LOCAL_HTTP, *tls_files(certificates, "node")],
             stdout=logs, stderr=logs)
-        processes.append(worker)
-        progress.wait_for(r"1 running", timeout_s=120)
-        sweep.wait(timeout=600)
-        progress.thread.join(timeout=10)
-        assert sweep.returncode == 0, progress.text
-        assert max(progress.running_counts()) == 1, progress.text
-        assert listening_addresses(worker.pid) <= {"127.0.0.1"}
-        with open(tmp_path / "dask.log") as stream:
-            assert re.search(r"Listening to: +tls://127\.0\.0\.1:", stream.read())
-        assert sorted(fingerprints(tmp_path / "remote.blend")) == [
-            "Humanoid_physics kp=600", "Humanoid_physics kp=700"]
-    finally:
-        stop(processes)
-        logs.close()
+    processes.append(worker)
+    progress.wait_for(r"1 running", timeout_s=120)
+    sweep.wait(timeout=600)
+    progress.thread.join(timeout=10)
+    assert sweep.returncode == 0, progress.text
+    assert max(progress.running_counts()) == 1, progress.text  # one worker of one thread
+    assert listening_addresses(worker.pid) <= {"127.0.0.1"}
+    with open(tmp_path / "worker.log") as stream:
+        assert re.search(r"Listening to: +tls://127\.0\.0\.1:", stream.read())
+    assert sorted(fingerprints(tmp_path / "remote.blend")) == [
+        "Humanoid_physics kp=600", "Humanoid_physics kp=700"]
