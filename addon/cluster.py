@@ -19,6 +19,9 @@ from ..physics import RagdollError
 from .variants import bake_variant
 
 CONNECT_TIMEOUT_S = 20
+# How long a peer that accepted the connection may take to answer, past CONNECT_TIMEOUT_S
+# (after which a connection that nothing accepted has failed on its own).
+ANSWER_MARGIN_S = 2
 POLL_S = 0.5
 ADDRESS_FORM = "tcp://HOST:PORT or tls://HOST:PORT"
 _ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):([0-9]{1,5})")
@@ -170,9 +173,9 @@ class RunningBakes:
 
 
 def check_is_scheduler(address, security, timeout_s):
-    """Raise RagdollError unless a Dask scheduler answers at ``address`` within
-    ``timeout_s``: a peer that accepts and stays silent, answers with something else than
-    Dask's protocol, or refuses this client's TLS credentials is named as such."""
+    """Raise RagdollError unless a Dask scheduler answers at ``address`` within ``timeout_s``
+    (plus ANSWER_MARGIN_S): a peer that accepts and stays silent, answers with something
+    else than Dask's protocol, or refuses this client's TLS credentials is named as such."""
     from distributed.comm import CommClosedError, connect
 
     async def ask_identity():
@@ -185,14 +188,14 @@ def check_is_scheduler(address, security, timeout_s):
             comm.abort()
 
     async def bounded():
-        return await asyncio.wait_for(ask_identity(), timeout_s)
+        return await asyncio.wait_for(ask_identity(), limit_s)
 
-    where = f"the Dask scheduler at {address}"
+    where, limit_s = f"the Dask scheduler at {address}", timeout_s + ANSWER_MARGIN_S
     try:
         reply = asyncio.run(bounded())
     except asyncio.TimeoutError:
         raise RagdollError(f"{address} accepted the connection but did not answer within "
-                           f"{timeout_s} s: it is not a Dask scheduler, or it is stuck") from None
+                           f"{limit_s:g} s: it is not a Dask scheduler, or it is stuck") from None
     except CommClosedError as error:
         raise RagdollError(
             f"{where} closed the connection: it is not a Dask scheduler, or it refused this "

@@ -124,9 +124,18 @@ def test_a_silent_listener_fails_within_the_connect_timeout(listener, monkeypatc
     error, seconds = bounded(lambda: cluster.run_on_cluster(
         cluster.parse_scheduler(listener.address), [(WALK_BLEND, [])]), limit_s=20)
     assert isinstance(error, RagdollError), error
-    assert "did not answer within 2 s" in str(error)
+    assert f"did not answer within {2 + cluster.ANSWER_MARGIN_S} s" in str(error)
     assert listener.address in str(error)
-    assert 1.5 < seconds < 6
+    assert 1.5 < seconds < 2 + cluster.ANSWER_MARGIN_S + 3
+
+
+def test_a_port_where_nothing_listens_is_named_unreachable(monkeypatch):
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2)
+    address = f"tcp://127.0.0.1:{free_port()}"
+    error, seconds = bounded(lambda: cluster.run_on_cluster(
+        cluster.parse_scheduler(address), [(WALK_BLEND, [])]), limit_s=20)
+    assert f"Cannot reach the Dask scheduler at {address}" in str(error), error
+    assert seconds < 2 + cluster.ANSWER_MARGIN_S
 
 
 # b"00000000" read as a frame length is 3.01 EiB (the MemoryError of the report).
@@ -143,8 +152,8 @@ def test_a_listener_answering_junk_is_not_a_dask_scheduler(listener):
 @pytest.mark.slow
 @pytest.mark.parametrize("listener, expected", [
     (b"0" * 64, "is not a Dask scheduler: its answer is not Dask's protocol"),
-    (None, f"accepted the connection but did not answer within {cluster.CONNECT_TIMEOUT_S} s")],
-    indirect=["listener"])
+    (None, "accepted the connection but did not answer within "
+           f"{cluster.CONNECT_TIMEOUT_S + cluster.ANSWER_MARGIN_S} s")], indirect=["listener"])
 def test_the_cli_names_a_peer_that_is_no_scheduler_in_time(listener, expected, tmp_path):
     started = time.monotonic()
     process = subprocess.run(
