@@ -102,7 +102,8 @@ def run_on_cluster(scheduler, tasks, on_done=None, on_running=None):
                            f"{error}") from None
     scenes, futures, running = {}, {}, RunningBakes(f"active-ragdoll-{uuid.uuid4().hex}")
     try:
-        client.subscribe_topic(running.topic, running.on_event)
+        client.subscribe_topic(running.topic, running.on_start)
+        client.subscribe_topic("all", running.on_cluster_event)
         for index, (scene, arguments) in enumerate(tasks):
             if scene not in scenes:
                 with open(scene, "rb") as stream:
@@ -136,37 +137,48 @@ def run_on_cluster(scheduler, tasks, on_done=None, on_running=None):
 
 
 def bake_reporting_start(topic, index, scene, arguments, scene_bytes):
-    """bake_variant on a worker, after telling the client (event ``index`` on ``topic``)
-    that task ``index`` runs."""
+    """bake_variant on a worker, after telling the client (event ``[index, worker address]``
+    on ``topic``) that task ``index`` runs there."""
     from distributed import get_worker
 
-    get_worker().log_event(topic, index)
+    worker = get_worker()
+    worker.log_event(topic, [index, worker.address])
     return bake_variant(scene, arguments, scene_bytes)
 
 
 class RunningBakes:
-    """The tasks whose bake a worker started and the client has not yet seen end (the
-    workers' start events arrive on the client's event-loop thread)."""
+    """The tasks whose bake a worker started, while the client has not seen them end nor
+    their worker leave. The scheduler's events arrive on the client's event-loop thread."""
 
     def __init__(self, topic):
-        self.topic, self._lock, self._running, self._ended = topic, threading.Lock(), set(), set()
-        self._reported = 0
+        self.topic, self._lock, self._ended, self._reported = topic, threading.Lock(), set(), 0
+        self._workers = {}
 
-    def on_event(self, event):
-        _, index = event
+    def on_start(self, event):
+        """A ``(time, [index, worker address])`` event of bake_reporting_start."""
+        index, worker = event[1]
         with self._lock:
             if index not in self._ended:
-                self._running.add(index)
+                self._workers[index] = worker
+
+    def on_cluster_event(self, event):
+        """A ``(time, message)`` event of the scheduler's topic "all": a worker that left
+        runs nothing (the scheduler gives its tasks to another)."""
+        message = event[1]
+        if isinstance(message, dict) and message.get("action") == "remove-worker":
+            with self._lock:
+                self._workers = {index: worker for index, worker in self._workers.items()
+                                 if worker != message.get("worker")}
 
     def finished(self, index):
         with self._lock:
             self._ended.add(index)
-            self._running.discard(index)
+            self._workers.pop(index, None)
 
     def report(self, on_running):
         """Call ``on_running(count)`` if the count changed since the last report."""
         with self._lock:
-            count = len(self._running)
+            count = len(self._workers)
         if on_running and count != self._reported:
             self._reported = count
             on_running(count)

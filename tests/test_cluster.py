@@ -1,10 +1,12 @@
 """Sweeps on a real Dask cluster: a scheduler and two workers on 127.0.0.1, started here."""
 
 import os
+import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import bpy
@@ -55,6 +57,32 @@ def cluster(tmp_path):
         logs.close()
 
 
+class ProgressReader:
+    """The progress lines of a process's stderr, read as they come (a thread)."""
+
+    def __init__(self, process):
+        self.process, self.text = process, ""
+        self.thread = threading.Thread(target=self.read, daemon=True)
+        self.thread.start()
+
+    def read(self):
+        for chunk in iter(lambda: self.process.stderr.read(1), ""):
+            self.text += chunk
+
+    def running_counts(self, since=0):
+        """The running counts the line showed, from character ``since`` of the text on."""
+        return [int(count) for count in re.findall(r"(\d+) running", self.text[since:])]
+
+    def wait_for(self, pattern, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if re.search(pattern, self.text):
+                return
+            assert self.process.poll() is None, self.text
+            time.sleep(0.1)
+        raise AssertionError(f"no '{pattern}' within {timeout_s} s: {self.text!r}")
+
+
 def busy_worker(workers, process, timeout_s=300):
     """(psutil.Process of the first worker seen running a bake, its bake processes).
 
@@ -101,15 +129,21 @@ def test_cluster_sweep_gives_the_local_pools_keys(cluster, tmp_path):
 def test_a_killed_worker_loses_no_variant(cluster, tmp_path):
     address, workers = cluster
     process = sweep(tmp_path / "remote.blend", "--scheduler", address)
+    progress = ProgressReader(process)
     victim, bakes = busy_worker(workers, process)
     for child in [victim] + bakes:
         try:
             child.send_signal(signal.SIGKILL)
         except psutil.NoSuchProcess:
             pass  # a bake's child process that ended between the look and the kill
-    _, stderr = process.communicate(timeout=600)
-    assert process.returncode == 0, stderr
     assert victim_process(workers, victim).wait(timeout=10) == -signal.SIGKILL
+    time.sleep(3)  # the scheduler removes the worker and tells the client
+    after_kill = len(progress.text)
+    process.wait(timeout=600)
+    progress.thread.join(timeout=10)
+    assert process.returncode == 0, progress.text
+    # One worker of one thread is left: the line counts at most one bake running.
+    assert max(progress.running_counts(since=after_kill)) <= 1, progress.text
     baked = fingerprints(tmp_path / "remote.blend")
     assert sorted(baked) == [f"Humanoid_physics kp={kp}" for kp in (600, 700, 800, 900)]
     assert sorted(os.listdir(tmp_path)) == ["dask.log", "remote.blend", "remote_sweep.json",

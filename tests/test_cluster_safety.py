@@ -18,7 +18,7 @@ from active_ragdoll.addon import cluster
 from active_ragdoll.addon.commands import run
 from active_ragdoll.physics import RagdollError
 from conftest import REPO, WALK_BLEND
-from test_cluster import DASK, LOCAL_HTTP, free_port
+from test_cluster import DASK, LOCAL_HTTP, ProgressReader, free_port
 from test_sweep import fingerprints
 
 SWEEP = ["--end", "20", "--sweep", "kp=600,700"]
@@ -138,6 +138,23 @@ def test_a_port_where_nothing_listens_is_named_unreachable(monkeypatch):
     assert seconds < 2 + cluster.ANSWER_MARGIN_S
 
 
+def test_a_bake_runs_until_it_ends_or_its_worker_leaves():
+    running, counts = cluster.RunningBakes("topic"), []
+    running.on_start((0.0, [0, "tls://127.0.0.1:1"]))
+    running.on_start((0.0, [1, "tls://127.0.0.1:2"]))
+    running.report(counts.append)
+    running.on_cluster_event((0.0, {"action": "add-worker", "worker": "tls://127.0.0.1:3"}))
+    running.on_cluster_event((0.0, {"action": "remove-worker", "worker": "tls://127.0.0.1:1"}))
+    running.report(counts.append)
+    running.on_start((0.0, [0, "tls://127.0.0.1:2"]))  # given to the worker left
+    running.finished(1)
+    running.report(counts.append)
+    running.finished(0)
+    running.on_start((0.0, [0, "tls://127.0.0.1:2"]))  # a late event of a bake that ended
+    running.report(counts.append)
+    assert counts == [2, 1, 0]
+
+
 # b"00000000" read as a frame length is 3.01 EiB (the MemoryError of the report).
 @pytest.mark.parametrize("listener", [b"0" * 64, b"HTTP/1.1 400 Bad Request\r\n\r\n",
                                       b"\xff" * 64], indirect=True)
@@ -247,31 +264,6 @@ def wait_for_port(port, timeout_s):
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.2)
-
-
-class ProgressReader:
-    """The progress lines of a process's stderr, read as they come (a thread)."""
-
-    def __init__(self, process):
-        self.process, self.text = process, ""
-        self.thread = threading.Thread(target=self.read, daemon=True)
-        self.thread.start()
-
-    def read(self):
-        for chunk in iter(lambda: self.process.stderr.read(1), ""):
-            self.text += chunk
-
-    def running_counts(self):
-        return [int(count) for count in re.findall(r"(\d+) running", self.text)]
-
-    def wait_for(self, pattern, timeout_s):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if re.search(pattern, self.text):
-                return
-            assert self.process.poll() is None, self.text
-            time.sleep(0.1)
-        raise AssertionError(f"no '{pattern}' within {timeout_s} s: {self.text!r}")
 
 
 def stop(processes):
