@@ -323,7 +323,8 @@ def test_a_tls_scheduler_refuses_clients_without_its_certificate(tls_cluster, ce
 
 
 @pytest.mark.slow
-def test_a_tls_cluster_bakes_and_counts_what_runs(tls_cluster, certificates, tmp_path):
+def test_a_tls_cluster_bakes_sweeps_and_batches_and_counts_what_runs(tls_cluster, certificates,
+                                                                     tmp_path):
     address, _, processes = tls_cluster
     sweep = subprocess.Popen(
         [sys.executable, "-m", "active_ragdoll", "bake", WALK_BLEND, "--out",
@@ -351,3 +352,12 @@ def test_a_tls_cluster_bakes_and_counts_what_runs(tls_cluster, certificates, tmp
         assert re.search(r"Listening to: +tls://127\.0\.0\.1:", stream.read())
     assert sorted(fingerprints(tmp_path / "remote.blend")) == [
         "Humanoid_physics kp=600", "Humanoid_physics kp=700"]
+
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(f'[[job]]\nname = "walk"\nscene = "{WALK_BLEND}"\nend = 20\n')
+    batch = subprocess.run(
+        [sys.executable, "-m", "active_ragdoll", "batch", str(jobs), "--out",
+         str(tmp_path / "batch"), "--scheduler", address, *tls_files(certificates, "client")],
+        cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert batch.returncode == 0, batch.stderr
+    assert os.path.isfile(tmp_path / "batch" / "walk" / "walk.blend")
