@@ -378,7 +378,7 @@ def run_tasks(tasks, args, on_done):
     if not tasks:
         return
     jobs = args.jobs or default_jobs()
-    progress = Progress(len(tasks), jobs)
+    progress = Progress(len(tasks), None if args.scheduler else jobs)
 
     def done(index, result):
         progress.done(index, result)
@@ -386,7 +386,7 @@ def run_tasks(tasks, args, on_done):
     if args.scheduler:
         from .cluster import run_on_cluster
 
-        run_on_cluster(args.scheduler, tasks, done)
+        run_on_cluster(args.scheduler, tasks, done, progress.running)
     else:
         run_local(tasks, jobs, done)
     progress.finish()
