@@ -4,7 +4,11 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
+from .bake_transaction import restore_attributes, retire, undo
 from .compat import new_fcurve
+from .physics_rig import ROLE_KEY, SOURCE_KEY
+
+BAKED_ROLE = "baked_action"
 
 CHANNELS = (("location", 3), ("rotation_quaternion", 4), ("scale", 3))
 
@@ -12,8 +16,10 @@ CHANNELS = (("location", 3), ("rotation_quaternion", 4), ("scale", 3))
 def write_bone_action(rig, bone_names, frames, channels, action_name):
     """Create ``action_name`` on ``rig`` with one key per frame for every bone channel.
 
-    The action is built under a temporary name and only replaces an older action of the same
-    name once every key is written, so a failure leaves the file as it was.
+    The action is built under a temporary name and only replaces the rig's previous action
+    once every key is written, so a failure leaves the file as it was. It is tagged as the
+    rig's (physics_rig.tag); another data-block named ``action_name`` is left alone and
+    the new action gets Blender's ``.001``.
 
     Args:
         rig: the armature object that receives the action.
@@ -32,20 +38,32 @@ def write_bone_action(rig, bone_names, frames, channels, action_name):
 
 
 def _write_action(owner, frames, channels, action_name, bone_names):
-    """Build the action for ``owner``; ``bone_names`` None means object channels."""
+    """Build the action for ``owner`` (an object a bake made, tagged with its source);
+    ``bone_names`` None means object channels. The owner's previous action is removed
+    when nothing else uses it."""
     curves = {}
     for bone_index, bone in enumerate(bone_names):
         prefix = "" if bone is None else f'pose.bones["{bpy.utils.escape_identifier(bone)}"].'
         curves[bone or "Object"] = [(f"{prefix}{channel}", channels[channel][:, bone_index])
                                     for channel, _ in CHANNELS]
     action, slot = build_action(owner.name, frames, curves, f"{action_name}.baking")
-    old = bpy.data.actions.get(action_name)
-    if old is not None:
-        bpy.data.actions.remove(old)
-    action.name = action_name
-    animation = owner.animation_data or owner.animation_data_create()
+    action[SOURCE_KEY] = owner.get(SOURCE_KEY, owner.name)
+    action[ROLE_KEY] = BAKED_ROLE
+    if owner.animation_data is None:
+        owner.animation_data_create()
+        undo(owner.animation_data_clear)
+    animation = owner.animation_data
+    previous = animation.action
+    restore_attributes(animation, "action", "action_slot")
     animation.action = action
     animation.action_slot = slot
+    if previous is not None:
+        retire(previous)
+    named = bpy.data.actions.get(action_name)
+    if (named is not None and named.users == 0 and named.get(ROLE_KEY) == BAKED_ROLE
+            and named.get(SOURCE_KEY) == action[SOURCE_KEY]):
+        retire(named)
+    action.name = action_name
     return action
 
 

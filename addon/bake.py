@@ -21,7 +21,9 @@ from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions
-from .source_bake import bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable
+from .bake_transaction import transaction
+from .source_bake import (bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable,
+                          tweak_mode_left)
 from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory
 
 REPORT_VERSION = 2
@@ -73,6 +75,19 @@ def bake(source, scene, frame_start=None, frame_end=None, config=None, progress=
 
 def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
                   progress=None):
+    """Simulate several armatures in one MuJoCo world and key each one's physics rig; a
+    failure leaves the file as it was (bake_transaction), and NLA tweak mode is left for
+    the bake and entered again. See ``_bake_together``."""
+    with tweak_mode_left(sources) as tweaked, transaction():
+        reports = _bake_together(sources, scene, frame_start, frame_end, configs, progress)
+    for report in reports:
+        if report["armature"] in tweaked:
+            report["warnings"].append(tweaked[report["armature"]])
+    return reports
+
+
+def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
+                   progress=None):
     """Simulate several armatures in one MuJoCo world and key each one's physics rig.
 
     They collide with each other and share the scene's colliders; see ``bake`` for what is

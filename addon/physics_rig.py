@@ -7,21 +7,53 @@ animation of its own until a bake assigns one (the "dual rig" of the thesis).
 import bpy
 import numpy as np
 
+from .bake_transaction import restore_attributes, restore_props, retire
+
 RIG_SUFFIX = "_ragdoll"
 SOURCE_KEY = "active_ragdoll_source"
+ROLE_KEY = "active_ragdoll_role"
+RIG_ROLE = "physics_rig"
 
 
 def rig_name(source):
-    """Name of the physics rig of ``source``."""
+    """Name of the physics rig of ``source`` (Blender adds ``.001`` when it is taken)."""
     return f"{source.name}{RIG_SUFFIX}"
 
 
+def tag(block, source, role):
+    """Mark the data-block ``block`` as made by a bake of ``source`` for ``role``: later bakes
+    find it by this tag, never by its name alone."""
+    block[SOURCE_KEY] = source.name
+    block[ROLE_KEY] = role
+
+
+def is_tagged(block, source, role, legacy_name=None):
+    """Whether ``block`` was made for ``source`` in ``role``; a block of an older version
+    (the source tag but no role) counts when it is named ``legacy_name``."""
+    if block.get(SOURCE_KEY) != source.name:
+        return False
+    if ROLE_KEY in block:
+        return block[ROLE_KEY] == role
+    return legacy_name is not None and block.name == legacy_name
+
+
+def find_tagged(blocks, source, role, legacy_name=None, name=None, where=None):
+    """The first of ``blocks`` (a bpy.data collection) tagged for ``source`` and ``role``
+    and, if given, for which ``where(block)`` holds (the one named ``name`` first: a fast
+    path), or None."""
+    def fits(block):
+        return (block is not None and is_tagged(block, source, role, legacy_name)
+                and (where is None or where(block)))
+
+    named = blocks.get(name) if name else None
+    return named if fits(named) else next(filter(fits, blocks), None)
+
+
 def find_physics_rig(source):
-    """The existing physics rig of ``source``, or None."""
-    rig = bpy.data.objects.get(rig_name(source))
-    if rig is not None and rig.get(SOURCE_KEY) == source.name and rig.type == "ARMATURE":
-        return rig
-    return None
+    """The existing physics rig of ``source`` (found by its tag), or None."""
+    name = rig_name(source)
+    rig = find_tagged(bpy.data.objects, source, RIG_ROLE, legacy_name=name, name=name)
+    return rig if rig is not None and rig.type == "ARMATURE" else None
 
 
 def ragdoll_sources(scene):
@@ -50,20 +82,22 @@ def ensure_physics_rig(source):
     """
     rig = find_physics_rig(source)
     if rig is not None and _matches(rig, source):
+        _restore_on_failure(rig)
         if rig.matrix_world != source.matrix_world:
             rig.matrix_world = source.matrix_world
         return rig
     if rig is not None:
+        restore_props(rig)
+        rig[ROLE_KEY] = "replaced"
         old_data = rig.data
-        bpy.data.objects.remove(rig)
-        if old_data.users == 0:
-            bpy.data.armatures.remove(old_data)
+        retire(rig)
+        retire(old_data)
 
     rig = source.copy()
     rig.data = source.data.copy()
     rig.name = rig_name(source)
     rig.data.name = rig.name
-    rig[SOURCE_KEY] = source.name
+    tag(rig, source, RIG_ROLE)
     rig.animation_data_clear()
     rig.data.animation_data_clear()
     for constraint in list(rig.constraints):
@@ -80,6 +114,16 @@ def ensure_physics_rig(source):
     for collection in collections:
         collection.objects.link(rig)
     return rig
+
+
+def _restore_on_failure(rig):
+    """Within a bake's transaction, undo what a bake writes on an existing rig (custom
+    properties, bone colours and properties, world matrix, action) if the bake fails."""
+    restore_props(rig)
+    restore_attributes(rig, "matrix_world")
+    for pose_bone in rig.pose.bones:
+        restore_props(pose_bone)
+        restore_attributes(pose_bone.color, "palette")
 
 
 def write_pose(rig, location, quaternion, scale):

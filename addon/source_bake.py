@@ -17,14 +17,19 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
+from .bake_transaction import (RETIRED_SUFFIX, after_commit, restore_attributes, restore_props,
+                               retire, undo)
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
+from .physics_rig import ROLE_KEY, is_tagged, tag
 from .source_checks import evaluable
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
 SCALE_NOISE = 1e-5
 STATIC_KEY = "active_ragdoll_static_channels"
+SOURCE_ROLE = "source_action"
+KEPT_ROLE = "kept_source_action"
 
 
 def source_writable(source):
@@ -89,6 +94,33 @@ def ragdoll_tracks_muted(sources):
             _set_channel(source, path, values)
 
 
+@contextlib.contextmanager
+def tweak_mode_left(sources):
+    """Within this block no armature of ``sources`` is in NLA tweak mode (the bake reads
+    and writes the whole NLA); afterwards each is put back in tweak mode on the strip it
+    was editing. Yields {armature name: warning} for the armatures that were in it."""
+    tweaked, warnings = [], {}
+    for source in sources:
+        animation = source.animation_data
+        if animation is not None and animation.use_tweak_mode:
+            track = animation.nla_tracks.active
+            tweaked.append((animation, track))
+            animation.use_tweak_mode = False
+            editing = f" (editing the track '{track.name}')" if track is not None else ""
+            warnings[source.name] = (
+                f"'{source.name}' is in NLA tweak mode{editing}: it was baked as it plays "
+                "outside tweak mode and stays in tweak mode, where the tracks above the one "
+                "edited, the Ragdoll track too, do not play; leave tweak mode (Tab in the "
+                "NLA editor) to see the physics")
+    try:
+        yield warnings
+    finally:
+        for animation, track in tweaked:
+            if track is not None:
+                animation.nla_tracks.active = track
+            animation.use_tweak_mode = True
+
+
 def show_animation(source):
     """Mute the source's Ragdoll track for good and give the channels only it keys their
     values from before the first bake: the armature plays its animation again."""
@@ -123,7 +155,7 @@ def animated_paths(source):
         return set()
     pairs = [(animation.action, animation.action_slot)]
     pairs += [(strip.action, strip.action_slot) for track in animation.nla_tracks
-              if not track.name.startswith(TRACK) for strip in track.strips]
+              if not is_ragdoll_track(track, source) for strip in track.strips]
     paths = {driver.data_path for driver in animation.drivers}
     for action, slot in pairs:
         if action is None or slot is None:
@@ -147,9 +179,29 @@ def remember_static_channels(source, channels):
 
 
 def ragdoll_track(source):
-    """The source's Ragdoll NLA track, or None."""
+    """The source's Ragdoll NLA track (the latest bake's), or None."""
     animation = source.animation_data
-    return animation.nla_tracks.get(TRACK) if animation else None
+    return next((track for track in (animation.nla_tracks if animation else ())
+                 if is_ragdoll_track(track, source, (SOURCE_ROLE,))), None)
+
+
+def is_ragdoll_track(track, source, roles=(SOURCE_ROLE, KEPT_ROLE)):
+    """Whether ``track`` is one a bake of ``source`` made: all its strips show actions the
+    bake tagged with one of ``roles``."""
+    actions = [strip.action for strip in track.strips]
+    return bool(actions) and None not in actions and all(
+        _role(action, source, track) in roles for action in actions)
+
+
+def _role(action, source, track):
+    """The role a bake of ``source`` gave ``action`` (None: not one of its); an untagged
+    action of an older version by its name and its track's."""
+    if ROLE_KEY in action:
+        return action[ROLE_KEY] if is_tagged(action, source, action[ROLE_KEY]) else None
+    if (track.name.startswith(TRACK)
+            and action.name.startswith(f"{source.name}{SOURCE_ACTION_SUFFIX}")):
+        return SOURCE_ROLE if track.name == TRACK else KEPT_ROLE
+    return None
 
 
 def source_basis(bridge, rig_basis, rig_matrix, object_matrices):
@@ -235,47 +287,106 @@ def write_source_track(source, frames, channels, keep_previous=False, skip_locke
 
     The action is written whole before anything of the source changes. A previous Ragdoll
     strip is replaced, or kept muted in a numbered track ("Ragdoll 1", ...) with
-    ``keep_previous``; ``skip_locked`` leaves the bones' locked channels unkeyed. Returns
-    the new action.
+    ``keep_previous``; ``skip_locked`` leaves the bones' locked channels unkeyed. Tracks and
+    actions are found by the tags the bake wrote on its actions, never by name alone: a
+    name another track or action holds gets ``.001``. A solo track, which would hide the
+    Ragdoll track, is made a plain one and the tracks it hid are muted instead. Every change
+    is undone if the bake fails (bake_transaction). Returns (the new action, warnings).
     """
     name = f"{source.name}{SOURCE_ACTION_SUFFIX}"
     action, slot = build_action(source.name, frames, channels, f"{name}.baking")
+    tag(action, source, SOURCE_ROLE)
     if skip_locked:
         _drop_locked(source, action.layers[0].strips[0].channelbag(slot))
+    restore_props(source)
     remember_static_channels(source, channels)
-    animation = source.animation_data or source.animation_data_create()
+    if source.animation_data is None:
+        source.animation_data_create()
+        undo(source.animation_data_clear)
+    animation = source.animation_data
+    restore_attributes(animation.nla_tracks, "active")
     if animation.action is not None:
         _push_down(animation)
-    old_track = animation.nla_tracks.get(TRACK)
-    stale_actions = []
+    old_track = ragdoll_track(source)
     if old_track is not None:
         if keep_previous:
-            number = 1
-            while animation.nla_tracks.get(f"{TRACK} {number}") is not None:
-                number += 1
-            old_track.name, old_track.mute = f"{TRACK} {number}", True
-            for strip in old_track.strips:
-                if strip.action is not None and strip.action.name == name:
-                    strip.action.name = f"{name}.{number}"
+            _keep_muted(source, animation, old_track, name)
         else:
-            stale_actions = [strip.action for strip in old_track.strips]
-            animation.nla_tracks.remove(old_track)
-    for stale in stale_actions:
-        if stale is not None and stale.users == 0:
-            bpy.data.actions.remove(stale)
-    old = bpy.data.actions.get(name)
-    if old is not None and old.users == 0:
-        bpy.data.actions.remove(old)
+            _replace_later(animation, old_track)
+    named = bpy.data.actions.get(name)
+    if named is not None and named.users == 0 and is_tagged(named, source, SOURCE_ROLE):
+        retire(named)
     action.name = name
     track = animation.nla_tracks.new(prev=animation.nla_tracks[-1]
                                      if len(animation.nla_tracks) else None)
-    track.name = TRACK
+    undo(lambda: animation.nla_tracks.remove(track))
+    track.name = _free_track_name(source, animation)
     strip = track.strips.new(TRACK, int(frames[0]), action)
     strip.action_slot = slot
     strip.blend_type = "REPLACE"
     strip.extrapolation = "HOLD"
     _animatable_influence(strip)
-    return action
+    return action, _unsolo(source, animation)
+
+
+def _keep_muted(source, animation, track, name):
+    """Rename the previous Ragdoll track "Ragdoll <n>", mute it, and rename its action
+    ``<name>.<n>``."""
+    number = 1
+    while animation.nla_tracks.get(f"{TRACK} {number}") is not None:
+        number += 1
+    restore_attributes(track, "name", "mute")
+    track.name, track.mute = f"{TRACK} {number}", True
+    for strip in track.strips:
+        if _role(strip.action, source, track) == SOURCE_ROLE:
+            restore_attributes(strip.action, "name")
+            restore_props(strip.action)
+            strip.action.name = f"{name}.{number}"
+            strip.action[ROLE_KEY] = KEPT_ROLE
+
+
+def _replace_later(animation, track):
+    """Mute ``track`` now, free its name and its actions', untag them, and remove it (and
+    its actions nothing else uses) once the bake succeeds."""
+    restore_attributes(track, "name", "mute")
+    track.name, track.mute = f"{TRACK}{RETIRED_SUFFIX}", True
+    after_commit(lambda: animation.nla_tracks.remove(track))
+    for strip in track.strips:
+        restore_props(strip.action)
+        strip.action[ROLE_KEY] = "replaced"
+        retire(strip.action)
+
+
+def _free_track_name(source, animation):
+    """"Ragdoll", or "Ragdoll.001"... when a track that is not the bake's has the name."""
+    taken = {track.name for track in animation.nla_tracks
+             if not is_ragdoll_track(track, source)}
+    name, number = TRACK, 0
+    while name in taken:
+        number += 1
+        name = f"{TRACK}.{number:03d}"
+    return name
+
+
+def _unsolo(source, animation):
+    """Warnings (a list) after turning a solo track that hides the Ragdoll track into a
+    plain one, and muting the tracks its solo hid, so that what played plays under the
+    physics."""
+    solo = next((track for track in animation.nla_tracks
+                 if track.is_solo and not is_ragdoll_track(track, source)), None)
+    if solo is None:
+        return []
+    hidden = [track for track in animation.nla_tracks if track != solo and not track.mute
+              and not is_ragdoll_track(track, source)]
+    restore_attributes(solo, "is_solo")
+    for track in hidden:
+        restore_attributes(track, "mute")
+        track.mute = True
+    solo.is_solo = False
+    muted = f"; the tracks it hid are muted instead ({', '.join(t.name for t in hidden)})" \
+        if hidden else ""
+    return [f"The NLA track '{solo.name}' of '{source.name}' was solo, which hides the Ragdoll "
+            f"track: it is no longer solo{muted}, so the physics plays over it"]
 
 
 def _animatable_influence(strip):
@@ -329,9 +440,9 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
     if not uses_controls(source):
         warnings = source_warnings(source, bridge.names, skip)
-        action = write_source_track(source, frames, source_channels(source, bridge, basis),
-                                    keep, skip)
-        return action.name, warnings, None
+        action, shown = write_source_track(source, frames,
+                                           source_channels(source, bridge, basis), keep, skip)
+        return action.name, warnings + shown, None
     pose = bridge.pose_from_basis(basis)
     position = {name: index for index, name in enumerate(bridge.names)}
     original_frame = scene.frame_current
@@ -350,8 +461,9 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
             warnings.append("No value of the IK/FK switches " + ", ".join(
                 f"{bone}['{key}']" for bone, key in plan.stuck_switches) + " turns their IK "
                 "constraints off: those limbs may not show the physics")
-        action = write_source_track(source, frames, control_channels(source, plan, solved),
-                                    keep, skip)
+        action, shown = write_source_track(source, frames,
+                                           control_channels(source, plan, solved), keep, skip)
+        warnings += shown
         measured = plan.measured
         with evaluable([source], scene, {source.name: []}):
             error = measure(source, scene, measured, frames,
@@ -385,6 +497,7 @@ def _push_down(animation):
     action, slot = animation.action, animation.action_slot
     below = animation.nla_tracks[-1] if len(animation.nla_tracks) else None
     track = animation.nla_tracks.new(prev=below)
+    undo(lambda: animation.nla_tracks.remove(track))
     track.name = action.name
     start = int(np.floor(action.frame_range[0]))
     strip = track.strips.new(action.name, start, action)
@@ -392,4 +505,5 @@ def _push_down(animation):
     strip.blend_type = animation.action_blend_type
     strip.influence = animation.action_influence
     strip.extrapolation = animation.action_extrapolation
+    restore_attributes(animation, "action", "action_slot")
     animation.action = None

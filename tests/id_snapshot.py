@@ -6,6 +6,10 @@ properties), ``transform``, ``pose``, ``animation`` (active action, slot, tweak 
 NLA track and strip: name, action, mute, solo, influence, frames...), ``keys`` (an action's
 F-curves and keys), ``geometry`` and so on. A failed operation must give ``[]``; a
 successful one only its own new data (filter the list by name).
+
+``snapshot`` first evaluates the scene at its current frame (``frame_set``), so that the
+channels an animation drives hold their animated values in both snapshots: a bake
+evaluates frames, and that alone must not count as a change.
 """
 
 import hashlib
@@ -21,7 +25,11 @@ COLLECTIONS = ("actions", "armatures", "brushes", "cameras", "collections", "cur
 
 
 def snapshot():
-    """{"<collection>/<name>[@<library>]": {aspect: hash}} of every ID in bpy.data."""
+    """{"<collection>/<name>[@<library>]": {aspect: hash}} of every ID in bpy.data, the
+    context's scene evaluated at its current frame first."""
+    scene = bpy.context.scene
+    if scene is not None:
+        scene.frame_set(scene.frame_current)
     found = {}
     for collection in COLLECTIONS:
         for block in getattr(bpy.data, collection, ()):

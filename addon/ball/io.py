@@ -5,10 +5,12 @@ import numpy as np
 
 from ...physics import RagdollError
 from ...physics.projectile import BALL_SETTINGS, ProjectileSpec
-from ..physics_rig import SOURCE_KEY
+from ..physics_rig import find_tagged, tag
 from ..settings_io import read_settings
 
 BALL_SUFFIX = "_ball"
+BALL_ROLE = "ball"
+PROJECTILE_KEY = "active_ragdoll_projectile"
 
 
 def read_ball(source, layout):
@@ -28,9 +30,11 @@ def read_ball(source, layout):
 
 
 def ball_object(source, radius_m):
-    """``<armature>_ball``: a sphere mesh that shows the thrown ball (created when missing)."""
+    """``<armature>_ball``: a sphere mesh that shows the thrown ball, found by its tag and
+    created when missing (``.001`` when another object has the name)."""
     name = f"{source.name}{BALL_SUFFIX}"
-    obj = bpy.data.objects.get(name)
+    obj = find_tagged(bpy.data.objects, source, BALL_ROLE, legacy_name=name, name=name,
+                      where=lambda found: found.get(PROJECTILE_KEY))
     if obj is None:
         mesh = bpy.data.meshes.new(name)
         segments, rings = 16, 8
@@ -51,8 +55,8 @@ def ball_object(source, radius_m):
                 faces.append((a + segment, b + segment, b + nxt, a + nxt))
         mesh.from_pydata(vertices, [], faces)
         obj = bpy.data.objects.new(name, mesh)
-        obj[SOURCE_KEY] = source.name
-        obj["active_ragdoll_projectile"] = True
+        tag(obj, source, BALL_ROLE)
+        obj[PROJECTILE_KEY] = True
         for collection in source.users_collection or (bpy.context.scene.collection,):
             collection.objects.link(obj)
     obj.rotation_mode = "QUATERNION"

@@ -6,11 +6,13 @@ import numpy as np
 from ...physics import RagdollError
 from ...physics.load import LOAD_SETTINGS, LoadSpec
 from ..armature_io import orthonormal_frames
-from ..physics_rig import SOURCE_KEY, find_physics_rig
+from ..physics_rig import SOURCE_KEY, find_physics_rig, find_tagged, tag
 from ..settings_io import read_settings
 
 LOAD_SUFFIX = "_physics"
 GRAB_PATH = "active_ragdoll.load.grab"
+LOAD_ROLE = "load_copy"
+LOAD_KEY = "active_ragdoll_load"
 
 
 def grab_is_keyed(source):
@@ -85,16 +87,19 @@ def read_load(source, warnings):
 
 
 def load_copy(source, load):
-    """``<load>_physics``: the copy of the load object (sharing its mesh) that shows the physics."""
+    """``<load>_physics``: the copy of the load object (sharing its mesh) that shows the
+    physics, found by its tag (``.001`` when another object has the name)."""
     original = bpy.data.objects[load.name]
     name = f"{original.name}{LOAD_SUFFIX}"
-    copy = bpy.data.objects.get(name)
-    if copy is None or copy.get(SOURCE_KEY) != source.name:
+    copy = find_tagged(bpy.data.objects, source, LOAD_ROLE, legacy_name=name, name=name,
+                       where=lambda found: found.get(LOAD_KEY, original.name) == original.name)
+    if copy is None:
         copy = original.copy()
         copy.name = name
         copy.animation_data_clear()
         copy.parent = None
-        copy[SOURCE_KEY] = source.name
+        tag(copy, source, LOAD_ROLE)
+        copy[LOAD_KEY] = original.name
         for collection in original.users_collection or (bpy.context.scene.collection,):
             collection.objects.link(copy)
     copy.rotation_mode = "QUATERNION"
