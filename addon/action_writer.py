@@ -4,7 +4,7 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
-from .bake_transaction import restore_attributes, retire, undo
+from .bake_transaction import restore_action, retire, undo
 from .compat import new_fcurve
 from .physics_rig import ROLE_KEY, SOURCE_KEY
 
@@ -54,7 +54,7 @@ def _write_action(owner, frames, channels, action_name, bone_names):
         undo(owner.animation_data_clear)
     animation = owner.animation_data
     previous = animation.action
-    restore_attributes(animation, "action", "action_slot")
+    restore_action(animation)
     animation.action = action
     animation.action_slot = slot
     if previous is not None:

@@ -29,18 +29,27 @@ class _Transaction:
 
     def roll_back(self):
         """Free the names the new data-blocks took, undo the changes in reverse order,
-        remove the new data-blocks and give the retired ones their names back."""
+        remove the new data-blocks and give the retired ones their names back.
+
+        Returns:
+            Messages of the undo steps that failed (the others still ran).
+        """
+        failed = []
         created = [(getattr(bpy.data, name), block) for name in ID_COLLECTIONS
                    for block in getattr(bpy.data, name)
                    if block.as_pointer() not in self.existing[name]]
         for _, block in created:
             block.name = f"{block.name}{FAILED_SUFFIX}"
         for action in reversed(self.undos):
-            action()
+            try:
+                action()
+            except Exception as error:  # noqa: BLE001 - the other steps must still run
+                failed.append(f"{type(error).__name__}: {error}")
         for blocks, block in created:
             blocks.remove(block)
         for block, name in self.retired:
             block.name = name
+        return failed
 
     def commit(self):
         for action in self.commits:
@@ -76,9 +85,10 @@ def transaction():
     _active.append(record)
     try:
         yield
-    except BaseException:
+    except BaseException as error:
         _active.pop()
-        record.roll_back()
+        for failed in record.roll_back():
+            error.add_note(f"Undoing the bake's writes failed in part: {failed}")
         raise
     _active.pop()
     record.commit()
@@ -103,6 +113,19 @@ def restore_attributes(owner, *names):
     if _active:
         values = [(name, _copied(getattr(owner, name))) for name in names]
         undo(lambda: [setattr(owner, name, value) for name, value in values])
+
+
+def restore_action(animation):
+    """Undo later changes to the AnimData ``animation``'s action and slot if the
+    transaction fails."""
+    if _active:
+        action, slot = animation.action, animation.action_slot
+
+        def put_back():
+            animation.action = action
+            if action is not None:
+                animation.action_slot = slot
+        undo(put_back)
 
 
 def restore_props(block):

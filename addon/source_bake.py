@@ -17,8 +17,8 @@ import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action
-from .bake_transaction import (RETIRED_SUFFIX, after_commit, restore_attributes, restore_props,
-                               retire, undo)
+from .bake_transaction import (RETIRED_SUFFIX, after_commit, restore_action, restore_attributes,
+                               restore_props, retire, undo)
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
 from .physics_rig import ROLE_KEY, is_tagged, tag
@@ -505,5 +505,5 @@ def _push_down(animation):
     strip.blend_type = animation.action_blend_type
     strip.influence = animation.action_influence
     strip.extrapolation = animation.action_extrapolation
-    restore_attributes(animation, "action", "action_slot")
+    restore_action(animation)
     animation.action = None
