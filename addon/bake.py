@@ -16,12 +16,12 @@ from . import live
 from .action_writer import write_bone_action, write_object_action
 from .armature_io import basis_channels, require_armature
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
+from .bake_transaction import transaction
 from .ball.io import ball_object
 from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions
-from .bake_transaction import transaction
 from .source_bake import (bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable,
                           tweak_mode_left)
 from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory

@@ -12,7 +12,8 @@ import contextlib
 
 import bpy
 
-ID_COLLECTIONS = ("objects", "armatures", "meshes", "actions")
+ID_TYPES = {"objects": "Object", "armatures": "Armature", "meshes": "Mesh", "actions": "Action"}
+ID_COLLECTIONS = tuple(ID_TYPES)
 RETIRED_SUFFIX = ".replaced"
 FAILED_SUFFIX = ".failed"
 
@@ -20,6 +21,9 @@ _active = []
 
 
 class _Transaction:
+    """What one bake changed: undo steps, retired data-blocks, steps for its success, and
+    the data-blocks that existed before it (by pointer)."""
+
     def __init__(self):
         self.undos = []
         self.retired = []
@@ -68,11 +72,9 @@ def _remove_unused(block):
 
 
 def _collection_of(block):
-    return next(getattr(bpy.data, name) for name in ID_COLLECTIONS
-                if isinstance(block, getattr(bpy.types, _TYPES[name])))
-
-
-_TYPES = {"objects": "Object", "armatures": "Armature", "meshes": "Mesh", "actions": "Action"}
+    """The bpy.data collection that holds ``block``."""
+    return next(getattr(bpy.data, name) for name, kind in ID_TYPES.items()
+                if isinstance(block, getattr(bpy.types, kind)))
 
 
 @contextlib.contextmanager
@@ -154,6 +156,7 @@ def retire(block):
 
 
 def _copied(value):
+    """A copy of an attribute's or property's value that later writes do not change."""
     if hasattr(value, "to_dict"):
         return value.to_dict()
     if hasattr(value, "to_list"):

@@ -13,6 +13,7 @@ RIG_SUFFIX = "_ragdoll"
 SOURCE_KEY = "active_ragdoll_source"
 ROLE_KEY = "active_ragdoll_role"
 RIG_ROLE = "physics_rig"
+REPLACED_ROLE = "replaced"
 
 
 def rig_name(source):
@@ -83,12 +84,14 @@ def ensure_physics_rig(source):
     rig = find_physics_rig(source)
     if rig is not None and _matches(rig, source):
         _restore_on_failure(rig)
+        if ROLE_KEY not in rig:
+            tag(rig, source, RIG_ROLE)
         if rig.matrix_world != source.matrix_world:
             rig.matrix_world = source.matrix_world
         return rig
     if rig is not None:
         restore_props(rig)
-        rig[ROLE_KEY] = "replaced"
+        rig[ROLE_KEY] = REPLACED_ROLE
         old_data = rig.data
         retire(rig)
         retire(old_data)
@@ -118,7 +121,8 @@ def ensure_physics_rig(source):
 
 def _restore_on_failure(rig):
     """Within a bake's transaction, undo what a bake writes on an existing rig (custom
-    properties, bone colours and properties, world matrix, action) if the bake fails."""
+    properties, bone colours and properties, world matrix) if the bake fails; the action
+    writer undoes its own."""
     restore_props(rig)
     restore_attributes(rig, "matrix_world")
     for pose_bone in rig.pose.bones:

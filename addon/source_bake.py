@@ -21,7 +21,7 @@ from .bake_transaction import (RETIRED_SUFFIX, after_commit, restore_action, res
                                restore_props, retire, undo)
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
-from .physics_rig import ROLE_KEY, is_tagged, tag
+from .physics_rig import REPLACED_ROLE, ROLE_KEY, SOURCE_KEY, is_tagged, tag
 from .source_checks import evaluable
 
 TRACK = "Ragdoll"
@@ -155,7 +155,7 @@ def animated_paths(source):
         return set()
     pairs = [(animation.action, animation.action_slot)]
     pairs += [(strip.action, strip.action_slot) for track in animation.nla_tracks
-              if not is_ragdoll_track(track, source) for strip in track.strips]
+              if not is_ragdoll_track(track) for strip in track.strips]
     paths = {driver.data_path for driver in animation.drivers}
     for action, slot in pairs:
         if action is None or slot is None:
@@ -179,29 +179,35 @@ def remember_static_channels(source, channels):
 
 
 def ragdoll_track(source):
-    """The source's Ragdoll NLA track (the latest bake's), or None."""
+    """The source's Ragdoll NLA track (the latest bake's: the topmost), or None."""
     animation = source.animation_data
-    return next((track for track in (animation.nla_tracks if animation else ())
-                 if is_ragdoll_track(track, source, (SOURCE_ROLE,))), None)
+    tracks = [track for track in (animation.nla_tracks if animation else ())
+              if is_ragdoll_track(track, (SOURCE_ROLE,))]
+    return tracks[-1] if tracks else None
 
 
-def is_ragdoll_track(track, source, roles=(SOURCE_ROLE, KEPT_ROLE)):
-    """Whether ``track`` is one a bake of ``source`` made: all its strips show actions the
-    bake tagged with one of ``roles``."""
+def is_ragdoll_track(track, roles=(SOURCE_ROLE, KEPT_ROLE)):
+    """Whether ``track`` is one a bake made (of this armature, or of the one it was
+    duplicated from): all its strips show actions the bake tagged with one of ``roles``."""
     actions = [strip.action for strip in track.strips]
     return bool(actions) and None not in actions and all(
-        _role(action, source, track) in roles for action in actions)
+        _role(action, track) in roles for action in actions)
 
 
-def _role(action, source, track):
-    """The role a bake of ``source`` gave ``action`` (None: not one of its); an untagged
-    action of an older version by its name and its track's."""
+def _role(action, track):
+    """The role a bake gave ``action`` (None: not a bake's); an untagged action of an older
+    version by its name and its track's."""
     if ROLE_KEY in action:
-        return action[ROLE_KEY] if is_tagged(action, source, action[ROLE_KEY]) else None
-    if (track.name.startswith(TRACK)
-            and action.name.startswith(f"{source.name}{SOURCE_ACTION_SUFFIX}")):
+        return action[ROLE_KEY]
+    if track.name.startswith(TRACK) and SOURCE_ACTION_SUFFIX in action.name:
         return SOURCE_ROLE if track.name == TRACK else KEPT_ROLE
     return None
+
+
+def _own(action, source):
+    """Whether ``action`` is this armature's to rename or remove: tagged for it, or untagged
+    (an older version's)."""
+    return ROLE_KEY not in action or action.get(SOURCE_KEY) == source.name
 
 
 def source_basis(bridge, rig_basis, rig_matrix, object_matrices):
@@ -312,7 +318,7 @@ def write_source_track(source, frames, channels, keep_previous=False, skip_locke
         if keep_previous:
             _keep_muted(source, animation, old_track, name)
         else:
-            _replace_later(animation, old_track)
+            _replace_later(source, animation, old_track)
     named = bpy.data.actions.get(name)
     if named is not None and named.users == 0 and is_tagged(named, source, SOURCE_ROLE):
         retire(named)
@@ -320,7 +326,7 @@ def write_source_track(source, frames, channels, keep_previous=False, skip_locke
     track = animation.nla_tracks.new(prev=animation.nla_tracks[-1]
                                      if len(animation.nla_tracks) else None)
     undo(lambda: animation.nla_tracks.remove(track))
-    track.name = _free_track_name(source, animation)
+    track.name = _free_track_name(animation)
     strip = track.strips.new(TRACK, int(frames[0]), action)
     strip.action_slot = slot
     strip.blend_type = "REPLACE"
@@ -338,29 +344,29 @@ def _keep_muted(source, animation, track, name):
     restore_attributes(track, "name", "mute")
     track.name, track.mute = f"{TRACK} {number}", True
     for strip in track.strips:
-        if _role(strip.action, source, track) == SOURCE_ROLE:
+        if _role(strip.action, track) == SOURCE_ROLE and _own(strip.action, source):
             restore_attributes(strip.action, "name")
             restore_props(strip.action)
             strip.action.name = f"{name}.{number}"
             strip.action[ROLE_KEY] = KEPT_ROLE
 
 
-def _replace_later(animation, track):
-    """Mute ``track`` now, free its name and its actions', untag them, and remove it (and
-    its actions nothing else uses) once the bake succeeds."""
+def _replace_later(source, animation, track):
+    """Mute ``track`` now, free its name and its own actions', untag them, and remove it
+    (and its actions nothing else uses) once the bake succeeds."""
+    actions = [strip.action for strip in track.strips if _own(strip.action, source)]
     restore_attributes(track, "name", "mute")
     track.name, track.mute = f"{TRACK}{RETIRED_SUFFIX}", True
     after_commit(lambda: animation.nla_tracks.remove(track))
-    for strip in track.strips:
-        restore_props(strip.action)
-        strip.action[ROLE_KEY] = "replaced"
-        retire(strip.action)
+    for action in actions:
+        restore_props(action)
+        action[ROLE_KEY] = REPLACED_ROLE
+        retire(action)
 
 
-def _free_track_name(source, animation):
+def _free_track_name(animation):
     """"Ragdoll", or "Ragdoll.001"... when a track that is not the bake's has the name."""
-    taken = {track.name for track in animation.nla_tracks
-             if not is_ragdoll_track(track, source)}
+    taken = {track.name for track in animation.nla_tracks if not is_ragdoll_track(track)}
     name, number = TRACK, 0
     while name in taken:
         number += 1
@@ -373,11 +379,11 @@ def _unsolo(source, animation):
     plain one, and muting the tracks its solo hid, so that what played plays under the
     physics."""
     solo = next((track for track in animation.nla_tracks
-                 if track.is_solo and not is_ragdoll_track(track, source)), None)
+                 if track.is_solo and not is_ragdoll_track(track)), None)
     if solo is None:
         return []
     hidden = [track for track in animation.nla_tracks if track != solo and not track.mute
-              and not is_ragdoll_track(track, source)]
+              and not is_ragdoll_track(track)]
     restore_attributes(solo, "is_solo")
     for track in hidden:
         restore_attributes(track, "mute")
