@@ -30,6 +30,8 @@ SCALE_NOISE = 1e-5
 STATIC_KEY = "active_ragdoll_static_channels"
 SOURCE_ROLE = "source_action"
 KEPT_ROLE = "kept_source_action"
+STRIP_TIMING = ("scale", "repeat", "action_frame_start", "action_frame_end", "frame_start",
+                "frame_end")
 
 
 def source_writable(source):
@@ -98,14 +100,21 @@ def ragdoll_tracks_muted(sources):
 def tweak_mode_left(sources):
     """Within this block no armature of ``sources`` is in NLA tweak mode (the bake reads
     and writes the whole NLA); afterwards each is put back in tweak mode on the strip it
-    was editing. Yields {armature name: warning} for the armatures that were in it."""
+    was editing. Leaving tweak mode syncs the length of strips with Sync Length: they get
+    their frames back. Yields {armature name: warning} for the armatures that were in it."""
     tweaked, warnings = [], {}
     for source in sources:
         animation = source.animation_data
         if animation is not None and animation.use_tweak_mode:
             track = animation.nla_tracks.active
+            timing = [(strip, [getattr(strip, name) for name in STRIP_TIMING])
+                      for each in animation.nla_tracks for strip in each.strips
+                      if strip.use_sync_length]
             tweaked.append((animation, track))
             animation.use_tweak_mode = False
+            for strip, values in timing:
+                for name, value in zip(STRIP_TIMING, values):
+                    setattr(strip, name, value)
             editing = f" (editing the track '{track.name}')" if track is not None else ""
             warnings[source.name] = (
                 f"'{source.name}' is in NLA tweak mode{editing}: it was baked as it plays "

@@ -134,7 +134,8 @@ def failing_after(monkeypatch, module, name, calls=1):
 
 
 @pytest.mark.parametrize("state", ["first bake", "rebake", "rebake keeping the previous",
-                                   "tweak mode", "solo", "to the physics rig"])
+                                   "tweak mode", "tweak mode, sync length", "solo",
+                                   "to the physics rig"])
 def test_a_failed_bake_leaves_every_id_as_it_was(monkeypatch, state):
     """The ball is keyed last: a failure there comes after the rig, its action, the source's
     Ragdoll track and the diagnostics were written. The operator reports the error (which
@@ -144,7 +145,10 @@ def test_a_failed_bake_leaves_every_id_as_it_was(monkeypatch, state):
     if state.startswith("rebake"):
         bake(source, scene, 1, 40)
         settings.keep_previous_bakes = state.endswith("previous")
-    if state == "tweak mode":
+    if state.startswith("tweak mode"):
+        walk = source.animation_data.nla_tracks["Walk"].strips[0]
+        walk.use_sync_length = state.endswith("sync length")
+        walk.action_frame_end = 30
         enter_tweak_mode(source)
     if state == "solo":
         source.animation_data.nla_tracks["Walk"].is_solo = True
