@@ -2,7 +2,9 @@
 
 import bpy
 
+from .action_writer import BAKED_ROLE
 from .bake import ACTION_SUFFIX
+from .physics_rig import ROLE_KEY
 
 
 def merge_variants(variant_files, labels):
@@ -34,15 +36,23 @@ def merge_variants(variant_files, labels):
 
 
 def _baked_actions(path):
-    """[(name, action)] of the baked actions of the open file (``path`` None) or loaded
-    from the variant file ``path``."""
+    """[(name, action)] of the baked actions (tagged by the action writer, whatever their
+    name) of the open file (``path`` None) or loaded from the variant file ``path``: another
+    action with a baked action's name is left out."""
     if path is None:
-        return [(action.name, action) for action in bpy.data.actions
-                if action.name.endswith(ACTION_SUFFIX)]
+        return [(action.name, action) for action in bpy.data.actions if _is_baked(action)]
     with bpy.data.libraries.load(path, link=False) as (found, loaded):
-        names = [name for name in found.actions if name.endswith(ACTION_SUFFIX)]
+        names = [name for name in found.actions if ACTION_SUFFIX in name]  # ``.001`` too
         loaded.actions = list(names)
-    return list(zip(names, loaded.actions))
+    baked = [(name, action) for name, action in zip(names, loaded.actions) if _is_baked(action)]
+    for action in loaded.actions:
+        if not _is_baked(action):
+            bpy.data.actions.remove(action)
+    return baked
+
+
+def _is_baked(action):
+    return action.get(ROLE_KEY) == BAKED_ROLE
 
 
 def _owner(action, path):

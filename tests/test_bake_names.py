@@ -139,3 +139,29 @@ def test_rebakes_reuse_the_same_data_blocks(bake_to):
     names = sorted(bpy.data.objects.keys()), sorted(bpy.data.actions.keys())
     bake(source, scene, 1, 20)
     assert (sorted(bpy.data.objects.keys()), sorted(bpy.data.actions.keys())) == names
+
+
+def test_a_sweeps_merge_takes_only_the_baked_actions(tmp_path):
+    """The sweep's one-file merge picks the actions the bake tagged, not every action named
+    ``*_physics``: the Camera's stays its own."""
+    from active_ragdoll.addon.sweep_merge import merge_variants
+
+    scene, source = open_sample("walk")
+    camera = bpy.data.objects["Camera"]
+    animate(camera, "Humanoid_physics")
+    files = []
+    for end in (20, 25):
+        bake(source, scene, 1, end)
+        files.append(str(tmp_path / f"variant_{end}.blend"))
+        bpy.ops.wm.save_as_mainfile(filepath=files[-1], copy=True)
+    bpy.ops.wm.open_mainfile(filepath=files[0])
+    camera = bpy.data.objects["Camera"]
+    keys = action_fingerprint(camera.animation_data.action)
+    renamed = merge_variants(files, ["a", "b"])
+    assert renamed == {"Humanoid_physics.001": {0: "Humanoid_physics.001 a",
+                                                1: "Humanoid_physics.001 b"}}
+    assert camera.animation_data.action.name == "Humanoid_physics"
+    assert action_fingerprint(camera.animation_data.action) == keys
+    assert not camera.animation_data.nla_tracks
+    rig = find_physics_rig(bpy.data.objects["Humanoid"])
+    assert [track.name for track in rig.animation_data.nla_tracks] == ["a", "b"]
