@@ -10,6 +10,7 @@ import pytest
 
 from active_ragdoll.addon import bake as bake_module
 from active_ragdoll.addon.bake import bake, bake_together
+from active_ragdoll.addon.physics_rig import SOURCE_KEY
 from active_ragdoll.addon.source_bake import ragdoll_track
 from active_ragdoll.physics import RagdollError
 from conftest import REPO
@@ -119,32 +120,36 @@ def test_a_solo_track_no_longer_hides_the_physics():
         assert np.allclose(shown, animated[frame], atol=1e-6), frame
 
 
-def failing_after(monkeypatch, module, name, calls=1):
-    """Make ``module.name`` raise a RagdollError after its ``calls``-th call has done its
-    work: a failure in the middle of a bake's writes."""
+def failing_after(monkeypatch, module, name, calls=1, error=RagdollError):
+    """Make ``module.name`` raise ``error`` after its ``calls``-th call has done its work: a
+    failure in the middle of a bake's writes."""
     real, count = getattr(module, name), []
 
     def fails(*args, **kwargs):
         result = real(*args, **kwargs)
         count.append(1)
         if len(count) >= calls:
-            raise RagdollError("failure injected by the test")
+            raise error("failure injected by the test")
         return result
     monkeypatch.setattr(module, name, fails)
 
 
 @pytest.mark.parametrize("state", ["first bake", "rebake", "rebake keeping the previous",
-                                   "tweak mode", "tweak mode, sync length", "solo",
-                                   "to the physics rig"])
+                                   "rebake of an out-of-date rig", "tweak mode",
+                                   "tweak mode, sync length", "solo", "to the physics rig"])
 def test_a_failed_bake_leaves_every_id_as_it_was(monkeypatch, state):
-    """The ball is keyed last: a failure there comes after the rig, its action, the source's
-    Ragdoll track and the diagnostics were written. The operator reports the error (which
+    """The ball is keyed last: a failure there comes after the rig (a new one in place of an
+    out-of-date one), its action, the source's Ragdoll track and the diagnostics were
+    written. The operator reports the error (which
     bpy.ops raises in background mode)."""
     scene, source = open_sample("ball_hit")
     settings = source.active_ragdoll
     if state.startswith("rebake"):
         bake(source, scene, 1, 40)
         settings.keep_previous_bakes = state.endswith("previous")
+    if state.endswith("out-of-date rig"):
+        bones = bpy.data.objects["Humanoid_ragdoll"].data.bones
+        bones[-1].name = "renamed"
     if state.startswith("tweak mode"):
         walk = source.animation_data.nla_tracks["Walk"].strips[0]
         walk.use_sync_length = state.endswith("sync length")
@@ -161,14 +166,19 @@ def test_a_failed_bake_leaves_every_id_as_it_was(monkeypatch, state):
     assert diff(before, snapshot()) == []
     monkeypatch.undo()
     bake(source, scene, 1, 60)
+    rigs = [obj for obj in bpy.data.objects if obj.type == "ARMATURE" and obj.get(SOURCE_KEY)]
+    assert [rig.name for rig in rigs] == ["Humanoid_ragdoll"]
+    assert "renamed" not in rigs[0].data.bones
 
 
-def test_a_failed_bake_of_two_undoes_the_first_ones_writes(monkeypatch):
+def test_a_bake_of_two_interrupted_undoes_the_first_ones_writes(monkeypatch):
+    """Ctrl+C (KeyboardInterrupt) while the second armature is keyed."""
     scene = open_sample("two_walkers")[0]
     sources = [bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]]
     bake_together(sources, scene, 1, 20)
     before = snapshot()
-    failing_after(monkeypatch, bake_module, "highlight_worst_bones", calls=2)
-    with pytest.raises(RagdollError, match="injected"):
+    failing_after(monkeypatch, bake_module, "highlight_worst_bones", calls=2,
+                  error=KeyboardInterrupt)
+    with pytest.raises(KeyboardInterrupt, match="injected"):
         bake_together(sources, scene, 1, 30)
     assert diff(before, snapshot()) == []
