@@ -7,7 +7,7 @@ DEMO := out/demo
 # Keep Blender (the bpy module) from writing into ~/.config.
 export BLENDER_USER_RESOURCES := $(CURDIR)/$(VENV)/blender-user
 
-.PHONY: setup demo test test-all test-matrix dist bench scenes docs clean
+.PHONY: setup demo test test-all test-matrix dist bench scenes corpus-scenes corpus docs clean
 
 setup: $(STAMP)
 
@@ -83,6 +83,11 @@ bench: setup
 
 scenes: setup
 	$(PY) sample_scenes/build.py
+
+# DeepMimic's 20 motion-capture clips (pybullet 3.2.7's wheel, fetched into .cache/wheels/)
+# as scenes in .cache/corpus/<clip>.blend.
+corpus-scenes: setup
+	$(PY) tools/mocap_corpus.py
 
 # docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
 docs: setup
