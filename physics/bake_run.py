@@ -34,7 +34,7 @@ import numpy as np
 from .config import SETTINGS
 from .features import FootPlacementFeature
 from .fallen import fallen_state
-from .feet_report import external_help, feet_figures, planted_feet
+from .feet_report import external_help, feet_figures, pelvis_path, planted_feet
 from .recognition import role_report
 from .rejoin import moved_targets
 from .simulation import target_from_world
@@ -376,12 +376,13 @@ def physics_report(record, config):
     report.update(role_report(layout))
     report.update(world_summary(simulation, log, targets, feet))
     surface_below = feet.surface_below if feet is not None else None
-    animated_heights = (placement.animated_foot_heights(simulation, record.frames)
-                        if placement is not None else None)
-    planted, legs = planted_feet(log, targets, surface_below, animated_heights)
-    report["external_help"] = external_help(log, planted)
+    animated_world = (placement.unplaced_bodies(simulation, record.frames)
+                      if placement is not None else None)
+    planted = planted_feet(log, targets, surface_below, animated_world)
+    report["external_help"] = external_help(log, planted.mask)
     report["fallen"] = fallen_state(log, targets, measures["fall_frame"])
-    report["feet"] = feet_figures(log, planted, legs, surface_below)
+    report["feet"] = feet_figures(log, planted, surface_below)
+    report["pelvis"] = pelvis_path(log, targets)
     report["per_frame"]["external_force_n"] = [[round(float(v), 3) for v in row]
                                                for row in log.external_force_n]
     report["per_frame"]["external_torque_nm"] = [[round(float(v), 3) for v in row]

@@ -421,16 +421,14 @@ class FootPlacementFeature(Feature):
         self._moved = None
         return self.placer.place(world)[0]
 
-    def animated_foot_heights(self, simulation, frames):
-        """(F, legs) each foot's centre of mass above the animation's floor at ``frames``,
-        before foot placement, m (legs as support.find_legs, left first); None unless every
-        frame's unplaced pose is kept (a bake keeps the whole range)."""
+    def unplaced_bodies(self, simulation, frames):
+        """(F, nb, 4, 4) world frames of the bodies at ``frames`` before foot placement (the
+        animation on its own floor), or None unless every frame's unplaced pose is kept (a
+        bake keeps the whole range)."""
         if not all(int(frame) in self._unplaced for frame in frames):
             return None
-        legs = find_legs(simulation.ragdoll.layout)
         world = np.stack([self._unplaced[int(frame)] for frame in frames])
-        com = target_from_world(simulation.ragdoll, world).com_pos
-        return com[:, [leg["foot"] for leg in legs], 2]
+        return world[:, simulation.ragdoll.layout.bones]
 
     def remember(self, frame, world):
         """Keep frame ``frame``'s unplaced bone world frames (n, 4, 4) (live preview places

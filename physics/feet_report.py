@@ -5,45 +5,84 @@ the physics rig's bone frames, over every frame in which the animation has a foo
 none is left out because the simulated foot was in the air.
 """
 
+from dataclasses import dataclass
+
+import mujoco
 import numpy as np
 
 from . import config as cfg
+from .planted_feet import capsule_sole_points, horizontal_steps, planted_slips
+from .planted_feet import planted_feet as detect_planted
 from .support import find_legs, sole_geoms
+from .targets import body_frames
+from .transforms import matrix_from_quat
 
-# A foot of the animation is planted while its centre of mass moves less than this per frame
-# horizontally and is within PLANTED_HEIGHT_M of the lowest it gets above the surface under it.
-PLANTED_SPEED_M_PER_FRAME = 0.005
-PLANTED_HEIGHT_M = 0.03
 # A simulated planted foot "floats" when its lowest sole point is this far above the surface.
 FLOAT_HEIGHT_M = 0.01
 
 
-def planted_feet(log, targets, surface_below=None, animated_heights=None):
-    """(F, legs) whether each leg's foot is planted in the animation, and the legs
-    ([{role: body}], left first).
+@dataclass(frozen=True, eq=False)
+class PlantedFeet:
+    """The animation's planted feet (physics.planted_feet on its sole points).
 
-    A foot is planted while its target (as stepped: after foot placement and any rejoin)
-    moves less than PLANTED_SPEED_M_PER_FRAME horizontally and the animation's own foot is
-    within PLANTED_HEIGHT_M of the lowest it gets. That height is ``animated_heights``
-    (F, legs): each foot's centre of mass above the animation's floor before foot placement,
-    m (FootPlacementFeature.animated_foot_heights). Without it, the targets' height over
-    ``surface_below`` is used. Foot placement lifts a foot whose toes are over a higher
-    step by a clearance, so the placed height would miss planted frames on stairs.
+    Attributes:
+        mask: (F, legs) whether each leg's foot is planted.
+        legs: [{role: body index}] (support.find_legs, left first).
+        animated_ankles: (F, legs, 3) the animation's foot bodies' origins (ankles), m.
+        sole_geoms: per leg, the geom ids of its sole points (two points per geom).
+        point_masks: per leg, (F, P) which sole point is planted.
+        animated_points: per leg, (F, P, 3) the animation's sole points, m.
     """
-    legs = find_legs(log.simulation.ragdoll.layout)
+
+    mask: np.ndarray
+    legs: list
+    animated_ankles: np.ndarray
+    sole_geoms: list = ()
+    point_masks: list = ()
+    animated_points: list = ()
+
+
+def planted_feet(log, targets, surface_below=None, animated_world=None):
+    """The frames in which the animation has each foot planted (planted_feet.planted_feet).
+
+    The sole points (the ends of a foot's and toe's capsules and its heel sphere) are taken
+    from the animation before foot placement, ``animated_world`` (F, nb, 4, 4): the bodies'
+    world frames, standing on the animation's floor z = 0
+    (FootPlacementFeature.unplaced_bodies). Without it, from ``targets`` as stepped, above
+    ``surface_below``.
+    """
+    ragdoll = log.simulation.ragdoll
+    layout, model = ragdoll.layout, log.simulation.model
+    legs = find_legs(layout)
     count = len(log.frames)
     if not legs:
-        return np.zeros((count, 0), dtype=bool), legs
-    feet = targets.com_pos[:, [leg["foot"] for leg in legs]]
-    if animated_heights is None:
-        height = feet[..., 2] - _surface(feet, surface_below)
+        return PlantedFeet(np.zeros((count, 0), dtype=bool), legs, np.zeros((count, 0, 3)))
+    if animated_world is None:
+        rest_local = layout.rest_local()
+        world = np.stack([body_frames(layout, rest_local, targets[index])
+                          for index in range(count)])
     else:
-        height = np.asarray(animated_heights, dtype=float)
-    speed = np.zeros(feet.shape[:2])
-    speed[1:] = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1)
-    speed[0] = speed[1] if count > 1 else 0.0
-    low = height <= height.min(axis=0) + PLANTED_HEIGHT_M
-    return (speed < PLANTED_SPEED_M_PER_FRAME) & low, legs
+        world = np.asarray(animated_world, float)
+    body_of = {int(body_id): body for body, body_id in enumerate(ragdoll.body_ids)}
+    points, heights, leg_geoms = [], [], []
+    for leg in legs:
+        geoms = [geom for role in ("foot", "toe") if role in leg
+                 for geom in sole_geoms(ragdoll, leg[role])]
+        frames = world[:, [body_of[int(model.geom_bodyid[geom])] for geom in geoms]]
+        local_axes = np.stack([matrix_from_quat(model.geom_quat[geom])[:, 2] for geom in geoms])
+        centres = (np.einsum("fgij,gj->fgi", frames[..., :3, :3], model.geom_pos[geoms])
+                   + frames[..., :3, 3])
+        axes = np.einsum("fgij,gj->fgi", frames[..., :3, :3], local_axes)
+        half = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
+                        model.geom_size[geoms, 1], 0.0)
+        sole = capsule_sole_points(centres, axes, half, model.geom_size[geoms, 0])
+        floor = 0.0 if animated_world is not None else _surface(sole, surface_below)
+        points.append(sole)
+        heights.append(sole[..., 2] - floor)
+        leg_geoms.append(geoms)
+    mask, point_masks = detect_planted(points, heights, ragdoll.frame_dt_s)
+    ankles = world[:, [leg["foot"] for leg in legs]][..., :3, 3]
+    return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points)
 
 
 def _surface(points, surface_below):
@@ -84,47 +123,122 @@ def external_help(log, planted):
     }
 
 
-def feet_figures(log, planted, legs, surface_below=None):
+def feet_figures(log, planted, surface_below=None):
     """``feet`` of the report, from the simulated feet over the animation's planted frames.
 
-    ``slip_cm_per_frame``: horizontal motion of a planted foot's ankle (the physics rig's
-    foot bone head) per frame; ``net_slide_cm_max``: its largest displacement over one
-    stance; ``floating_share``: share of planted foot-frames whose lowest sole point is more
-    than FLOAT_HEIGHT_M above the surface under it; ``frames_without_contact``: frames with a
+    ``slip_cm_per_frame``: horizontal motion per frame of a planted foot's planted sole point
+    (planted_feet.planted_slips: the ball a foot pivots or rolls on, its heel before that),
+    over the foot-frames planted at that frame and the one before;
+    ``animation_slip_cm_per_frame``: the animation's same points over the same foot-frames;
+    ``ankle_slip_cm_per_frame``: the physics rig's foot bone heads over the foot-frames
+    planted at that frame and the one before; ``net_slide_cm_max``: a simulated sole point's
+    largest displacement over one run of frames it is planted;
+    ``floating_share``: share of planted foot-frames whose lowest sole point is more than
+    FLOAT_HEIGHT_M above the surface under it; ``frames_without_contact``: frames with a
     foot planted in the animation and no sole touching anything.
+
+    Args:
+        planted: PlantedFeet (planted_feet).
     """
+    legs, mask = planted.legs, planted.mask
     if not legs:
         return None
     layout = log.simulation.ragdoll.layout
     ankles = log.body_pos[:, [leg["foot"] for leg in legs]]
-    step = np.zeros(ankles.shape[:2])
-    step[1:] = np.linalg.norm(np.diff(ankles[..., :2], axis=0), axis=-1)
-    both = planted.copy()
-    both[1:] &= planted[:-1]
+    both = mask.copy()
+    both[1:] &= mask[:-1]
     both[0] = False
-    slips = step[both] * 100.0
-    slides = []
-    for leg in range(len(legs)):
-        for start, stop in _runs(planted[:, leg]):
-            slides.append(np.linalg.norm(ankles[stop - 1, leg, :2] - ankles[start, leg, :2]))
+    ankle_slips = horizontal_steps(ankles)[both] * 100.0
+    slips, own, where = _point_slips(log, planted)
+    slides = _net_slides(log, planted)
     lowest = _lowest_sole_points(log, legs, layout)
     gap = lowest[..., 2] - _surface(lowest, surface_below)
-    floating = gap[planted] > FLOAT_HEIGHT_M
+    floating = gap[mask] > FLOAT_HEIGHT_M
     sole_any = log.sole_contact.any(axis=1)
-    any_planted = planted.any(axis=1)
-    worst = np.argwhere(both)[np.argmax(slips)] if slips.size else None
+    any_planted = mask.any(axis=1)
+    worst = where[np.argmax(slips)] if slips.size else None
     return {
-        "planted_foot_frames": int(planted.sum()),
+        "planted_foot_frames": int(mask.sum()),
         "slip_cm_per_frame": None if not slips.size else {
             "mean": float(slips.mean()), "p95": float(np.percentile(slips, 95)),
             "max": float(slips.max()), "max_frame": int(log.frames[worst[0]]),
             "max_foot": layout.names[legs[worst[1]]["foot"]]},
+        "animation_slip_cm_per_frame": None if not own.size else {
+            "mean": float(own.mean()), "p95": float(np.percentile(own, 95)),
+            "max": float(own.max())},
+        "ankle_slip_cm_per_frame": None if not ankle_slips.size else {
+            "mean": float(ankle_slips.mean()), "max": float(ankle_slips.max())},
         "net_slide_cm_max": float(max(slides) * 100.0) if slides else 0.0,
         "floating_share": float(floating.mean()) if floating.size else 0.0,
         "frames_without_contact": int((any_planted & ~sole_any).sum()),
         "feet": [layout.names[leg["foot"]] for leg in legs],
         "per_frame_gap_m": [[round(float(g), 4) for g in row] for row in gap],
-        "per_frame_planted": planted.tolist(),
+        "per_frame_planted": mask.tolist(),
+    }
+
+
+def _simulated_sole_points(log, geoms):
+    """(F, P, 3) the simulated sole points of ``geoms`` (as PlantedFeet.animated_points)."""
+    model, columns = log.simulation.model, list(log.simulation.ragdoll.foot_geoms)
+    picked = [columns.index(geom) for geom in geoms]
+    half = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    model.geom_size[geoms, 1], 0.0)
+    return capsule_sole_points(log.foot_pos[:, picked], log.foot_axis[:, picked], half,
+                               model.geom_size[geoms, 0])
+
+
+def _net_slides(log, planted):
+    """[m] how far each simulated sole point moved over each run of frames it was planted."""
+    slides = []
+    for geoms, point_mask in zip(planted.sole_geoms, planted.point_masks):
+        points = _simulated_sole_points(log, geoms)
+        for point in range(point_mask.shape[1]):
+            for start, stop in _runs(point_mask[:, point]):
+                slides.append(np.linalg.norm(points[stop - 1, point, :2]
+                                             - points[start, point, :2]))
+    return slides
+
+
+def _point_slips(log, planted):
+    """Slips (cm) of the planted sole points: (simulated (K,), animated (K,), (K, 2) frame
+    index and leg of each), every leg's foot-frames (planted_feet.planted_slips)."""
+    simulated, animated, where = [], [], []
+    for leg, geoms in enumerate(planted.sole_geoms):
+        points = _simulated_sole_points(log, geoms)
+        frames, own, sim = planted_slips(planted.point_masks[leg], planted.animated_points[leg],
+                                         points)
+        simulated.append(sim)
+        animated.append(own)
+        where.append(np.stack([frames, np.full(len(frames), leg)], axis=1))
+    if not simulated:
+        return np.zeros(0), np.zeros(0), np.zeros((0, 2), dtype=int)
+    return (np.concatenate(simulated) * 100.0, np.concatenate(animated) * 100.0,
+            np.concatenate(where))
+
+
+def pelvis_path(log, targets):
+    """``pelvis`` of the report: the horizontal distance between the simulated and the
+    animated pelvis (root body origin; the animation as stepped, after any rejoin), cm.
+
+    ``drift_cm`` is the mean error over the last second minus that over the first (over the
+    whole range's halves when it is shorter than two seconds).
+    """
+    error = np.linalg.norm(log.body_pos[:, 0, :2] - targets.root_pos[:, :2], axis=-1)
+    return path_error_figures(error * 100.0, log.simulation.ragdoll.frame_dt_s)
+
+
+def path_error_figures(error_cm, frame_dt_s):
+    """{mean_error_cm, max_error_cm, max_frame_index, drift_cm, per_frame_error_cm} of a
+    (F,) error, cm; the drift is the mean over the last second minus that over the first
+    (the last and first halves when the range is shorter than two seconds)."""
+    error = np.asarray(error_cm, float)
+    window = max(1, min(int(round(1.0 / frame_dt_s)), len(error) // 2))
+    return {
+        "mean_error_cm": float(error.mean()),
+        "max_error_cm": float(error.max()),
+        "max_frame_index": int(np.argmax(error)),
+        "drift_cm": float(error[-window:].mean() - error[:window].mean()),
+        "per_frame_error_cm": [round(float(e), 3) for e in error],
     }
 
 

@@ -80,9 +80,10 @@ def test_without_legs_carrying_the_control_is_the_old_root_pin_exactly():
 
 def test_the_report_counts_every_stepped_frame_and_the_planted_ones():
     simulation, run = stand(assist=0.1)
-    planted, legs = planted_feet(run.log, run.targets)
-    assert len(legs) == 2 and planted.all(), "a still stand has both feet planted throughout"
-    help_ = external_help(run.log, planted)
+    planted = planted_feet(run.log, run.targets)
+    assert len(planted.legs) == 2 and planted.mask.all(), \
+        "a still stand has both feet planted throughout"
+    help_ = external_help(run.log, planted.mask)
     assert help_["planted_frames"] == STILL_FRAMES - 1
     assert help_["ground_share_planted"] > 0.85
     assert help_["max_fraction_of_weight"] >= help_["mean_fraction_of_weight"]

@@ -65,8 +65,8 @@ def test_the_foot_figures_are_the_physics_rigs_own_bones():
     step = np.linalg.norm(np.diff(ankles[..., :2], axis=0), axis=-1) * 100.0
     slips = step[planted[1:] & planted[:-1]]
     assert len(slips) > 50
-    assert slips.mean() == pytest.approx(feet["slip_cm_per_frame"]["mean"], abs=1e-3)
-    assert slips.max() == pytest.approx(feet["slip_cm_per_frame"]["max"], abs=1e-3)
+    assert slips.mean() == pytest.approx(feet["ankle_slip_cm_per_frame"]["mean"], abs=1e-3)
+    assert slips.max() == pytest.approx(feet["ankle_slip_cm_per_frame"]["max"], abs=1e-3)
 
 
 @pytest.mark.slow
