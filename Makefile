@@ -89,6 +89,11 @@ scenes: setup
 corpus-scenes: setup
 	$(PY) tools/mocap_corpus.py
 
+# Every corpus clip baked with default settings: docs/CORPUS.md, docs/corpus/figures.json and
+# a side-view contact sheet per clip in docs/corpus/ (about 10 minutes on 2 cores).
+corpus: setup
+	$(PY) tools/corpus_report.py
+
 # docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
 docs: setup
 	$(PY) tools/settings_doc.py

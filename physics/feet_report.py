@@ -131,8 +131,9 @@ def feet_figures(log, planted, surface_below=None):
     over the foot-frames planted at that frame and the one before;
     ``animation_slip_cm_per_frame``: the animation's same points over the same foot-frames;
     ``ankle_slip_cm_per_frame``: the physics rig's foot bone heads over the foot-frames
-    planted at that frame and the one before; ``net_slide_cm_max``: a simulated sole point's
-    largest displacement over one run of frames it is planted;
+    planted at that frame and the one before; ``net_slide_cm_max``: the largest displacement of a
+    simulated sole point over one run of frames it is planted, beyond the animation's own
+    displacement of that point (``animation_net_slide_cm_max``: the largest of those);
     ``floating_share``: share of planted foot-frames whose lowest sole point is more than
     FLOAT_HEIGHT_M above the surface under it; ``frames_without_contact``: frames with a
     foot planted in the animation and no sole touching anything.
@@ -150,7 +151,7 @@ def feet_figures(log, planted, surface_below=None):
     both[0] = False
     ankle_slips = horizontal_steps(ankles)[both] * 100.0
     slips, own, where = _point_slips(log, planted)
-    slides = _net_slides(log, planted)
+    slides, own_slides = _net_slides(log, planted)
     lowest = _lowest_sole_points(log, legs, layout)
     gap = lowest[..., 2] - _surface(lowest, surface_below)
     floating = gap[mask] > FLOAT_HEIGHT_M
@@ -169,6 +170,7 @@ def feet_figures(log, planted, surface_below=None):
         "ankle_slip_cm_per_frame": None if not ankle_slips.size else {
             "mean": float(ankle_slips.mean()), "max": float(ankle_slips.max())},
         "net_slide_cm_max": float(max(slides) * 100.0) if slides else 0.0,
+        "animation_net_slide_cm_max": float(max(own_slides) * 100.0) if own_slides else 0.0,
         "floating_share": float(floating.mean()) if floating.size else 0.0,
         "frames_without_contact": int((any_planted & ~sole_any).sum()),
         "feet": [layout.names[leg["foot"]] for leg in legs],
@@ -188,15 +190,20 @@ def _simulated_sole_points(log, geoms):
 
 
 def _net_slides(log, planted):
-    """[m] how far each simulated sole point moved over each run of frames it was planted."""
-    slides = []
-    for geoms, point_mask in zip(planted.sole_geoms, planted.point_masks):
+    """([m], [m]) over each run of frames a sole point is planted, how far the simulated
+    point moved beyond where the animation moved the same point, and how far the animation
+    moved it."""
+    slides, own = [], []
+    for geoms, point_mask, animated in zip(planted.sole_geoms, planted.point_masks,
+                                           planted.animated_points):
         points = _simulated_sole_points(log, geoms)
         for point in range(point_mask.shape[1]):
             for start, stop in _runs(point_mask[:, point]):
-                slides.append(np.linalg.norm(points[stop - 1, point, :2]
-                                             - points[start, point, :2]))
-    return slides
+                moved = animated[stop - 1, point, :2] - animated[start, point, :2]
+                slid = points[stop - 1, point, :2] - points[start, point, :2]
+                slides.append(np.linalg.norm(slid - moved))
+                own.append(np.linalg.norm(moved))
+    return slides, own
 
 
 def _point_slips(log, planted):

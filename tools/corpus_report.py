@@ -1,0 +1,220 @@
+"""Bake every corpus clip with default settings and write docs/CORPUS.md (``make corpus``).
+
+    python tools/corpus_report.py                   # all 20 clips, 2 at a time
+    python tools/corpus_report.py --only humanoid3d_walk --jobs 1   # that row again
+
+Builds the scenes first where .cache/corpus/ lacks them (tools/mocap_corpus.py), then bakes
+each in its own process with the command line (``bake`` and ``render --view side``), and
+writes docs/CORPUS.md (one row per clip), docs/corpus/figures.json (the same figures, for
+machines) and docs/corpus/<clip>.png (the animation above, the physics below, from the side).
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+from PIL import Image
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CORPUS_DIR = os.path.join(ROOT, ".cache", "corpus")
+DOCS = os.path.join(ROOT, "docs")
+SHEETS = os.path.join(DOCS, "corpus")
+SHEET_FRAMES = 6
+SHEET_WIDTH_PX = 1200          # the flattened sheet is scaled to this width (6 tiles)
+
+# Issue #24's groups: the everyday clips carry the targets, the acrobatic ones only have to
+# bake cleanly. Names here are the report's, never the control's.
+EVERYDAY = ("humanoid3d_walk", "humanoid3d_run", "walker_0walk_forward", "walker_turn_left0",
+            "walker_turn_left1", "walker_turn_right0", "walker_turn_right1", "humanoid3d_jump",
+            "humanoid3d_kick", "humanoid3d_punch", "humanoid3d_spin", "humanoid3d_dance_a",
+            "humanoid3d_dance_b", "humanoid3d_crawl", "humanoid3d_getup_facedown",
+            "humanoid3d_getup_faceup")
+ACROBATIC = ("humanoid3d_spinkick", "humanoid3d_cartwheel", "humanoid3d_backflip",
+             "humanoid3d_roll")
+
+
+def _run(command, what):
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    if result.returncode:
+        tail = (result.stderr or result.stdout).strip().splitlines()[-5:]
+        raise RuntimeError(f"{what} failed: {' | '.join(tail)}")
+    return result.stdout
+
+
+def bake_clip(clip, work_dir):
+    """Bake and render one clip; return its figures (dict)."""
+    scene = os.path.join(CORPUS_DIR, f"{clip}.blend")
+    baked = os.path.join(work_dir, f"{clip}.blend")
+    report_path = os.path.join(work_dir, f"{clip}.json")
+    started = time.perf_counter()
+    _run([sys.executable, "-m", "active_ragdoll", "bake", scene, "--out", baked,
+          "--report", report_path], f"baking {clip}")
+    bake_s = time.perf_counter() - started
+    sheet = os.path.join(work_dir, f"{clip}_rgba.png")
+    _run([sys.executable, "-m", "active_ragdoll", "render", baked, "--view", "side",
+          "--out", sheet], f"rendering {clip}")
+    _flatten(sheet, os.path.join(SHEETS, f"{clip}.png"))
+    with open(report_path) as handle:
+        report = json.load(handle)
+    return figures(report, bake_s)
+
+
+def _flatten(source, destination):
+    """The sheet on white, scaled to SHEET_WIDTH_PX wide, as an optimised RGB PNG."""
+    image = Image.open(source).convert("RGBA")
+    white = Image.new("RGBA", image.size, (255, 255, 255, 255))
+    flat = Image.alpha_composite(white, image).convert("RGB")
+    height = round(flat.height * SHEET_WIDTH_PX / flat.width)
+    flat.resize((SHEET_WIDTH_PX, height), Image.LANCZOS).save(destination, optimize=True)
+
+
+def figures(report, bake_s):
+    """The corpus figures of one bake report."""
+    help_, feet, pelvis = report["external_help"], report["feet"] or {}, report["pelvis"]
+    slip, own = feet.get("slip_cm_per_frame"), feet.get("animation_slip_cm_per_frame")
+    return {
+        "frames": report["frames"],
+        "fps": round(1.0 / (report["substeps"] * report["physics_dt_s"])),
+        "pin_force_fraction_of_weight_mean": help_["mean_fraction_of_weight"],
+        "pin_torque_nm_mean": help_["mean_torque_nm"],
+        "ground_share_planted": help_["ground_share_planted"],
+        "pelvis_error_cm_mean": pelvis["mean_error_cm"],
+        "pelvis_error_cm_max": pelvis["max_error_cm"],
+        "pelvis_drift_cm": pelvis["drift_cm"],
+        "mean_joint_error_rad": report["tracking"]["mean_joint_error_rad"],
+        "planted_foot_frames": feet.get("planted_foot_frames", 0),
+        "slip_cm_per_frame_mean": slip["mean"] if slip else None,
+        "animation_slip_cm_per_frame_mean": own["mean"] if own else None,
+        "frames_without_foot_down": feet.get("frames_without_contact"),
+        "fell": bool(report["fell"]),
+        "fall_frame": report["fall_frame"],
+        "bake_seconds": round(bake_s, 1),
+    }
+
+
+def _number(value, digits):
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def table(results):
+    """The Markdown table of CORPUS.md, everyday clips first."""
+    lines = ["| clip | frames (fps) | pin force / weight | pin torque, N·m | pelvis error, cm: "
+             "mean / max / drift | joint error, rad | planted-foot slip, cm/frame (the "
+             "clip's own) | frames with no foot down | fell |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for clip in [c for c in EVERYDAY + ACROBATIC if c in results]:
+        f = results[clip]
+        fell = f"yes, frame {f['fall_frame']}" if f["fell"] else "no"
+        lines.append(
+            f"| {clip} | {f['frames']} ({f['fps']}) "
+            f"| {_number(f['pin_force_fraction_of_weight_mean'], 2)} "
+            f"| {_number(f['pin_torque_nm_mean'], 0)} "
+            f"| {_number(f['pelvis_error_cm_mean'], 1)} / {_number(f['pelvis_error_cm_max'], 1)}"
+            f" / {_number(f['pelvis_drift_cm'], 1)} "
+            f"| {_number(f['mean_joint_error_rad'], 3)} "
+            f"| {_number(f['slip_cm_per_frame_mean'], 2)} "
+            f"({_number(f['animation_slip_cm_per_frame_mean'], 2)}) "
+            f"| {f['frames_without_foot_down']} | {fell} |")
+    return "\n".join(lines)
+
+
+def _median(values):
+    values = sorted(v for v in values if v is not None)
+    if not values:
+        return None
+    middle = len(values) // 2
+    return values[middle] if len(values) % 2 else 0.5 * (values[middle - 1] + values[middle])
+
+
+def write_docs(results, commit, elapsed_s):
+    everyday = [results[c]["pin_force_fraction_of_weight_mean"] for c in EVERYDAY
+                if c in results]
+    median = _median(everyday)
+    sheets = "\n\n".join(f"**{clip}**\n\n![{clip}](corpus/{clip}.png)"
+                         for clip in EVERYDAY + ACROBATIC if clip in results)
+    text = f"""# The motion-capture corpus
+
+DeepMimic's 20 motion-capture clips (the pybullet 3.2.7 wheel's `humanoid3d_*` and `walker/*`),
+each made into a scene by `tools/mocap_corpus.py` (`make corpus-scenes`: an armature with
+Mixamo-style names built from the URDF, Z up, at the clip's own frame rate, a looping clip
+repeated 4 times with the turn and the offset carried on, its lowest point on the ground) and
+baked once with default settings by `make corpus` (`tools/corpus_report.py`), at commit
+`{commit}`. The figures are in [corpus/figures.json](corpus/figures.json).
+
+- **Pin force / weight**: the mean force of the root pin over the character's weight;
+  **pin torque**: its mean torque.
+- **Pelvis error**: the horizontal distance between the baked and the animated pelvis, per
+  frame: its mean, max, and drift (the mean over the last second minus that over the first).
+- **Joint error**: the mean angle between the baked and the animated joints.
+- **Planted-foot slip**: how far a planted sole point of the baked foot moves per frame, over
+  the frames where the animation's foot is planted (`physics/planted_feet.py`: a sole point
+  within 3 cm of the lowest it gets in a second, moving less than 1 cm per frame, with
+  hysteresis); in brackets the animation's own slip over the same frames.
+- **Frames with no foot down**: frames where the animation has a foot planted and no baked
+  sole touches anything.
+
+The first {len([c for c in EVERYDAY if c in results])} rows are the everyday clips, the last
+the acrobatic ones. Median pin force over the everyday clips: {_number(median, 2)} of the
+weight. `make corpus` took {elapsed_s / 60.0:.1f} min on 2 cores.
+
+{table(results)}
+
+## Contact sheets
+
+The animation above, the physics below, from the side; six frames across the clip.
+
+{sheets}
+"""
+    with open(os.path.join(DOCS, "CORPUS.md"), "w") as handle:
+        handle.write(text)
+    with open(os.path.join(SHEETS, "figures.json"), "w") as handle:
+        json.dump({"commit": commit, "settings": "defaults",
+                   "median_pin_force_fraction_everyday": median, "clips": results},
+                  handle, indent=1, sort_keys=True)
+        handle.write("\n")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--only", action="append", help="bake only this clip (repeatable)")
+    parser.add_argument("--jobs", type=int, default=2, help="bakes at a time (default 2)")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    clips = args.only or list(EVERYDAY + ACROBATIC)
+    missing = [c for c in clips if not os.path.exists(os.path.join(CORPUS_DIR, f"{c}.blend"))]
+    if missing:
+        command = [sys.executable, os.path.join(ROOT, "tools", "mocap_corpus.py")]
+        _run(command + [arg for clip in missing for arg in ("--only", clip)], "building scenes")
+    os.makedirs(SHEETS, exist_ok=True)
+    work_dir = tempfile.mkdtemp(prefix="corpus_")
+    results = {}
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+            futures = {clip: pool.submit(bake_clip, clip, work_dir) for clip in clips}
+            for clip, future in futures.items():
+                results[clip] = future.result()
+                print(f"{clip}: pin {results[clip]['pin_force_fraction_of_weight_mean']:.2f} "
+                      f"of the weight, pelvis error {results[clip]['pelvis_error_cm_mean']:.1f}"
+                      f" cm", flush=True)
+    finally:
+        shutil.rmtree(work_dir, ignore_errors=True)
+    kept = os.path.join(SHEETS, "figures.json")
+    if args.only and os.path.exists(kept):
+        with open(kept) as handle:
+            results = {**json.load(handle)["clips"], **results}
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip() or "unknown"
+    write_docs(results, commit, time.perf_counter() - started)
+    print(f"wrote {os.path.join(DOCS, 'CORPUS.md')} and {SHEETS}/ "
+          f"in {time.perf_counter() - started:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
