@@ -1,8 +1,9 @@
-"""How physical the bake is: the external help it needed, and how its feet met the ground.
+"""How physical the bake is: the external help it needed, how its feet met the ground and
+how far its pelvis strayed from the animation's path.
 
 Measured from the recorded simulation (physics.tracking.TrackingLog), whose body frames are
-the physics rig's bone frames, over every frame in which the animation has a foot planted:
-none is left out because the simulated foot was in the air.
+the physics rig's bone frames, over every frame in which the animation has a foot planted
+(physics.planted_feet): none is left out because the simulated foot was in the air.
 """
 
 from dataclasses import dataclass
@@ -101,7 +102,7 @@ def external_help(log, planted):
 
     Args:
         log: the TrackingLog.
-        planted: (F, legs) from planted_feet.
+        planted: (F, legs), planted_feet(...).mask.
     """
     masses = log.simulation.model.body_mass[log.simulation.ragdoll.body_ids]
     weight = (masses.sum() + log.load_carried_kg) * cfg.GRAVITY_MS2

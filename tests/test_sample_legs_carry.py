@@ -100,8 +100,8 @@ def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
 @pytest.mark.xfail(strict=True, reason=(
     "planted feet are now found from heel strike to toe-off (physics/planted_feet.py), not "
     "only where the foot's centre is still: over whole stances a simulated sole point slides "
-    "3.0-3.5 cm beyond the animation's on the stairs and the 15/30 kg carry (the check held "
-    "3 cm over the shorter still runs); issue #24 part 3"))
+    "beyond the animation's by 3.6 cm on the stairs, 3.3 and 4.8 cm in the 15 and 30 kg carry "
+    "(the check held 3 cm at the ankle over the shorter still runs); issue #24 part 3"))
 def test_a_planted_sole_point_slides_at_most_3_cm_over_a_stance_on_stairs_and_a_carry():
     reports = [bake_sample("stairs")] + [bake_sample("lift_carry", load_mass_kg=mass)
                                         for mass in (15.0, 30.0)]

@@ -159,9 +159,10 @@ baked once with default settings by `make corpus` (`tools/corpus_report.py`), at
 - **Frames with no foot down**: frames where the animation has a foot planted and no baked
   sole touches anything.
 
-The first {len([c for c in EVERYDAY if c in results])} rows are the everyday clips, the last
-the acrobatic ones. Median pin force over the everyday clips: {_number(median, 2)} of the
-weight. `make corpus` took {elapsed_s / 60.0:.1f} min on 2 cores.
+The everyday clips come first, the acrobatic ones (spinkick, cartwheel, backflip, roll) last.
+A looping clip (all but kick, punch and the get-ups) is baked over its 4 cycles. Median pin
+force over the everyday clips: {_number(median, 2)} of the weight. `make corpus` took
+{elapsed_s / 60.0:.1f} min on 2 cores.
 
 {table(results)}
 
