@@ -28,6 +28,8 @@ from .source_bake import show_animation, source_basis
 POSE_CHANNELS = ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle",
                  "scale")
 _sessions = {}
+# {session name: the armature object it was built for}: a renamed armature is still found.
+_sources = {}
 _live_names = set()
 _state = {"suspended": 0, "running": False}
 
@@ -50,13 +52,54 @@ def refresh_live_set():
             _live_names.add(obj.name)
     for name in list(_sessions):
         if name not in _live_names:
-            release_character(_sessions.pop(name), bpy.data.objects.get(name))
+            _drop(name)
 
 
 def forget(name=None):
     """Drop the cached session of one armature (or all), so the next frame rebuilds it."""
     for dropped in (list(_sessions) if name is None else [name]):
-        release_character(_sessions.pop(dropped, None), bpy.data.objects.get(dropped))
+        _drop(dropped)
+
+
+def _alive(obj):
+    """``obj`` while it is still an object of the file, else None (deleted, file closed)."""
+    try:
+        return obj if obj is not None and bpy.data.objects.get(obj.name) == obj else None
+    except ReferenceError:
+        return None
+
+
+def _source_of(name):
+    """The armature the session ``name`` was built for, under whatever name it has now, or
+    None once it is gone."""
+    if name in _sources:
+        return _alive(_sources[name])
+    return bpy.data.objects.get(name)
+
+
+def _drop(name):
+    """Forget the session ``name``, its armature's own pose given back first."""
+    release_character(_sessions.pop(name, None), _source_of(name))
+    _sources.pop(name, None)
+
+
+def _end_renamed():
+    """End the preview of every armature renamed or deleted since its session was built
+    (the session is known by the old name): its pose is its own again, live is off and
+    ``live_error`` says why."""
+    for name in list(_sessions):
+        source = _source_of(name)
+        if source is not None and source.name == name:
+            continue
+        _live_names.discard(name)
+        _drop(name)
+        if source is not None:
+            source.active_ragdoll.live_error = (
+                f"Armature '{name}' was renamed '{source.name}' during live preview: the "
+                "preview stopped; turn it on again")
+            source.active_ragdoll.live = False
+            print(f"Active Ragdoll: live preview of '{name}' stopped: it was renamed "
+                  f"'{source.name}'", file=sys.stderr)
 
 
 def live_session(name):
@@ -86,6 +129,7 @@ def sessions_for(sources, scene):
         for session, previous in zip(sessions, old):
             session.character_base = previous.character_base if previous else None
         _sessions.update((source.name, session) for source, session in zip(sources, sessions))
+        _sources.update((source.name, source) for source in sources)
         return sessions
     for session, source, config in zip(sessions, sources, configs):
         if session.config != config:
@@ -221,8 +265,10 @@ def release_character(session, source):
     _put_back_pose(session, source)
     session.character_base = None
     _watch_saves(any(other.character_base is not None for other in _sessions.values()))
-    with suspended():
-        bpy.context.scene.frame_set(bpy.context.scene.frame_current)
+    scene = bpy.context.scene
+    if scene is not None:
+        with suspended():
+            scene.frame_set(scene.frame_current)
 
 
 def _watch_saves(on):
@@ -247,6 +293,7 @@ def on_frame_change(scene, depsgraph):
     """frame_change_post handler: step every live armature of the scene."""
     if _state["suspended"] or _state["running"] or not _live_names:
         return
+    _end_renamed()
     sources = live_sources(scene)
     if not sources:
         return
@@ -277,7 +324,7 @@ def stop(sources, error):
         settings.status = ""
         settings.live = False
         _live_names.discard(source.name)
-        release_character(_sessions.pop(source.name, None), source)
+        _drop(source.name)
     names = ", ".join(f"'{source.name}'" for source in sources)
     print(f"Active Ragdoll: live preview of {names} stopped: {text}", file=sys.stderr)
 
@@ -296,9 +343,16 @@ def on_save(*_args):
 
 
 @persistent
+def on_load_pre(*_args):
+    """load_pre handler: every armature of the file being left gets its own pose back."""
+    forget()
+
+
+@persistent
 def on_load(*_args):
     """load_post handler: sessions hold objects of the old file; start afresh."""
     _sessions.clear()
+    _sources.clear()
     _watch_saves(False)
     refresh_live_set()
 
@@ -326,6 +380,7 @@ def start(source, scene):
 
 
 _HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),
+             (bpy.app.handlers.load_pre, on_load_pre),
              (bpy.app.handlers.load_post, on_load))
 
 
@@ -336,8 +391,10 @@ def register():
 
 
 def unregister():
+    forget()
     for handlers, function in _HANDLERS + ((bpy.app.handlers.save_pre, on_save),):
         while function in handlers:
             handlers.remove(function)
     _sessions.clear()
+    _sources.clear()
     _live_names.clear()
