@@ -16,6 +16,8 @@ from ..physics import RagdollError, Skeleton, TargetPose
 from ..physics.transforms import cross, make_sign_continuous, quat_from_matrix
 
 SCALE_TOLERANCE = 1e-4
+# A bone whose pose has an axis shorter than this (Blender units) is hidden by a scale of 0.
+HIDDEN_SCALE = 1e-6
 
 
 def require_armature(obj, what="Object"):
@@ -32,12 +34,22 @@ def uniform_scale(obj):
     """The armature object's uniform world scale; RagdollError if it is not uniform."""
     matrix = np.array(obj.matrix_world)
     scale = np.linalg.norm(matrix[:3, :3], axis=0)
-    if np.ptp(scale) > SCALE_TOLERANCE * scale.max() or np.linalg.det(matrix[:3, :3]) <= 0:
+    mirrored = np.linalg.det(matrix[:3, :3]) <= 0
+    if np.ptp(scale) > SCALE_TOLERANCE * scale.max() or mirrored:
+        shown = scale_text(obj.scale if mirrored else scale)
+        world = (f", {scale_text(scale)} in the world through its parent"
+                 if obj.parent is not None and not np.allclose(np.abs(obj.scale), scale)
+                 else "")
         raise RagdollError(
-            f"Armature '{obj.name}' has non-uniform or negative scale "
-            f"({', '.join(f'{s:.3g}' for s in scale)}): apply its scale "
-            "(Object > Apply > Scale) or give it the same scale on all axes")
+            f"Armature '{obj.name}' has a {'mirrored (negative)' if mirrored else 'non-uniform'} "
+            f"scale {shown}{world}: the ragdoll needs the same positive scale on all axes; "
+            "apply its scale (Object > Apply > Scale) or give it the same scale on all axes")
     return float(scale.mean())
+
+
+def scale_text(scale):
+    """'(-1, 1, 1)' for a scale of three values."""
+    return f"({', '.join(f'{value:.3g}' for value in scale)})"
 
 
 def bone_order(armature_data):
@@ -112,19 +124,60 @@ class ArmatureBridge:
         # foreach_get copies straight into a buffer of Blender's own float32 (any other type
         # goes through Python floats, several times slower).
         self._pose_buffer = np.empty(count * 16, dtype=np.float32)
+        # What the last pose_matrices found hidden by a scale of 0: (bones (n,) bool that
+        # are hidden by their own scale, their own scale (n, 3), 1 elsewhere), or None.
+        self.hidden = None
+        # The armature's uniform world scale the last skeleton was built at.
+        self.built_scale = None
 
     def skeleton(self, obj):
         """physics.Skeleton of the armature in its rest pose, world space, metres."""
-        scale = uniform_scale(obj)
+        scale = self.built_scale = uniform_scale(obj)
         world = np.array(obj.matrix_world) @ self.rest_armature
         limits = np.array([_limit_rotation_rad(obj.pose.bones[name]) for name in self.names])
         return Skeleton(self.name, self.names, self.parents, orthonormal_frames(world),
                         self.lengths * scale, limits)
 
     def pose_matrices(self, evaluated_obj):
-        """(n, 4, 4) evaluated pose matrices ``P`` (armature space) in bone order."""
+        """(n, 4, 4) evaluated pose matrices ``P`` (armature space) in bone order.
+
+        A bone scaled to 0 on some axis (a common way to hide it) has no orientation to
+        simulate: it gets a stand-in pose (see stand_in_hidden) and ``hidden`` says which.
+        """
         evaluated_obj.pose.bones.foreach_get("matrix", self._pose_buffer)
-        return self._pose_buffer.reshape(-1, 4, 4).transpose(0, 2, 1)[self.order].astype(float)
+        pose = self._pose_buffer.reshape(-1, 4, 4).transpose(0, 2, 1)[self.order].astype(float)
+        self.hidden = None
+        if np.abs(pose[:, :3, :3]).max(axis=1).min() < HIDDEN_SCALE:
+            pose, self.hidden = self.stand_in_hidden(pose)
+        return pose
+
+    def stand_in_hidden(self, pose):
+        """Pose matrices (n, 4, 4) with every bone hidden by a scale of 0 posed as at rest
+        relative to its parent (its head stays where it is when its own scale hides it),
+        and (bones hidden by their own scale (n,) bool, their own scale (n, 3), 1 elsewhere).
+
+        Raises:
+            RagdollError: when a root bone is hidden (the ragdoll has nothing to follow).
+        """
+        lengths = np.linalg.norm(pose[:, :3, :3], axis=1)
+        hidden = lengths.min(axis=1) < HIDDEN_SCALE
+        own_hidden = np.zeros(len(self.names), dtype=bool)
+        own_scale = np.ones((len(self.names), 3))
+        pose = pose.copy()
+        for bone in np.flatnonzero(hidden):
+            parent = self.parents[bone]
+            if parent < 0:
+                raise RagdollError(
+                    f"Root bone '{self.names[bone]}' of armature '{self.name}' is scaled to "
+                    f"{scale_text(lengths[bone])}: the ragdoll has no pose to follow; give it a "
+                    "scale above 0 (hide the mesh another way)")
+            head = pose[bone, :3, 3].copy()
+            pose[bone] = pose[parent] @ self.rest_relative[bone]
+            if not hidden[parent]:
+                own_hidden[bone] = True
+                own_scale[bone] = lengths[bone] / np.linalg.norm(pose[bone, :3, :3], axis=0)
+                pose[bone, :3, 3] = head
+        return pose, (own_hidden, own_scale)
 
     def world_frames(self, object_matrix, pose_matrices):
         """(..., n, 4, 4) rigid world frames of the bones' bodies from pose matrices and the

@@ -22,7 +22,8 @@ from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_sessions
 from .source_bake import bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable
-from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory
+from .source_checks import (animation_warnings, evaluable, require_finite_keys, require_memory,
+                            scale_warnings)
 
 REPORT_VERSION = 2
 ACTION_SUFFIX = "_physics"
@@ -108,14 +109,17 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
                            progress)
         finally:
             scene.frame_set(original_frame)
-    for session, source, character in zip(sessions, sources, run.characters):
+    for index, (session, source, character) in enumerate(zip(sessions, sources,
+                                                             run.characters)):
         session.warnings += found[source.name] + _setting_warnings(session) + (
-            animation_warnings(source, start, end, character.poses))
+            animation_warnings(source, start, end, character.poses)) + scale_warnings(
+            source.name, session.bridge, frames, character.poses, reader.hidden[index],
+            reader.object_matrices[index])
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
     reports = [_key_character(session, source, record, reader.object_matrices[index], scene,
-                              progress)
+                              progress, reader.hidden_scales[index])
                for index, (session, source, record)
                in enumerate(zip(sessions, sources, run.records))]
     keys_s = time.perf_counter() - keys_started
@@ -151,12 +155,15 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, object_matrices, scene, progress):
+def _key_character(session, source, record, object_matrices, scene, progress,
+                   hidden_scales=None):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
     Ragdoll track; returns its report (no timing).
 
     Args:
         object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
+        hidden_scales: (F, n, 3) the bones' own scale where a scale of 0 hides them (1
+            elsewhere), kept on the physics rig; None when no bone is hidden.
     """
     frames, log, targets = record.frames, record.log, record.character.targets
     measures, physics_warnings = physics_report(record, session.config)
@@ -165,6 +172,8 @@ def _key_character(session, source, record, object_matrices, scene, progress):
     basis = session.bridge.compose_basis(record.character.poses, session.layout.bones,
                                          log.body_world(), np.array(rig.matrix_world))
     location, quaternion, scale = basis_channels(basis)
+    if hidden_scales is not None:
+        scale = scale * hidden_scales
     action = write_bone_action(
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},

@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from ..physics import TargetPose, target_from_world
+from ..physics import RagdollError, TargetPose, target_from_world
 from ..physics.bake_run import CharacterFrames
 from .armature_io import orthonormal_frames
-from .source_checks import evaluated_depsgraph, require_finite
+from .source_checks import evaluated_depsgraph, require_finite, require_uniform_scale
 
 
 class FrameReader:
@@ -14,7 +14,9 @@ class FrameReader:
     One ``frame_set`` per frame serves every armature and the animated colliders, evaluated
     into arrays for the whole range. The bone world frames and targets worked out for a part
     of the range are kept, so they are never worked out twice. Sampled transforms that are not
-    finite are refused (source_checks.require_finite) before they reach the physics.
+    finite, or an object scale that is not uniform, are refused (source_checks) before they
+    reach the physics. Bones hidden by a scale of 0 are read with a stand-in pose
+    (ArmatureBridge.pose_matrices); ``hidden_scales`` keeps their own scale.
 
     Args:
         sessions: the armatures' addon.session.RagdollSession, in world order.
@@ -41,6 +43,10 @@ class FrameReader:
                                             np.empty((count, 3)), np.empty((count, 4)),
                                             np.empty((count, bodies, 3))))
         self._done = np.zeros((len(sessions), count), dtype=bool)
+        # Per armature: None while no bone is hidden by a scale of 0, else (F, n, 3) every
+        # bone's own scale (1 but for the hidden bones) and (F, n) which are hidden.
+        self.hidden_scales = [None] * len(sessions)
+        self.hidden = [None] * len(sessions)
 
     def read(self, start, stop):
         """Evaluate the frames of indices ``start`` to ``stop`` (exclusive)."""
@@ -48,11 +54,24 @@ class FrameReader:
             self.scene.frame_set(int(self.frames[index]))
             for character, (session, source) in enumerate(zip(self.sessions, self.sources)):
                 evaluated = source.evaluated_get(self._depsgraph)
-                self.poses[character][index] = session.bridge.pose_matrices(evaluated)
+                try:
+                    self.poses[character][index] = session.bridge.pose_matrices(evaluated)
+                except RagdollError as error:
+                    raise RagdollError(f"At frame {int(self.frames[index])}: {error}") from None
+                if session.bridge.hidden is not None:
+                    self._keep_hidden(character, index, *session.bridge.hidden)
                 self.object_matrices[character, index] = evaluated.matrix_world
                 self.grabs[character, index] = self._load_settings[character].grab
             for obj in self._animated:
                 self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
+
+    def _keep_hidden(self, character, index, bones, scale):
+        if self.hidden[character] is None:
+            count, bone_count = len(self.frames), len(self.sessions[character].bridge.names)
+            self.hidden_scales[character] = np.ones((count, bone_count, 3))
+            self.hidden[character] = np.zeros((count, bone_count), dtype=bool)
+        self.hidden_scales[character][index] = scale
+        self.hidden[character][index] = bones
 
     def targets(self, character, start, stop):
         """Many-frame TargetPose of one armature, frame indices ``start`` to ``stop`` - 1 (read)."""
@@ -61,6 +80,8 @@ class FrameReader:
                                             self.poses[character][start:stop])
         require_finite(session.source_name, session.bridge.names, self.frames[start:stop],
                        world)
+        require_uniform_scale(session.source_name, self.frames[start:stop],
+                              self.object_matrices[character, start:stop])
         target = target_from_world(session.ragdoll, world)
         self._world[character][start:stop] = world
         kept = self._targets[character]

@@ -1,5 +1,6 @@
 """Checks of what a bake reads before it simulates: is the armature evaluated, is it animated
-over the range, are its sampled bones finite, and do the frame arrays fit in memory."""
+over the range, are its sampled bones finite, is its scale one the physics can follow, and do
+the frame arrays fit in memory."""
 
 import contextlib
 import os
@@ -9,6 +10,7 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
+from .armature_io import SCALE_TOLERANCE, scale_text
 
 # A bake refuses when its per-frame arrays would need more than this share of the machine's
 # memory, and never more than MEMORY_CAP_BYTES.
@@ -20,6 +22,9 @@ STILL_TOLERANCE = 1e-6
 # the origin (m) is as unusable as an infinite one.
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_DISTANCE_M = 1e6
+# A bone's own scale (or the object's, relative to the one the ragdoll is built at) farther
+# than this from 1 is named in a warning.
+SCALED_BONE_TOLERANCE = 1e-3
 _BONE_PATH = re.compile(r'pose\.bones\["(.+?)"\]\.(\w+)')
 
 
@@ -296,3 +301,83 @@ def require_memory(sessions, start, end):
             f"Frames {start}-{end} ({count} frames) need about {needed / 2**30:.1f} GiB for the "
             f"bake's frame arrays, above the limit of {limit / 2**30:.1f} GiB ({what}): bake a "
             "shorter range, or the range in parts")
+
+
+def _shown(items, most=6):
+    """'a, b, c' of the first ``most`` items, with 'and N more' for the rest."""
+    return ", ".join(items[:most]) + (f" and {len(items) - most} more" if len(items) > most
+                                      else "")
+
+
+def require_uniform_scale(name, frames, object_matrices):
+    """Raise RagdollError naming the frames where the armature's world scale is not uniform
+    and positive (the ragdoll cannot be stretched or mirrored), with the scale there.
+
+    Args:
+        frames: (F,) frame numbers.
+        object_matrices: (F, 4, 4) the armature's evaluated world matrix at each frame.
+    """
+    linear = object_matrices[:, :3, :3]
+    scale = np.linalg.norm(linear, axis=-2)
+    mirrored = np.linalg.det(linear) <= 0
+    bad = mirrored | (np.ptp(scale, axis=-1) > SCALE_TOLERANCE * scale.max(axis=-1))
+    if not bad.any():
+        return
+    first = np.flatnonzero(bad)[0]
+    kind = "mirrored (negative)" if mirrored[first] else "non-uniform"
+    raise RagdollError(
+        f"Armature '{name}' has a {kind} world scale at frame"
+        f"{'s' if bad.sum() > 1 else ''} {_frame_list([int(f) for f in frames[bad]])} "
+        f"(axis lengths {scale_text(scale[first])} at frame {int(frames[first])}): the ragdoll "
+        "needs the same positive scale on all axes; key the object's scale the same on all "
+        "axes and above 0")
+
+
+def scale_warnings(name, bridge, frames, poses, hidden, object_matrices):
+    """Warnings naming what the physics cannot follow in the armature's scale: bones hidden
+    by a scale of 0 (simulated at their rest pose relative to their parents), bones scaled
+    otherwise (simulated at their rest size), and an object scale that changes over the
+    frames (the ragdoll keeps the scale it was built at), each with its frames and values.
+
+    Args:
+        bridge: the armature's ArmatureBridge (bone order; ``built_scale`` set).
+        frames: (F,) frame numbers.
+        poses: (F, n, 4, 4) the pose matrices read (stand-ins for hidden bones).
+        hidden: (F, n) bool bones hidden by their own scale, or None.
+        object_matrices: (F, 4, 4) the armature's world matrix at each frame.
+    """
+    warnings = []
+    if hidden is not None and hidden.any():
+        bones = [f"'{bridge.names[bone]}' at frame{'s' if hidden[:, bone].sum() > 1 else ''} "
+                 f"{_frame_list([int(f) for f in frames[hidden[:, bone]]])}"
+                 for bone in np.flatnonzero(hidden.any(axis=0))]
+        warnings.append(
+            f"Bones of '{name}' hidden by a scale of 0 ({_shown(bones)}) are simulated at their "
+            "rest pose relative to their parents, and stay hidden in the baked pose")
+    lengths = np.linalg.norm(poses[..., :3, :3], axis=-2)
+    own = lengths.copy()
+    child = bridge.parents >= 0
+    own[:, child] /= lengths[:, bridge.parents[child]]
+    off = np.abs(own - 1.0).max(axis=-1) > SCALED_BONE_TOLERANCE
+    bones = []
+    for bone in np.flatnonzero(off.any(axis=0)):
+        frame, axis = np.unravel_index(np.abs(own[:, bone] - 1.0).argmax(), own[:, bone].shape)
+        bones.append(f"'{bridge.names[bone]}' ({own[frame, bone, axis]:.3g} at frame "
+                     f"{int(frames[frame])}; scaled at frames "
+                     f"{_frame_list([int(f) for f in frames[off[:, bone]]])})")
+    if bones:
+        warnings.append(
+            f"Scaled bones of '{name}': {_shown(bones)}. The physics simulates every bone at "
+            "its rest size, so the baked pose of these bones and the bones below them is off "
+            "the animation where they are scaled; animate location instead of scale, or "
+            "apply the scale to the rest pose")
+    scale = np.linalg.norm(object_matrices[:, :3, :3], axis=-2).mean(axis=-1)
+    changed = np.abs(scale / bridge.built_scale - 1.0) > SCALED_BONE_TOLERANCE
+    if changed.any():
+        warnings.append(
+            f"Armature '{name}' changes its object scale over the bake ({scale.min():.3g} to "
+            f"{scale.max():.3g}; not {bridge.built_scale:.3g} at frames "
+            f"{_frame_list([int(f) for f in frames[changed]])}): the ragdoll is built at scale "
+            f"{bridge.built_scale:.3g} and keeps it, so the baked pose is off the animation at "
+            "those frames; bake at one object scale (scale a parent of the result instead)")
+    return warnings

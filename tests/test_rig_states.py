@@ -2,6 +2,9 @@
 that move simulated bones, keyed and zero bone and object scales, and every route that ends
 Preview on Character."""
 
+import os
+import warnings
+
 import bpy
 import numpy as np
 import pytest
@@ -9,7 +12,9 @@ from bpy.app.handlers import persistent
 
 import active_ragdoll
 from active_ragdoll.addon import live
-from conftest import WALK_BLEND
+from conftest import REPO, WALK_BLEND
+
+LIFT_BLEND = os.path.join(REPO, "sample_scenes", "lift_carry.blend")
 
 PREVIEW_FRAMES = range(2, 21)
 
@@ -104,3 +109,119 @@ def test_a_deleted_physics_rig_leaves_the_armature_its_own_pose(previewing):
     source.active_ragdoll.live = False
     scene.frame_set(PREVIEW_FRAMES[-1])
     assert changed_bones(channels(source), own) == []
+
+
+# Item 9: scale.
+
+def walk_curve(source, path, index, points):
+    """Key ``path`` [``index``] at (frame, value) ``points`` in the Walk strip's action."""
+    strip = source.animation_data.nla_tracks["Walk"].strips[0]
+    bag = strip.action.layers[0].strips[0].channelbag(strip.action_slot)
+    curve = bag.fcurves.new(path, index=index)
+    for frame, value in points:
+        curve.keyframe_points.insert(frame, value)
+
+
+def heads(obj, names):
+    """(k, 3) world positions of the heads of pose bones ``names``."""
+    return np.array([np.array(obj.matrix_world @ obj.pose.bones[name].head) for name in names])
+
+
+@pytest.fixture
+def walk():
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    return bpy.context.scene, bpy.data.objects["Humanoid"]
+
+
+def strict_bake(source, scene, start, end):
+    """bake() with numpy's RuntimeWarnings turned into errors."""
+    from active_ragdoll.addon.bake import bake
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        return bake(source, scene, start, end)
+
+
+def test_a_keyed_bone_scale_is_named_with_its_frames_and_value(walk):
+    scene, source = walk
+    for axis in range(3):
+        walk_curve(source, 'pose.bones["spine"].scale', axis, [(1, 1.0), (30, 1.4)])
+    report = strict_bake(source, scene, 1, 30)
+    scaled = [w for w in report["warnings"] if "Scaled bones" in w]
+    assert len(scaled) == 1, report["warnings"]
+    assert "'spine' (1.4 at frame 30; scaled at frames 2-30)" in scaled[0]
+
+
+def test_a_bone_hidden_by_a_zero_scale_bakes_and_stays_hidden(walk):
+    scene, source = walk
+    report = strict_bake(source, scene, 1, 30)
+    plain = {frame: (scene.frame_set(frame), heads(source, NOT_TOE))[1] for frame in (10, 30)}
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    source.pose.bones["toe.L"].scale = (0.0, 0.0, 0.0)
+    report = strict_bake(source, scene, 1, 30)
+    assert ("Bones of 'Humanoid' hidden by a scale of 0 ('toe.L' at frames 1-30)"
+            in " ".join(report["warnings"]))
+    rig = bpy.data.objects["Humanoid_ragdoll"]
+    for frame in (10, 30):
+        scene.frame_set(frame)
+        for shown in (source, rig):
+            assert np.abs(np.array(shown.pose.bones["toe.L"].matrix)[:3, :3]).max() < 1e-6
+        assert np.abs(heads(source, NOT_TOE) - plain[frame]).max() < 0.05, "the others follow"
+
+
+NOT_TOE = ("hips", "head", "hand.L", "hand.R", "foot.L", "foot.R", "toe.R")
+
+
+def test_a_hidden_root_bone_is_refused_naming_it_and_the_frame(walk):
+    from active_ragdoll.physics import RagdollError
+
+    scene, source = walk
+    source.pose.bones["hips"].scale = (0.0, 0.0, 0.0)
+    with pytest.raises(RagdollError, match=r"At frame 1: Root bone 'hips' .* scaled to "
+                                           r"\(0, 0, 0\)"):
+        strict_bake(source, scene, 1, 10)
+
+
+def test_a_keyed_object_scale_is_named_with_its_frames_and_values(walk):
+    scene, source = walk
+    for axis in range(3):
+        walk_curve(source, "scale", axis, [(1, 1.0), (30, 1.5)])
+    scene.frame_set(1)
+    report = strict_bake(source, scene, 1, 30)
+    assert ("Armature 'Humanoid' changes its object scale over the bake (1 to 1.5; not 1 at "
+            "frames 2-30)" in " ".join(report["warnings"]))
+
+
+def test_a_keyed_non_uniform_object_scale_is_refused_naming_the_frames(walk):
+    from active_ragdoll.physics import RagdollError
+
+    scene, source = walk
+    walk_curve(source, "scale", 0, [(1, 1.0), (10, 1.0), (11, 2.0)])
+    scene.frame_set(1)
+    with pytest.raises(RagdollError, match=r"non-uniform world scale at frames 11-20 \(axis "
+                                           r"lengths \(2, 1, 1\) at frame 11\)"):
+        strict_bake(source, scene, 1, 20)
+
+
+def test_a_mirrored_armature_is_refused_showing_its_negative_scale(walk):
+    from active_ragdoll.physics import RagdollError
+
+    scene, source = walk
+    source.scale = (-1.0, 1.0, 1.0)
+    with pytest.raises(RagdollError, match=r"mirrored \(negative\) scale \(-1, 1, 1\)"):
+        strict_bake(source, scene, 1, 10)
+
+
+def test_a_mirrored_loads_copy_is_mirrored_as_the_load():
+    bpy.ops.wm.open_mainfile(filepath=LIFT_BLEND)
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    load = source.active_ragdoll.load.object
+    load.scale = (-1.0, 1.0, 1.0)
+    strict_bake(source, scene, 1, 30)
+    copy = bpy.data.objects[f"{load.name}_physics"]
+    for frame in (1, 30):
+        scene.frame_set(frame)
+        assert np.linalg.det(np.array(copy.matrix_world)[:3, :3]) == pytest.approx(-1, abs=1e-4)
+    scene.frame_set(1)
+    assert np.abs(np.array(copy.matrix_world) - np.array(load.matrix_world)).max() < 1e-3

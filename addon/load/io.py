@@ -11,6 +11,8 @@ from ..settings_io import read_settings
 
 LOAD_SUFFIX = "_physics"
 GRAB_PATH = "active_ragdoll.load.grab"
+# A mirrored load's copy keys the mirror-free part of its matrix; its delta scale mirrors it.
+MIRROR_X = np.diag([-1.0, 1.0, 1.0, 1.0])
 
 
 def grab_is_keyed(source):
@@ -101,6 +103,11 @@ def load_copy(source, load):
     return copy
 
 
+def _mirrored(obj):
+    """Whether ``obj``'s world matrix mirrors (a negative scale on an odd number of axes)."""
+    return np.linalg.det(np.array(obj.matrix_world)[:3, :3]) < 0
+
+
 def load_matrices(load, body_poses):
     """World matrices (..., 4, 4) of the load object for load-body world poses (..., 4, 4)."""
     original = bpy.data.objects[load.name]
@@ -110,11 +117,20 @@ def load_matrices(load, body_poses):
 def key_load_copy(source, load, body_poses, frames):
     """Key the simulated load on its copy (a new action ``<load>_physics``); returns the action.
 
+    The copy's delta transforms are cleared, but for a mirrored load, whose copy keys the
+    unmirrored matrix and is mirrored by its delta scale (-1, 1, 1): object keys cannot mirror.
+
     Args:
         body_poses: (F, 4, 4) world pose of the load body at each frame.
     """
     from ..action_writer import write_object_action
 
     copy = load_copy(source, load)
-    return write_object_action(copy, frames, load_matrices(load, body_poses),
-                               f"{load.name}{LOAD_SUFFIX}")
+    matrices = load_matrices(load, body_poses)
+    mirrored = _mirrored(bpy.data.objects[load.name])
+    copy.delta_location = copy.delta_rotation_euler = (0.0, 0.0, 0.0)
+    copy.delta_rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    copy.delta_scale = (-1.0, 1.0, 1.0) if mirrored else (1.0, 1.0, 1.0)
+    if mirrored:
+        matrices = matrices @ MIRROR_X
+    return write_object_action(copy, frames, matrices, f"{load.name}{LOAD_SUFFIX}")
