@@ -20,6 +20,7 @@ from .action_writer import build_action
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
 from .source_checks import evaluable
+from .source_constraints import mute_constraints
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -112,7 +113,9 @@ def _set_channel(source, path, values):
         holder[key] = type(holder[key])(values[0])
         return
     owner, attribute = path.rsplit(".", 1)
-    setattr(source.path_resolve(owner), attribute, values)
+    holder = source.path_resolve(owner)
+    array = hasattr(getattr(holder, attribute), "__len__")
+    setattr(holder, attribute, values if array else values[0])
 
 
 def animated_paths(source):
@@ -298,7 +301,7 @@ def _drop_locked(source, channelbag):
         path = curve.data_path
         if not path.startswith('pose.bones["') or path.endswith('"]'):
             continue
-        bone, channel = path[len('pose.bones["'):].split('"].')
+        bone, channel = path[len('pose.bones["'):].split('"].', 1)
         bone = bone.replace('\\"', '"').replace("\\\\", "\\")
         if bone not in locks:
             locks[bone] = locked_components(source.pose.bones[bone])
@@ -329,8 +332,10 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
     if not uses_controls(source):
         warnings = source_warnings(source, bridge.names, skip)
-        action = write_source_track(source, frames, source_channels(source, bridge, basis),
-                                    keep, skip)
+        channels = source_channels(source, bridge, basis)
+        warnings += mute_constraints(source, channels, len(frames),
+                                     json.loads(source.get(STATIC_KEY, "{}")))
+        action = write_source_track(source, frames, channels, keep, skip)
         return action.name, warnings, None
     pose = bridge.pose_from_basis(basis)
     position = {name: index for index, name in enumerate(bridge.names)}

@@ -225,3 +225,65 @@ def test_a_mirrored_loads_copy_is_mirrored_as_the_load():
         assert np.linalg.det(np.array(copy.matrix_world)[:3, :3]) == pytest.approx(-1, abs=1e-4)
     scene.frame_set(1)
     assert np.abs(np.array(copy.matrix_world) - np.array(load.matrix_world)).max() < 1e-3
+
+
+# Item 8: constraints on baked bones.
+
+BALL_BLEND = os.path.join(REPO, "sample_scenes", "ball_hit.blend")
+
+
+@pytest.fixture
+def ball_hit_with_ik():
+    """ball_hit.blend with an IK chain of two on forearm.L, its target where hand.L is at
+    frame 1, and a 10 kg ball at 10 m/s (the issue's reproduction)."""
+    from active_ragdoll.addon.settings_io import write_setting
+
+    bpy.ops.wm.open_mainfile(filepath=BALL_BLEND)
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    scene.frame_set(1)
+    target = bpy.data.objects.new("IK target", None)
+    scene.collection.objects.link(target)
+    target.location = source.matrix_world @ source.pose.bones["hand.L"].head
+    constraint = source.pose.bones["forearm.L"].constraints.new("IK")
+    constraint.target, constraint.chain_count = target, 2
+    for name, value in (("ball_mass_kg", 10.0), ("ball_speed_ms", 10.0)):
+        write_setting(source, name, value)
+    return scene, source, constraint
+
+
+def hand_distances(scene, source, frames):
+    """(F,) distance (m) of the source's hand.L from the physics rig's at ``frames``."""
+    rig = bpy.data.objects["Humanoid_ragdoll"]
+    distances = []
+    for frame in frames:
+        scene.frame_set(frame)
+        distances.append(np.linalg.norm(heads(source, ["hand.L"]) - heads(rig, ["hand.L"])))
+    return np.array(distances)
+
+
+def test_an_ik_chain_on_the_source_is_off_while_the_ragdoll_track_plays(ball_hit_with_ik):
+    from active_ragdoll.addon.source_bake import show_animation
+
+    scene, source, constraint = ball_hit_with_ik
+    report = strict_bake(source, scene, 1, 80)
+    muted = [w for w in report["warnings"] if "Constraints on baked bones" in w]
+    assert muted and "forearm.L 'IK' (ik, influence 1)" in muted[0], report["warnings"]
+    shown = hand_distances(scene, source, range(1, 81, 4))
+    assert shown.max() < 1e-4, "the source shows the physics"
+    assert not constraint.mute, "the constraint itself is not edited"
+    report = strict_bake(source, scene, 1, 80)
+    assert any("forearm.L 'IK' (ik, influence 1)" in w for w in report["warnings"])
+    assert hand_distances(scene, source, range(1, 81, 4)).max() < 1e-4, "so is a re-bake"
+    show_animation(source)
+    scene.frame_set(1)
+    assert constraint.influence == 1.0, "muting the track gives the IK back"
+    reached = heads(source, ["hand.L"])[0] - np.array(constraint.target.location)
+    assert np.linalg.norm(reached) < 0.01
+
+
+def test_skip_locked_channels_keeps_the_constraint_influence_keys(ball_hit_with_ik):
+    scene, source, constraint = ball_hit_with_ik
+    source.active_ragdoll.skip_locked_channels = True
+    source.pose.bones["forearm.L"].lock_location = (True, True, True)
+    strict_bake(source, scene, 1, 40)
+    assert hand_distances(scene, source, range(1, 41, 4)).max() < 1e-4
