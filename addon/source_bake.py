@@ -20,7 +20,7 @@ from .action_writer import build_action
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
 from .source_checks import evaluable
-from .source_constraints import mute_constraints
+from .source_constraints import hold_constraints, mute_constraints
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -333,9 +333,10 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     if not uses_controls(source):
         warnings = source_warnings(source, bridge.names, skip)
         channels = source_channels(source, bridge, basis)
-        warnings += mute_constraints(source, channels, len(frames),
-                                     json.loads(source.get(STATIC_KEY, "{}")))
+        muted, driven = mute_constraints(source, channels, len(frames),
+                                         json.loads(source.get(STATIC_KEY, "{}")))
         action = write_source_track(source, frames, channels, keep, skip)
+        warnings += driven + hold_constraints(source, frames[0], muted, animated_paths(source))
         return action.name, warnings, None
     pose = bridge.pose_from_basis(basis)
     position = {name: index for index, name in enumerate(bridge.names)}

@@ -4,13 +4,21 @@ Blender applies a bone's constraints after its keyed channels, so an IK chain (o
 constraint) on a baked bone moves it away from the keyed physics pose: the IK chain stays at
 its target. The Ragdoll strip therefore also keys the influence of each such constraint to 0,
 so the constraints are off exactly while (and as much as) the Ragdoll track plays; the
-constraints themselves are not edited. Their influence before the first bake is remembered
-with the strip's other channels that only it keys (source_bake.remember_static_channels):
-the add-on puts it back whenever it mutes the track (live preview, the next bake).
+constraints themselves are not edited. A property the NLA stops writing keeps its last value,
+so a second track just below the Ragdoll one, BASE_TRACK, holds each muted influence as it
+was before the bake: muting or deleting the Ragdoll track by any means gives the constraints
+back, and deleting both leaves them as they were.
 """
 
 import bpy
 import numpy as np
+
+from .action_writer import build_action
+
+BASE_TRACK = "Ragdoll Constraints"
+BASE_ACTION_SUFFIX = "_constraints_as_before"
+# On the base track's action: the name of the armature it holds the constraints of.
+BASE_KEY = "active_ragdoll_constraints_of"
 
 
 def _influence_path(bone, constraint):
@@ -20,8 +28,7 @@ def _influence_path(bone, constraint):
 
 def mute_constraints(source, channels, frame_count, remembered):
     """Add to ``channels`` an influence of 0 for every constraint that is on on a keyed bone
-    of ``source``; returns the warnings that name them (and the driven ones, which a key
-    cannot turn off).
+    of ``source``.
 
     Args:
         channels: {bone name: [(data path, (F, k) values)]} the Ragdoll strip keys; the
@@ -29,10 +36,14 @@ def mute_constraints(source, channels, frame_count, remembered):
         frame_count: F, the number of baked frames.
         remembered: {data path: [value]} the channels' values from before the first bake
             (a Ragdoll track that played has left its own values in them).
+
+    Returns:
+        ({influence path: (bone, the influence before the bake, what to call it)} of the
+        muted constraints, warnings naming the driven ones, which a key cannot turn off).
     """
     animation = source.animation_data
     driven = {driver.data_path for driver in (animation.drivers if animation else ())}
-    muted, kept = [], []
+    muted, kept = {}, []
     for bone in channels:
         for constraint in source.pose.bones[bone].constraints:
             path = _influence_path(bone, constraint.name)
@@ -43,17 +54,86 @@ def mute_constraints(source, channels, frame_count, remembered):
                 kept.append(f"{bone} '{constraint.name}'")
                 continue
             channels[bone].append((path, np.zeros((frame_count, 1))))
-            muted.append(f"{bone} '{constraint.name}' ({constraint.type.lower()}, influence "
-                         f"{influence:.3g})")
-    warnings = []
-    if muted:
-        warnings.append(
-            f"Constraints on baked bones of '{source.name}' would pull them off the physics: "
+            muted[path] = (bone, influence,
+                           f"{bone} '{constraint.name}' ({constraint.type.lower()}, "
+                           f"influence {influence:.3g})")
+    warnings = [] if not kept else [
+        f"Constraints with a driven influence on baked bones of '{source.name}' stay on and "
+        f"pull them off the physics: {', '.join(kept)} (drivers override the NLA)"]
+    return muted, warnings
+
+
+def hold_constraints(source, frame, muted, animated):
+    """Give the constraints ``muted`` their influence from before the bake in the track
+    BASE_TRACK, just below the Ragdoll track (the top one, just written): wherever the
+    Ragdoll track does not play (muted, deleted, its influence keyed down) they are as
+    before. An earlier bake's track is replaced; its constraints stay held.
+
+    Args:
+        frame: the first baked frame (the one key of each held channel).
+        muted: {influence path: (bone, influence, name)} (mute_constraints).
+        animated: data paths the armature's own animation writes (left to it).
+
+    Returns:
+        the warnings that name the muted constraints and say how they come back.
+    """
+    held = _take_held(source)
+    held.update((path, (bone, value)) for path, (bone, value, _) in muted.items())
+    held = {path: value for path, value in held.items()
+            if path not in animated and _resolves(source, path)}
+    tracks = source.animation_data.nla_tracks
+    below = len(tracks) >= 2
+    if held and below:
+        curves = {}
+        for path, (bone, influence) in sorted(held.items()):
+            curves.setdefault(bone, []).append((path, np.array([[influence]])))
+        action, slot = build_action(source.name, [frame], curves,
+                                    f"{source.name}{BASE_ACTION_SUFFIX}")
+        action[BASE_KEY] = source.name
+        track = tracks.new(prev=tracks[len(tracks) - 2])
+        track.name = BASE_TRACK
+        strip = track.strips.new(BASE_TRACK, int(frame), action)
+        strip.action_slot = slot
+        strip.blend_type = "REPLACE"
+        strip.extrapolation = "HOLD"
+    if not muted:
+        return []
+    named = [name for _, _, name in muted.values()]
+    return [f"Constraints on baked bones of '{source.name}' would pull them off the physics; "
             f"the Ragdoll strip keys their influence to 0 while it plays: "
-            f"{', '.join(muted[:8])}{', ...' if len(muted) > 8 else ''}. Muting or deleting "
-            "the track by hand leaves that influence at 0: set it back as listed here")
-    if kept:
-        warnings.append(
-            f"Constraints with a driven influence on baked bones of '{source.name}' stay on "
-            f"and pull them off the physics: {', '.join(kept)} (drivers override the NLA)")
-    return warnings
+            f"{', '.join(named[:8])}{', ...' if len(named) > 8 else ''}. " + (
+                f"The track '{BASE_TRACK}' below it holds their influence as before (muting "
+                "or deleting the Ragdoll track gives them back); delete it too to edit them"
+                if below else "Muting or deleting the track by hand leaves that influence at "
+                "0 (the add-on's own muting puts it back): set it back as listed")]
+
+
+def _take_held(source):
+    """{influence path: (bone, influence)} an earlier bake's BASE_TRACK holds; that track
+    and its action (when nothing else uses it) are removed."""
+    animation = source.animation_data
+    old = animation.nla_tracks.get(BASE_TRACK)
+    if old is None:
+        return {}
+    held = {}
+    actions = [strip.action for strip in old.strips if strip.action is not None
+               and strip.action.get(BASE_KEY) == source.name]
+    for strip in old.strips:
+        if strip.action not in actions:
+            continue
+        bag = strip.action.layers[0].strips[0].channelbag(strip.action_slot)
+        for curve in (bag.fcurves if bag is not None else ()):
+            held[curve.data_path] = (curve.group.name, curve.keyframe_points[0].co[1])
+    animation.nla_tracks.remove(old)
+    for action in actions:
+        if action.users == 0:
+            bpy.data.actions.remove(action)
+    return held
+
+
+def _resolves(source, path):
+    try:
+        source.path_resolve(path)
+    except ValueError:
+        return False
+    return True

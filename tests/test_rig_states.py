@@ -274,11 +274,33 @@ def test_an_ik_chain_on_the_source_is_off_while_the_ragdoll_track_plays(ball_hit
     report = strict_bake(source, scene, 1, 80)
     assert any("forearm.L 'IK' (ik, influence 1)" in w for w in report["warnings"])
     assert hand_distances(scene, source, range(1, 81, 4)).max() < 1e-4, "so is a re-bake"
+    assert [track.name for track in source.animation_data.nla_tracks] == [
+        "Walk", "Ragdoll Constraints", "Ragdoll"]
     show_animation(source)
     scene.frame_set(1)
     assert constraint.influence == 1.0, "muting the track gives the IK back"
     reached = heads(source, ["hand.L"])[0] - np.array(constraint.target.location)
     assert np.linalg.norm(reached) < 0.01
+
+
+@pytest.mark.parametrize("by_hand", ["mute", "delete", "delete both"])
+def test_the_ik_comes_back_when_the_ragdoll_track_is_muted_or_deleted_by_hand(
+        ball_hit_with_ik, by_hand):
+    scene, source, constraint = ball_hit_with_ik
+    constraint.influence = 0.75
+    strict_bake(source, scene, 1, 30)
+    scene.frame_set(10)
+    assert constraint.influence == 0.0
+    tracks = source.animation_data.nla_tracks
+    if by_hand == "mute":
+        tracks["Ragdoll"].mute = True
+    else:
+        tracks.remove(tracks["Ragdoll"])
+    scene.frame_set(11)
+    if by_hand == "delete both":
+        tracks.remove(tracks["Ragdoll Constraints"])
+        scene.frame_set(12)
+    assert constraint.influence == 0.75
 
 
 def test_skip_locked_channels_keeps_the_constraint_influence_keys(ball_hit_with_ik):
