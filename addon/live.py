@@ -93,7 +93,7 @@ def _end_renamed():
             continue
         _live_names.discard(name)
         _drop(name)
-        if source is not None:
+        if source is not None and source.active_ragdoll.live:
             source.active_ragdoll.live_error = (
                 f"Armature '{name}' was renamed '{source.name}' during live preview: the "
                 "preview stopped; turn it on again")
