@@ -113,8 +113,8 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
                                                              run.characters)):
         session.warnings += found[source.name] + _setting_warnings(session) + (
             animation_warnings(source, start, end, character.poses)) + scale_warnings(
-            source.name, session.bridge, frames, character.poses, reader.hidden[index],
-            reader.object_matrices[index])
+            source.name, session.bridge, session.layout.bones, frames, character.poses,
+            reader.hidden[index], reader.object_matrices[index])
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")

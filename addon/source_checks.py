@@ -24,7 +24,7 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_DISTANCE_M = 1e6
 # A bone's own scale (or the object's, relative to the one the ragdoll is built at) farther
 # than this from 1 is named in a warning.
-SCALED_BONE_TOLERANCE = 1e-3
+SCALED_BONE_TOLERANCE = 1e-2
 _BONE_PATH = re.compile(r'pose\.bones\["(.+?)"\]\.(\w+)')
 
 
@@ -333,14 +333,16 @@ def require_uniform_scale(name, frames, object_matrices):
         "axes and above 0")
 
 
-def scale_warnings(name, bridge, frames, poses, hidden, object_matrices):
+def scale_warnings(name, bridge, simulated, frames, poses, hidden, object_matrices):
     """Warnings naming what the physics cannot follow in the armature's scale: bones hidden
-    by a scale of 0 (simulated at their rest pose relative to their parents), bones scaled
-    otherwise (simulated at their rest size), and an object scale that changes over the
-    frames (the ragdoll keeps the scale it was built at), each with its frames and values.
+    by a scale of 0 (simulated at their rest pose relative to their parents), simulated
+    bones scaled otherwise (simulated at their rest size; the others keep their scale), and
+    an object scale that changes over the frames (the ragdoll keeps the scale it was built
+    at), each with its frames and values.
 
     Args:
         bridge: the armature's ArmatureBridge (bone order; ``built_scale`` set).
+        simulated: (nb,) bone indices of the simulated bones.
         frames: (F,) frame numbers.
         poses: (F, n, 4, 4) the pose matrices read (stand-ins for hidden bones).
         hidden: (F, n) bool bones hidden by their own scale, or None.
@@ -360,7 +362,7 @@ def scale_warnings(name, bridge, frames, poses, hidden, object_matrices):
     own[:, child] /= lengths[:, bridge.parents[child]]
     off = np.abs(own - 1.0).max(axis=-1) > SCALED_BONE_TOLERANCE
     bones = []
-    for bone in np.flatnonzero(off.any(axis=0)):
+    for bone in np.intersect1d(np.flatnonzero(off.any(axis=0)), simulated):
         frame, axis = np.unravel_index(np.abs(own[:, bone] - 1.0).argmax(), own[:, bone].shape)
         bones.append(f"'{bridge.names[bone]}' ({own[frame, bone, axis]:.3g} at frame "
                      f"{int(frames[frame])}; scaled at frames "

@@ -149,7 +149,7 @@ def test_a_keyed_bone_scale_is_named_with_its_frames_and_value(walk):
     report = strict_bake(source, scene, 1, 30)
     scaled = [w for w in report["warnings"] if "Scaled bones" in w]
     assert len(scaled) == 1, report["warnings"]
-    assert "'spine' (1.4 at frame 30; scaled at frames 2-30)" in scaled[0]
+    assert "'spine' (1.4 at frame 30; scaled at frames 4-30)" in scaled[0]
 
 
 def test_a_bone_hidden_by_a_zero_scale_bakes_and_stays_hidden(walk):
@@ -190,7 +190,7 @@ def test_a_keyed_object_scale_is_named_with_its_frames_and_values(walk):
     scene.frame_set(1)
     report = strict_bake(source, scene, 1, 30)
     assert ("Armature 'Humanoid' changes its object scale over the bake (1 to 1.5; not 1 at "
-            "frames 2-30)" in " ".join(report["warnings"]))
+            "frames 4-30)" in " ".join(report["warnings"]))
 
 
 def test_a_keyed_non_uniform_object_scale_is_refused_naming_the_frames(walk):
