@@ -14,11 +14,14 @@ import bpy
 import numpy as np
 
 from .action_writer import build_action
+from .bake_transaction import RETIRED_SUFFIX, after_commit, restore_attributes, restore_props
+from .bake_transaction import retire, undo
+from .physics_rig import REPLACED_ROLE, ROLE_KEY, is_tagged, tag
 
 BASE_TRACK = "Ragdoll Constraints"
 BASE_ACTION_SUFFIX = "_constraints_as_before"
-# On the base track's action: the name of the armature it holds the constraints of.
-BASE_KEY = "active_ragdoll_constraints_of"
+# The role (physics_rig.tag) of the base track's action.
+CONSTRAINTS_ROLE = "constraints_as_before"
 
 
 def _influence_path(bone, constraint):
@@ -67,7 +70,8 @@ def hold_constraints(source, frame, muted, animated):
     """Give the constraints ``muted`` their influence from before the bake in the track
     BASE_TRACK, just below the Ragdoll track (the top one, just written): wherever the
     Ragdoll track does not play (muted, deleted, its influence keyed down) they are as
-    before. An earlier bake's track is replaced; its constraints stay held.
+    before. An earlier bake's track is replaced; its constraints stay held. Found by the
+    tag on its action (physics_rig.tag), never by name; undone if the bake fails.
 
     Args:
         frame: the first baked frame (the one key of each held channel).
@@ -89,8 +93,9 @@ def hold_constraints(source, frame, muted, animated):
             curves.setdefault(bone, []).append((path, np.array([[influence]])))
         action, slot = build_action(source.name, [frame], curves,
                                     f"{source.name}{BASE_ACTION_SUFFIX}")
-        action[BASE_KEY] = source.name
+        tag(action, source, CONSTRAINTS_ROLE)
         track = tracks.new(prev=tracks[len(tracks) - 2])
+        undo(lambda: tracks.remove(track))
         track.name = BASE_TRACK
         strip = track.strips.new(BASE_TRACK, int(frame), action)
         strip.action_slot = slot
@@ -109,25 +114,27 @@ def hold_constraints(source, frame, muted, animated):
 
 
 def _take_held(source):
-    """{influence path: (bone, influence)} an earlier bake's BASE_TRACK holds; that track
-    and its action (when nothing else uses it) are removed."""
+    """{influence path: (bone, influence)} the tracks of earlier bakes' held constraints
+    hold; each is muted now and removed, with its actions, once the bake succeeds."""
     animation = source.animation_data
-    old = animation.nla_tracks.get(BASE_TRACK)
-    if old is None:
-        return {}
     held = {}
-    actions = [strip.action for strip in old.strips if strip.action is not None
-               and strip.action.get(BASE_KEY) == source.name]
-    for strip in old.strips:
-        if strip.action not in actions:
+    for track in list(animation.nla_tracks):
+        actions = [strip.action for strip in track.strips]
+        if not actions or not all(action is not None
+                                  and is_tagged(action, source, CONSTRAINTS_ROLE)
+                                  for action in actions):
             continue
-        bag = strip.action.layers[0].strips[0].channelbag(strip.action_slot)
-        for curve in (bag.fcurves if bag is not None else ()):
-            held[curve.data_path] = (curve.group.name, curve.keyframe_points[0].co[1])
-    animation.nla_tracks.remove(old)
-    for action in actions:
-        if action.users == 0:
-            bpy.data.actions.remove(action)
+        for strip in track.strips:
+            bag = strip.action.layers[0].strips[0].channelbag(strip.action_slot)
+            for curve in (bag.fcurves if bag is not None else ()):
+                held[curve.data_path] = (curve.group.name, curve.keyframe_points[0].co[1])
+        restore_attributes(track, "name", "mute")
+        track.name, track.mute = f"{BASE_TRACK}{RETIRED_SUFFIX}", True
+        after_commit(lambda track=track: animation.nla_tracks.remove(track))
+        for action in actions:
+            restore_props(action)
+            action[ROLE_KEY] = REPLACED_ROLE
+            retire(action)
     return held
 
 

@@ -309,3 +309,26 @@ def test_skip_locked_channels_keeps_the_constraint_influence_keys(ball_hit_with_
     source.pose.bones["forearm.L"].lock_location = (True, True, True)
     strict_bake(source, scene, 1, 40)
     assert hand_distances(scene, source, range(1, 41, 4)).max() < 1e-4
+
+
+@pytest.mark.parametrize("state", ["first bake", "rebake"])
+def test_a_failed_bake_with_muted_constraints_leaves_every_id_as_it_was(
+        ball_hit_with_ik, monkeypatch, state):
+    """The ball is keyed last, after the Ragdoll track and the constraints' track."""
+    from active_ragdoll.addon import bake as bake_module
+    from active_ragdoll.physics import RagdollError
+    from id_snapshot import diff, snapshot
+
+    scene, source, constraint = ball_hit_with_ik
+    if state == "rebake":
+        strict_bake(source, scene, 1, 30)
+    before = snapshot()
+    real = bake_module.write_object_action
+
+    def fails(*args, **kwargs):
+        real(*args, **kwargs)
+        raise RagdollError("failure injected by the test")
+    monkeypatch.setattr(bake_module, "write_object_action", fails)
+    with pytest.raises(RagdollError, match="injected"):
+        bake_module.bake(source, scene, 1, 30)
+    assert diff(before, snapshot()) == []
