@@ -23,6 +23,7 @@ from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components,
                           plan_controls, solve_controls, uses_controls)
 from .physics_rig import REPLACED_ROLE, ROLE_KEY, SOURCE_KEY, is_tagged, tag
 from .source_checks import evaluable
+from .source_constraints import CONSTRAINTS_ROLE, hold_constraints, mute_constraints
 
 TRACK = "Ragdoll"
 SOURCE_ACTION_SUFFIX = "_physics_source"
@@ -153,7 +154,9 @@ def _set_channel(source, path, values):
         holder[key] = type(holder[key])(values[0])
         return
     owner, attribute = path.rsplit(".", 1)
-    setattr(source.path_resolve(owner), attribute, values)
+    holder = source.path_resolve(owner)
+    array = hasattr(getattr(holder, attribute), "__len__")
+    setattr(holder, attribute, values if array else values[0])
 
 
 def animated_paths(source):
@@ -195,7 +198,7 @@ def ragdoll_track(source):
     return tracks[-1] if tracks else None
 
 
-def is_ragdoll_track(track, roles=(SOURCE_ROLE, KEPT_ROLE)):
+def is_ragdoll_track(track, roles=(SOURCE_ROLE, KEPT_ROLE, CONSTRAINTS_ROLE)):
     """Whether ``track`` is one a bake made (of this armature, or of the one it was
     duplicated from): all its strips show actions the bake tagged with one of ``roles``."""
     actions = [strip.action for strip in track.strips]
@@ -424,7 +427,7 @@ def _drop_locked(source, channelbag):
         path = curve.data_path
         if not path.startswith('pose.bones["') or path.endswith('"]'):
             continue
-        bone, channel = path[len('pose.bones["'):].split('"].')
+        bone, channel = path[len('pose.bones["'):].split('"].', 1)
         bone = bone.replace('\\"', '"').replace("\\\\", "\\")
         if bone not in locks:
             locks[bone] = locked_components(source.pose.bones[bone])
@@ -455,9 +458,13 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
     if not uses_controls(source):
         warnings = source_warnings(source, bridge.names, skip)
-        action, shown = write_source_track(source, frames,
-                                           source_channels(source, bridge, basis), keep, skip)
-        return action.name, warnings + shown, None
+        channels = source_channels(source, bridge, basis)
+        muted, driven = mute_constraints(source, channels, len(frames),
+                                         json.loads(source.get(STATIC_KEY, "{}")))
+        animated = animated_paths(source)
+        action, shown = write_source_track(source, frames, channels, keep, skip)
+        held = hold_constraints(source, frames[0], muted, animated)
+        return action.name, warnings + shown + driven + held, None
     pose = bridge.pose_from_basis(basis)
     position = {name: index for index, name in enumerate(bridge.names)}
     original_frame = scene.frame_current
