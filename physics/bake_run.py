@@ -34,6 +34,7 @@ import numpy as np
 from .config import SETTINGS
 from .features import FootPlacementFeature
 from .fallen import fallen_state
+from .projectile import check_launch, throw_warning
 from .feet_report import external_help, feet_figures, planted_feet
 from .recognition import role_report
 from .rejoin import moved_targets
@@ -133,8 +134,12 @@ def run_bake(simulations, frames, source, progress=None):
         RunResult.
 
     Raises:
-        RagdollError: when the simulation becomes unstable, or the source refuses a frame.
+        RagdollError: when the simulation becomes unstable, the source refuses a frame, or
+            a ball is thrown outside ``frames`` (physics.projectile.check_launch).
     """
+    for simulation in simulations:
+        for thrower in simulation.throwers:
+            check_launch(thrower.projectile, int(frames[0]), int(frames[-1]))
     progress = progress or (lambda fraction, text: None)
     interactive = bool(simulations[0].ragdoll.mocap_bodies) or any(
         simulation.interactive for simulation in simulations)
@@ -346,7 +351,10 @@ def physics_report(record, config):
     placement = next((feature for feature in simulation.features
                       if isinstance(feature, FootPlacementFeature)), None)
     feet = placement.placer if placement is not None else None
-    warnings = []
+    last_frame, fps = int(record.frames[-1]), 1.0 / ragdoll.frame_dt_s
+    warnings = [throw_warning(thrower.projectile, last_frame, fps)
+                for thrower in simulation.throwers]
+    warnings = [warning for warning in warnings if warning]
     limit = measures["divergence_limit_m"]
     if measures["diverged"]:
         warnings.append(

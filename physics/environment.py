@@ -67,7 +67,8 @@ def add_colliders(spec, colliders):
             parent = spec.worldbody.add_body(name=name, mocap=True, **placement)
             placement = {}
             mocap[collider.name] = name
-        geom = {"name": f"collider_{index}", "group": ENVIRONMENT_GROUP, **placement}
+        geom = {"name": f"collider_{index}", "group": ENVIRONMENT_GROUP, "info": collider.name,
+                **placement}
         if collider.kind == "plane":
             parent.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE,
                             size=[*collider.half_extents_m[:2], 1.0], **geom)
@@ -92,6 +93,14 @@ def add_colliders(spec, colliders):
             parent.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD,
                             hfieldname=f"collider_{index}_hfield", **geom)
     return mocap
+
+
+def collider_label(spec, geom_name):
+    """How a message names an environment geom of ``spec``: "the collider '<object>'" for a
+    scene collider (add_colliders keeps the object's name in the geom's info), else the
+    geom's own name ("the ground")."""
+    info = spec.geom(geom_name).info
+    return f"the collider '{info}'" if info else f"the {geom_name.replace('_', ' ')}"
 
 
 def check_collider_mesh(name, vertex_count, face_count):

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from .config import GRAVITY_MS2
+from .environment import ENVIRONMENT_GROUP, collider_label
 from .errors import RagdollError
 from .settings import Setting, by_name
 
@@ -58,6 +59,39 @@ class ProjectileSpec:
                 raise RagdollError(f"Ball '{self.name}': {error}") from None
 
 
+def check_launch(projectile, first_frame, last_frame):
+    """Raise RagdollError unless the ball is thrown inside the baked frames.
+
+    The run starts at ``first_frame`` and steps to ``last_frame``: a ball is released while
+    stepping into its launch frame, so that frame must be after the first and not after the
+    last (a ball never released would sit parked below the floor).
+    """
+    launch = projectile.launch_frame
+    if not first_frame < launch <= last_frame:
+        raise RagdollError(
+            f"Ball '{projectile.name}': its launch frame {launch} (ball_launch_frame) is outside "
+            f"the baked frames {first_frame}-{last_frame}, so it would never be thrown: set "
+            f"ball_launch_frame between {first_frame + 1} and {last_frame}, bake a range that "
+            "contains it, or turn the ball off")
+
+
+def arrival_frame(projectile, fps):
+    """Frame (float) at which the ball reaches its target: launch + distance / speed."""
+    return projectile.launch_frame + projectile.distance_m / projectile.speed_ms * fps
+
+
+def throw_warning(projectile, last_frame, fps):
+    """A warning when the ball cannot reach its target by ``last_frame``, else None."""
+    arrival = arrival_frame(projectile, fps)
+    if arrival <= last_frame:
+        return None
+    return (f"The ball '{projectile.name}' needs {projectile.distance_m:g} m "
+            f"(ball_distance_m) at {projectile.speed_ms:g} m/s (ball_speed_ms) to reach its "
+            f"target: it would arrive at frame {int(np.ceil(arrival))}, after the last baked "
+            f"frame {last_frame}, so it hits nothing; lower ball_distance_m, raise "
+            f"ball_speed_ms, or bake to frame {int(np.ceil(arrival))}")
+
+
 def add_projectile(spec, projectile, index, prefix="", slot=None):
     """Add the ball as a free body parked far below the world; returns its body name.
 
@@ -100,7 +134,8 @@ class Thrower:
     def before_frame(self, frame, facing_xy):
         """Park the ball, or launch it at ``frame`` == launch frame from in front."""
         data = self.simulation.data
-        if frame < self.projectile.launch_frame:
+        launch = self.projectile.launch_frame
+        if frame < launch or (frame > launch and not self.launched):
             data.qpos[self.qpos:self.qpos + 3] = self._parked
             data.qvel[self.dof:self.dof + 6] = 0.0
             return
@@ -117,6 +152,7 @@ class Thrower:
         data.qvel[self.dof:self.dof + 3] = velocity
         data.qvel[self.dof + 3:self.dof + 6] = 0.0
         mujoco.mj_forward(self.simulation.model, data)
+        self._check_clear_of_colliders(frame)
         self.launched = True
 
     def _check_clear_of_body(self, start):
@@ -127,3 +163,24 @@ class Thrower:
             raise RagdollError(
                 f"Ball '{self.projectile.name}' would start inside the character ("
                 f"{self.projectile.distance_m:g} m from its target): raise its distance")
+
+    def _check_clear_of_colliders(self, frame):
+        """Raise RagdollError when the ball, just placed, overlaps a collider (the ground
+        included): the contact would fling it away."""
+        data, model = self.simulation.data, self.simulation.model
+        reach = 2.0 * self.projectile.radius_m
+        for geom in range(model.ngeom):
+            body = model.geom_bodyid[geom]
+            if model.geom_group[geom] != ENVIRONMENT_GROUP or (
+                    body != 0 and model.body_mocapid[body] < 0):
+                continue
+            gap = mujoco.mj_geomDistance(model, data, geom, self.geom, reach, None)
+            if gap < 0.0:
+                projectile = self.projectile
+                raise RagdollError(
+                    f"Ball '{projectile.name}' would start {-gap:.3g} m inside "
+                    f"{collider_label(self.simulation.ragdoll.spec, model.geom(geom).name)} at "
+                    f"frame {frame}: with its radius of {projectile.radius_m:g} m "
+                    f"(ball_radius_m), {projectile.distance_m:g} m in front of its target "
+                    "(ball_distance_m), it overlaps it; lower ball_radius_m or change "
+                    "ball_distance_m")

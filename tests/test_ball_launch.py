@@ -1,0 +1,86 @@
+"""The thrown ball's launch is checked against the baked frames and the colliders (issue 26,
+item 11): a ball never thrown sat parked below the floor and was fired up through it, a ball
+overlapping the ground was flung away, and a throw that could not arrive went unsaid."""
+
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake
+from active_ragdoll.physics import RagdollError, Simulation, build_model
+from active_ragdoll.physics.projectile import PARKED_Z_M, ProjectileSpec
+from conftest import REPO
+from physics_helpers import body_index, standing_simulation
+from test_cli import run_cli
+
+BALL_HIT = os.path.join(REPO, "sample_scenes", "ball_hit.blend")
+
+
+def ball_hit(**ball):
+    """The ball_hit sample, opened, with ``ball`` settings set on the Humanoid's ball."""
+    bpy.ops.wm.open_mainfile(filepath=BALL_HIT)
+    source = bpy.data.objects["Humanoid"]
+    for key, value in ball.items():
+        setattr(source.active_ragdoll.ball, key, value)
+    return source, bpy.context.scene
+
+
+@pytest.mark.parametrize("ball, start", [({}, 60), ({"ball_launch_frame": 0}, None),
+                                         ({"ball_launch_frame": 1_000_000}, None)])
+def test_a_launch_outside_the_baked_frames_is_refused(ball, start):
+    source, scene = ball_hit(**ball)
+    with pytest.raises(RagdollError, match="ball_launch_frame.*outside the baked frames"):
+        bake(source, scene, frame_start=start)
+    assert "Humanoid_physics" not in bpy.data.actions
+
+
+def test_a_ball_that_starts_inside_the_ground_is_refused():
+    source, scene = ball_hit(ball_radius_m=10.0, ball_distance_m=20.0)
+    with pytest.raises(RagdollError, match="inside the (ground|collider).*ball_radius_m"):
+        bake(source, scene, 1, 60)
+
+
+@pytest.mark.parametrize("end, warned", [(50, True), (60, False)])
+def test_a_throw_that_cannot_arrive_in_the_baked_frames_is_warned(end, warned):
+    """Launched at 48, 2 m away at 8 m/s: it arrives at frame 54 of 24 fps."""
+    source, scene = ball_hit()
+    report = bake(source, scene, 1, end)
+    said = [w for w in report["warnings"] if "ball_distance_m" in w]
+    assert bool(said) == warned
+    if warned:
+        assert "frame 54" in said[0] and "after the last baked frame 50" in said[0]
+
+
+def test_a_far_ball_is_warned():
+    source, scene = ball_hit(ball_distance_m=1000.0)
+    report = bake(source, scene, 1, 60)
+    assert any("1000 m (ball_distance_m)" in w for w in report["warnings"])
+
+
+def test_a_ball_stepped_after_its_launch_frame_stays_parked():
+    """Stepping that starts after the launch (a preview scrubbed past it) keeps the ball
+    parked instead of leaving it free below the floor, where the ground flung it up."""
+    simulation, target = standing_simulation()
+    chest = body_index(simulation, "chest")
+    ball = ProjectileSpec("Ball", 0.5, 0.1, 8.0, 24, chest, 2.0)
+    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, 24, projectiles=[ball])
+    simulation = Simulation(ragdoll, simulation.config)
+    simulation.attach_world(None, [ball])
+    simulation.reset(30, target)
+    (thrower,) = simulation.throwers
+    heights = []
+    for _ in range(24):
+        simulation.step_frame(target, target)
+        heights.append(simulation.data.xpos[thrower.body][2])
+    assert max(heights) < 0.25 * PARKED_Z_M, "parked far below the floor"
+    assert np.ptp(heights) < 1e-6, "put back every frame"
+
+
+@pytest.mark.slow
+def test_the_command_line_refuses_a_launch_before_its_start(tmp_path):
+    out = tmp_path / "baked.blend"
+    result = run_cli("bake", BALL_HIT, "--start", "60", "--out", str(out))
+    assert result.returncode != 0 and not out.exists()
+    assert "ball_launch_frame" in result.stderr and "Traceback" not in result.stderr
