@@ -53,9 +53,7 @@ def read_collider(obj, warnings):
         return None
     matrix = np.array(obj.matrix_world)
     scale = np.linalg.norm(matrix[:3, :3], axis=0)
-    vertices = np.empty(len(mesh.vertices) * 3)
-    mesh.vertices.foreach_get("co", vertices)
-    local = vertices.reshape(-1, 3) * scale
+    local = face_vertices(obj, warnings) * scale
     low, high = local.min(axis=0), local.max(axis=0)
     centre, half = 0.5 * (low + high), 0.5 * (high - low)
     pose = orthonormal_frames(matrix)
@@ -70,6 +68,24 @@ def read_collider(obj, warnings):
     if kind == "plane":
         pose[:3, 3] = matrix[:3, :3] @ (np.append(centre[:2], high[2]) / scale) + matrix[:3, 3]
     return ColliderSpec(obj.name, kind, pose, half_extents_m=half, **fields)
+
+
+def face_vertices(obj, warnings):
+    """(k, 3) object-space coordinates of the vertices that the mesh's faces use, in mesh
+    order: loose vertices and edges have no surface to collide with, and in a convex hull
+    they would make an invisible wall; a warning names the object when it has any."""
+    mesh = obj.data
+    coordinates = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", coordinates)
+    corners = np.empty(len(mesh.loops), dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    used = np.unique(corners)
+    loose = len(mesh.vertices) - len(used)
+    if loose:
+        warnings.append(f"Collider '{obj.name}' has {loose} vertices that no face uses (loose "
+                        "vertices or edges): they are left out of its shape; delete them "
+                        "(Mesh > Clean Up > Delete Loose) or give them faces")
+    return coordinates.reshape(-1, 3)[used]
 
 
 def _classify(obj, local, low, high, half):
