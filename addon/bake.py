@@ -100,7 +100,7 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
-        sessions = build_sessions(sources, scene, configs)
+        sessions = build_sessions(sources, scene, configs, progress=progress)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:

@@ -208,7 +208,7 @@ def character_prefix(source):
     return f"{source.name}/"
 
 
-def build_sessions(sources, scene, configs=None, fps=None):
+def build_sessions(sources, scene, configs=None, fps=None, progress=None):
     """RagdollSessions of one or more armatures that share one MuJoCo world.
 
     They collide with each other, the scene's colliders and each other's loads. The world
@@ -220,6 +220,8 @@ def build_sessions(sources, scene, configs=None, fps=None):
         scene: the scene they are in (its colliders join the world).
         configs: one physics.RagdollConfig (or None: the armature's settings) per armature.
         fps: animation frame rate (default: the scene's).
+        progress: optional callable(fraction 0..1, text), told how reading the scene goes
+            (a big terrain takes seconds to sample).
 
     Raises:
         RagdollError: for an unusable armature, invalid settings, or an armature given twice.
@@ -234,14 +236,14 @@ def build_sessions(sources, scene, configs=None, fps=None):
     sessions = [RagdollSession.read(source, fps, config,
                                     character_prefix(source) if len(sources) > 1 else "")
                 for source, config in zip(sources, configs, strict=True)]
-    _build_world(sessions, scene, sources)
+    _build_world(sessions, scene, sources, progress)
     return sessions
 
 
-def _build_world(sessions, scene, sources):
+def _build_world(sessions, scene, sources, progress=None):
     """Compile one world of ``sessions`` (read from ``sources``) and hand each its part."""
     warnings = []
-    colliders, animated = read_colliders(scene, sources, warnings)
+    colliders, animated = read_colliders(scene, sources, warnings, progress)
     drag = max(session.drag for session in sessions)
     world = build_world([session.character(colliders) for session in sessions],
                         sessions[0].fps, colliders)

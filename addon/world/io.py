@@ -12,6 +12,7 @@ from ..armature_io import orthonormal_frames
 from ..physics_rig import SOURCE_KEY
 from ..settings_io import read_settings
 from .get_up_io import get_up_clips
+from .heights import ray_hits
 
 # A flat mesh this large in both directions is a floor: an (infinite) MuJoCo plane.
 FLOOR_SIZE_M = 10.0
@@ -43,8 +44,12 @@ def colliders_in(scene, sources):
             and id(obj.parent) not in own and id(obj) not in loads]
 
 
-def read_collider(obj, warnings):
-    """ColliderSpec of one mesh object (None, with a warning, when it cannot collide)."""
+def read_collider(obj, warnings, progress=None):
+    """ColliderSpec of one mesh object (None, with a warning, when it cannot collide).
+
+    Args:
+        progress: optional callable(fraction 0..1, text), told how a terrain's sampling goes.
+    """
     mesh = obj.data
     try:
         check_collider_mesh(obj.name, len(mesh.vertices), len(mesh.polygons))
@@ -58,7 +63,7 @@ def read_collider(obj, warnings):
     centre, half = 0.5 * (low + high), 0.5 * (high - low)
     pose = orthonormal_frames(matrix)
     pose[:3, 3] = matrix[:3, :3] @ (centre / scale) + matrix[:3, 3]
-    kind, fields = _classify(obj, local, low, high, half)
+    kind, fields = _classify(obj, local, low, high, half, progress)
     if kind == "hull":
         fields["vertices_m"] = local - centre
         if len(local) > HULL_VERTEX_LIMIT:
@@ -88,7 +93,7 @@ def face_vertices(obj, warnings):
     return coordinates.reshape(-1, 3)[used]
 
 
-def _classify(obj, local, low, high, half):
+def _classify(obj, local, low, high, half, progress):
     flat = half[2] < 1e-3
     if flat and min(half[0], half[1]) * 2 >= FLOOR_SIZE_M:
         return "plane", {}
@@ -100,30 +105,37 @@ def _classify(obj, local, low, high, half):
     obj.data.polygons.foreach_get("normal", normals)
     upward = np.mean(normals.reshape(-1, 3)[:, 2] > 0.3)
     if len(local) >= HEIGHTFIELD_MIN_VERTICES and upward > 0.9:
-        return "heightfield", {"heights_m": _sample_heights(obj, low, high)}
+        return "heightfield", {"heights_m": _sample_heights(obj, low, high, progress)}
     return "hull", {}
 
 
-def _sample_heights(obj, low, high):
-    """(rows, cols) heights of the mesh's top surface above its lowest point, by ray casts."""
+def _sample_heights(obj, low, high, progress=None):
+    """(rows, cols) heights of the mesh's top surface above its lowest point, by downward
+    rays every HEIGHTFIELD_CELL_M (addon/world/heights.py).
+
+    Args:
+        progress: optional callable(fraction 0..1, text).
+    """
     scale = np.linalg.norm(np.array(obj.matrix_world)[:3, :3], axis=0)
     cols = max(2, int(np.ceil((high[0] - low[0]) / HEIGHTFIELD_CELL_M)) + 1)
     rows = max(2, int(np.ceil((high[1] - low[1]) / HEIGHTFIELD_CELL_M)) + 1)
-    heights = np.full((rows, cols), low[2])
-    for row, y in enumerate(np.linspace(low[1], high[1], rows)):
-        for col, x in enumerate(np.linspace(low[0], high[0], cols)):
-            origin = np.array([x, y, high[2] + 1.0]) / scale
-            hit, location, _, _ = obj.ray_cast(origin, (0.0, 0.0, -1.0))
-            if hit:
-                heights[row, col] = location[2] * scale[2]
+    shown = None
+    if progress is not None:
+        def shown(fraction):
+            progress(0.0, f"terrain '{obj.name}' {fraction * 100:.0f}%")
+    hits = ray_hits(obj, np.linspace(low[0], high[0], cols) / scale[0],
+                    np.linspace(low[1], high[1], rows) / scale[1], (high[2] + 1.0) / scale[2],
+                    shown)
+    heights = np.where(np.isnan(hits), low[2], hits.astype(np.float64) * scale[2])
     return heights - 0.5 * (low[2] + high[2])
 
 
-def read_colliders(scene, sources, warnings):
-    """(ColliderSpecs, animated collider objects) of the scene around the armatures ``sources``."""
+def read_colliders(scene, sources, warnings, progress=None):
+    """(ColliderSpecs, animated collider objects) of the scene around the armatures ``sources``
+    (``progress``: see read_collider)."""
     specs, animated = [], []
     for obj in colliders_in(scene, sources):
-        spec = read_collider(obj, warnings)
+        spec = read_collider(obj, warnings, progress)
         if spec is None:
             continue
         if is_animated(obj):
