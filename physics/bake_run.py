@@ -362,10 +362,8 @@ def physics_report(record, config):
             f"than {limit:.2f} m above the animation's or moved faster than "
             f"{MAX_ROOT_SPEED_MS:g} m/s; lower kp, kd or the pin strength, or raise physics_hz")
     elif measures["left_animation_frame"] is not None:
-        warnings.append(
-            f"The root left the animation by more than {limit:.2f} m at frame "
-            f"{measures['left_animation_frame']} without falling: something held it back or "
-            "pushed it away; check the result")
+        warnings.append(_left_animation_warning(measures["left_animation_frame"], limit,
+                                                record.frames, targets.root_pos, fps))
     report = {
         "frame_start": int(record.frames[0]),
         "frame_end": int(record.frames[-1]),
@@ -407,3 +405,29 @@ def physics_report(record, config):
         warnings.append(f"The hands never reached the load '{carry['object']}' while grab "
                         "was on: it was not lifted")
     return report, warnings
+
+
+def _left_animation_warning(left_frame, limit_m, frames, root_pos, fps):
+    """Why the root left the animation at ``left_frame``: the animation's root jumping
+    faster than MAX_ROOT_SPEED_MS at or before it (a loop starting over, a cut), which no
+    body can follow, else something in the world.
+
+    Args:
+        frames: (F,) frame numbers; root_pos: (F, 3) the animation's root positions, m.
+    """
+    steps = np.linalg.norm(np.diff(root_pos, axis=0), axis=-1)
+    jumps = np.nonzero(steps * fps > MAX_ROOT_SPEED_MS)[0]
+    before = jumps[frames[jumps + 1] <= left_frame]
+    if not len(before):
+        return (f"The root left the animation by more than {limit_m:.2f} m at frame "
+                f"{left_frame} without falling: something held it back or pushed it away; "
+                "check the result")
+    jump = before[-1]
+    more = len(jumps) - 1
+    again = f", and {more} more time{'s' if more > 1 else ''}" if more else ""
+    return (f"The animation's root jumps {steps[jump]:.2f} m from frame {frames[jump]} to "
+            f"{frames[jump + 1]} (a loop that starts over, or a cut){again}: the ragdoll "
+            "cannot follow a jump, so it left the "
+            f"animation by more than {limit_m:.2f} m at frame {left_frame}; bake each loop on "
+            "its own, or make the loop carry on where it ends (a Cycles modifier's Repeat with "
+            "Offset on the root's location)")
