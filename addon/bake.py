@@ -15,6 +15,7 @@ from ..physics.bake_run import physics_report, run_bake
 from . import live
 from .action_writer import write_bone_action, write_object_action
 from .armature_io import basis_channels, require_armature
+from .clip_rate import clip_rate_warnings
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .ball.io import ball_object
 from .frame_reader import FrameReader
@@ -110,7 +111,8 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
             scene.frame_set(original_frame)
     for session, source, character in zip(sessions, sources, run.characters):
         session.warnings += found[source.name] + _setting_warnings(session) + (
-            animation_warnings(source, start, end, character.poses))
+            animation_warnings(source, start, end, character.poses)) + (
+            clip_rate_warnings(source, session.fps))
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
