@@ -41,9 +41,10 @@ def check_outputs(inputs, outputs):
         (label, path), (other_label, other) = clash
         raise UsageError(f"{label} '{path}' is the same file as {other_label} '{other}': "
                          f"it would be overwritten; choose another {label}")
-    for _, path in outputs:
-        if os.path.isdir(path):
-            raise RagdollError(f"Cannot write '{path}': it is a folder")
+    for label, path in outputs:
+        if os.path.isdir(path) or path.endswith(tuple(filter(None, (os.sep, os.altsep)))):
+            raise UsageError(f"{label} '{path}' is a folder: give the name of the file to "
+                             "write (in it, or beside it)")
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
             raise RagdollError(f"Cannot write '{path}': the folder '{folder}' does not exist")

@@ -115,11 +115,15 @@ class LoadSpec:
                                "it must be a number >= 0")
         if self.half_extents_m is None and self.hull_vertices_m is None:
             raise ValueError("LoadSpec needs half_extents_m or hull_vertices_m")
-        size = self.half_extents_m if self.half_extents_m is not None else np.ptp(
-            self.hull_vertices_m, axis=0)
-        if not np.all(np.asarray(size) > 1e-4):
-            raise RagdollError(f"Load '{self.name}' is flat or empty ({size}): give it a "
-                               "volume to be carried")
+        box = self.half_extents_m is not None
+        size = (np.asarray(self.half_extents_m) if box
+                else np.ptp(self.hull_vertices_m, axis=0))
+        if not np.all(size > 1e-4):
+            shown = " x ".join(f"{100 * float(length):.3g}" for length in
+                               (2.0 * size if box else size))
+            raise RagdollError(f"Load '{self.name}' is flat or empty ({shown} cm along its x, "
+                               "y and z): give it a thickness in every direction to be "
+                               "carried")
 
 
 def add_load(spec, load, hand_names, prefix=""):
