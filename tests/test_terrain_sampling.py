@@ -70,3 +70,27 @@ def test_a_bake_shows_how_the_terrain_sampling_goes(empty_scene, monkeypatch):
     bake(source, empty_scene, progress=lambda fraction, text: shown.append(text))
     sampling = [text for text in shown if text.startswith("terrain 'Grid'")]
     assert len(sampling) == 3 and sampling[-1] == "terrain 'Grid' 100%"
+
+
+def test_live_preview_samples_the_terrain_inside_its_frame_handler():
+    """The live preview builds its world in frame_change_post: sampling there works too and
+    leaves nothing behind."""
+    import os
+
+    from active_ragdoll.addon import live
+    from conftest import REPO
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "terrain.blend"))
+    scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
+    before = {(type(block).__name__, block.name) for block in bpy.data.user_map()}
+    scene.frame_set(1)
+    bpy.ops.ragdoll.live(armature=source.name)
+    for frame in range(2, 24):
+        scene.frame_set(frame)
+    session = live.live_session(source.name)
+    assert any(collider.kind == "heightfield" for collider in session.colliders)
+    assert session.simulation.frame == 23
+    added = {(type(block).__name__, block.name)
+             for block in bpy.data.user_map()} - before
+    assert not any(name.startswith(heights._TEMPORARY) for _, name in added)
+    bpy.ops.ragdoll.live(armature=source.name)
