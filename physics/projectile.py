@@ -132,7 +132,9 @@ class Thrower:
         self.launched = False
 
     def before_frame(self, frame, facing_xy):
-        """Park the ball, or launch it at ``frame`` == launch frame from in front."""
+        """Park the ball, or launch it at ``frame`` == launch frame from in front; a ball
+        stepped past its launch frame without being thrown (stepping began after it) stays
+        parked."""
         data = self.simulation.data
         launch = self.projectile.launch_frame
         if frame < launch or (frame > launch and not self.launched):
