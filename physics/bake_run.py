@@ -424,10 +424,10 @@ def _left_animation_warning(left_frame, limit_m, frames, root_pos, fps):
                 "check the result")
     jump = before[-1]
     more = len(jumps) - 1
-    again = f", and {more} more time{'s' if more > 1 else ''}" if more else ""
-    return (f"The animation's root jumps {steps[jump]:.2f} m from frame {frames[jump]} to "
-            f"{frames[jump + 1]} (a loop that starts over, or a cut){again}: the ragdoll "
-            "cannot follow a jump, so it left the "
-            f"animation by more than {limit_m:.2f} m at frame {left_frame}; bake each loop on "
-            "its own, or make the loop carry on where it ends (a Cycles modifier's Repeat with "
-            "Offset on the root's location)")
+    again = (f"; it jumps {more} more time{'s' if more > 1 else ''} in the baked frames"
+             if more else "")
+    return (f"The root left the animation by more than {limit_m:.2f} m at frame {left_frame} "
+            f"because the animation's root jumps {steps[jump]:.2f} m from frame "
+            f"{frames[jump]} to {frames[jump + 1]} (a loop that starts over, or a cut{again}), "
+            "which no body can follow; bake each loop on its own, or make the loop carry on "
+            "where it ends (a Cycles modifier's Repeat with Offset on the root's location)")
