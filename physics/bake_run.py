@@ -35,7 +35,7 @@ from .config import SETTINGS
 from .features import FootPlacementFeature
 from .fallen import fallen_state
 from .feet_report import external_help, feet_figures, pelvis_path, planted_feet
-from .projectile import check_launch, throw_warning
+from .projectile import throw_warning
 from .recognition import role_report
 from .rejoin import moved_targets
 from .simulation import target_from_world
@@ -134,12 +134,8 @@ def run_bake(simulations, frames, source, progress=None):
         RunResult.
 
     Raises:
-        RagdollError: when the simulation becomes unstable, the source refuses a frame, or
-            a ball is thrown outside ``frames`` (physics.projectile.check_launch).
+        RagdollError: when the simulation becomes unstable, or the source refuses a frame.
     """
-    for simulation in simulations:
-        for thrower in simulation.throwers:
-            check_launch(thrower.projectile, int(frames[0]), int(frames[-1]))
     progress = progress or (lambda fraction, text: None)
     interactive = bool(simulations[0].ragdoll.mocap_bodies) or any(
         simulation.interactive for simulation in simulations)
@@ -351,8 +347,9 @@ def physics_report(record, config):
     placement = next((feature for feature in simulation.features
                       if isinstance(feature, FootPlacementFeature)), None)
     feet = placement.placer if placement is not None else None
-    last_frame, fps = int(record.frames[-1]), 1.0 / ragdoll.frame_dt_s
-    warnings = [throw_warning(thrower.projectile, last_frame, fps)
+    first_frame, last_frame = int(record.frames[0]), int(record.frames[-1])
+    fps = 1.0 / ragdoll.frame_dt_s
+    warnings = [throw_warning(thrower.projectile, first_frame, last_frame, fps)
                 for thrower in simulation.throwers]
     warnings = [warning for warning in warnings if warning]
     limit = measures["divergence_limit_m"]

@@ -59,29 +59,26 @@ class ProjectileSpec:
                 raise RagdollError(f"Ball '{self.name}': {error}") from None
 
 
-def check_launch(projectile, first_frame, last_frame):
-    """Raise RagdollError unless the ball is thrown inside the baked frames.
-
-    The run starts at ``first_frame`` and steps to ``last_frame``: a ball is released while
-    stepping into its launch frame, so that frame must be after the first and not after the
-    last (a ball never released would sit parked below the floor).
-    """
-    launch = projectile.launch_frame
-    if not first_frame < launch <= last_frame:
-        raise RagdollError(
-            f"Ball '{projectile.name}': its launch frame {launch} (ball_launch_frame) is outside "
-            f"the baked frames {first_frame}-{last_frame}, so it would never be thrown: set "
-            f"ball_launch_frame between {first_frame + 1} and {last_frame}, bake a range that "
-            "contains it, or turn the ball off")
-
-
 def arrival_frame(projectile, fps):
     """Frame (float) at which the ball reaches its target: launch + distance / speed."""
     return projectile.launch_frame + projectile.distance_m / projectile.speed_ms * fps
 
 
-def throw_warning(projectile, last_frame, fps):
-    """A warning when the ball cannot reach its target by ``last_frame``, else None."""
+def throw_warning(projectile, first_frame, last_frame, fps):
+    """A warning when the ball is not thrown in the baked frames or cannot reach its target
+    by the last one, else None.
+
+    The run starts at ``first_frame`` and steps to ``last_frame``: a ball is released while
+    stepping into its launch frame, so that frame must be after the first and not after the
+    last; a ball that is not released stays parked below the floor (Thrower).
+    """
+    launch = projectile.launch_frame
+    if not first_frame < launch <= last_frame:
+        return (f"The ball '{projectile.name}' is thrown at frame {launch} "
+                f"(ball_launch_frame), outside the baked frames {first_frame}-{last_frame}: "
+                f"it is not thrown in this bake; set ball_launch_frame between "
+                f"{first_frame + 1} and {last_frame}, bake a range that contains it, or turn "
+                "the ball off")
     arrival = arrival_frame(projectile, fps)
     if arrival <= last_frame:
         return None

@@ -1,6 +1,7 @@
 """The thrown ball's launch is checked against the baked frames and the colliders (issue 26,
-item 11): a ball never thrown sat parked below the floor and was fired up through it, a ball
-overlapping the ground was flung away, and a throw that could not arrive went unsaid."""
+item 11): a ball never thrown was left free below the floor and the ground fired it up
+through the world, a ball overlapping the ground was flung away, and a launch outside the
+baked frames or a throw that could not arrive went unsaid."""
 
 import os
 
@@ -27,13 +28,27 @@ def ball_hit(**ball):
     return source, bpy.context.scene
 
 
-@pytest.mark.parametrize("ball, start", [({}, 60), ({"ball_launch_frame": 0}, None),
-                                         ({"ball_launch_frame": 1_000_000}, None)])
-def test_a_launch_outside_the_baked_frames_is_refused(ball, start):
+def ball_heights(scene, first, last):
+    """(frames,) z of the ball's shown object over frames ``first``-``last``, as baked."""
+    (shown,) = [obj for obj in bpy.data.objects if obj.get("active_ragdoll_projectile")]
+    heights = []
+    for frame in range(first, last + 1):
+        scene.frame_set(frame)
+        heights.append(shown.matrix_world.translation.z)
+    return np.array(heights)
+
+
+@pytest.mark.parametrize("ball, start, end", [({}, 60, 120), ({"ball_launch_frame": 0}, 1, 60),
+                                              ({"ball_launch_frame": 1_000_000}, 1, 60),
+                                              ({}, 1, 40)])
+def test_a_launch_outside_the_baked_frames_is_warned_and_the_ball_stays_parked(ball, start,
+                                                                              end):
     source, scene = ball_hit(**ball)
-    with pytest.raises(RagdollError, match="ball_launch_frame.*outside the baked frames"):
-        bake(source, scene, frame_start=start)
-    assert "Humanoid_physics" not in bpy.data.actions
+    report = bake(source, scene, start, end)
+    (said,) = [w for w in report["warnings"] if "ball_launch_frame" in w]
+    assert f"outside the baked frames {start}-{end}" in said and "not thrown" in said
+    assert ball_heights(scene, start, end).max() < 0.25 * PARKED_Z_M, "parked below the floor"
+    assert not report["impacts"]
 
 
 def test_a_ball_that_starts_inside_the_ground_is_refused():
@@ -79,8 +94,8 @@ def test_a_ball_stepped_after_its_launch_frame_stays_parked():
 
 
 @pytest.mark.slow
-def test_the_command_line_refuses_a_launch_before_its_start(tmp_path):
+def test_the_command_line_warns_of_a_launch_before_its_start(tmp_path):
     out = tmp_path / "baked.blend"
     result = run_cli("bake", BALL_HIT, "--start", "60", "--out", str(out))
-    assert result.returncode != 0 and not out.exists()
-    assert "ball_launch_frame" in result.stderr and "Traceback" not in result.stderr
+    assert result.returncode == 0 and out.is_file()
+    assert "ball_launch_frame" in result.stdout + result.stderr
