@@ -2,7 +2,6 @@
 120 fps clip keyed one key per frame plays at a fifth of its speed in a 24 fps scene, and
 the bake said nothing."""
 
-import bpy
 import pytest
 
 from active_ragdoll.addon.bake import bake

@@ -3,7 +3,6 @@ item 13): a 1M-face terrain took 33 s of one Python ray cast per 5 cm, without a
 
 import bpy
 import numpy as np
-import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.world import heights
