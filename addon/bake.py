@@ -15,6 +15,7 @@ from ..physics.bake_run import physics_report, run_bake
 from . import live
 from .action_writer import write_bone_action, write_object_action
 from .armature_io import basis_channels, require_armature
+from .clip_rate import clip_rate_warnings
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .bake_transaction import transaction
 from .ball.io import ball_object
@@ -116,7 +117,7 @@ def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=Non
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
-        sessions = build_sessions(sources, scene, configs)
+        sessions = build_sessions(sources, scene, configs, progress=progress)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:
@@ -129,7 +130,8 @@ def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=Non
         session.warnings += found[source.name] + _setting_warnings(session) + (
             animation_warnings(source, start, end, character.poses)) + scale_warnings(
             source.name, session.bridge, session.layout.bones, frames, character.poses,
-            reader.hidden[index], reader.object_matrices[index])
+            reader.hidden[index], reader.object_matrices[index]) + (
+            clip_rate_warnings(source, session.fps))
 
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
