@@ -209,7 +209,8 @@ def _read_and_simulate(simulations, frames, source, progress):
         source.read(start + 1 if start else 0, stop + 1)
         targets = [source.targets(c, start, stop + 1) for c in range(len(simulations))]
         if not start:
-            world.reset(int(frames[0]), [target[0] for target in targets])
+            world.reset(int(frames[0]), [target[0] for target in targets],
+                        [target[1] for target in targets])
             record_logs()
         return world.control_rows([t[:-1] for t in targets], [t[1:] for t in targets])
 
@@ -260,7 +261,8 @@ def _simulate_interactive(simulations, frames, characters, collider_poses, progr
     world = simulations[0].world
     records = [CharacterRecord(simulation, frames, character)
                for simulation, character in zip(simulations, characters)]
-    world.reset(int(frames[0]), [character.targets[0] for character in characters])
+    world.reset(int(frames[0]), [character.targets[0] for character in characters],
+                [character.targets[1] for character in characters])
     for record in records:
         record.record(0)
     planned = _PlannedRows(world, characters)
@@ -313,7 +315,8 @@ def _simulate(simulations, frames, characters, progress, chunk_rows=256):
     world = simulations[0].world
     records = [CharacterRecord(simulation, frames, character)
                for simulation, character in zip(simulations, characters)]
-    world.reset(int(frames[0]), [character.targets[0] for character in characters])
+    world.reset(int(frames[0]), [character.targets[0] for character in characters],
+                [character.targets[1] for character in characters])
     record_logs = _log_recorder(records)
     record_logs()
     for start, stop in chunk_bounds(len(frames), len(simulations), chunk_rows, chunk_rows):

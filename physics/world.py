@@ -76,15 +76,27 @@ class World:
         self._roller = rollout.Rollout(nthread=0)  # steps in the calling thread
         self._warning_counts = self._divergence_warning_count()
 
-    def reset(self, frame, targets):
-        """Put every character exactly in its target pose (one TargetPose each), at rest.
+    def reset(self, frame, targets, next_targets=None):
+        """Put every character exactly in its target pose (one TargetPose each), at rest, or
+        moving as the animation moves from ``targets`` to ``next_targets`` (one frame on).
+
+        A motion-capture clip starts mid-stride: a walker started at rest lags its animation
+        by the distance it takes the legs to reach the walk's speed, and never makes it up.
 
         Raises:
             RagdollError: when two characters start inside each other.
         """
         mujoco.mj_resetData(self.model, self.data)
+        if next_targets is not None:
+            for simulation, target in zip(self.simulations, next_targets, strict=True):
+                simulation.place(target)
+            following = self.data.qpos.copy()
         for simulation, target in zip(self.simulations, targets, strict=True):
             simulation.place(target)
+        if next_targets is not None:
+            frame_dt = self.simulations[0].ragdoll.frame_dt_s
+            mujoco.mj_differentiatePos(self.model, self.data.qvel, frame_dt, self.data.qpos,
+                                       following)
         mujoco.mj_forward(self.model, self.data)
         self.frame = frame
         self._reset_frame = frame
