@@ -84,7 +84,9 @@ class TrackingLog:
         self.recorded += 1
 
     def _record_help(self, index):
-        """The external wrench on the character and the ground's vertical force on its soles.
+        """The external wrench on the character and the ground's vertical force on it: on
+        every body that touches the ground or a collider (soles, hands, knees, back), not the
+        load it carries or a ball.
 
         Joint actuators and joint damping act between bodies; only the root pin, the bone
         pins and the root's own damping act from outside, and they are exactly the
@@ -105,7 +107,8 @@ class TrackingLog:
             soles = self._is_sole[pairs[:, first]]
             touching = soles >= 0
             self.sole_contact[index, soles[touching]] = True
-            for contact in np.flatnonzero(touching & self._ground[pairs[:, second]]):
+            supporting = self._own_geom[pairs[:, first]] & self._ground[pairs[:, second]]
+            for contact in np.flatnonzero(supporting):
                 mujoco.mj_contactForce(model, data, int(contact), self._contact_force)
                 frame = data.contact.frame[contact].reshape(3, 3)
                 vertical += abs(float(frame.T @ self._contact_force[:3] @ [0.0, 0.0, 1.0]))

@@ -1,0 +1,46 @@
+"""The ground's share of the weight counts every body that touches the ground, not only soles.
+
+A body lying on the floor, a crawl on hands and knees, a get-up from the ground: the ground
+carries them through the back, hips, hands and knees. Counting only the soles reported a
+body lying still as carried by nothing.
+"""
+
+import numpy as np
+import pytest
+
+from active_ragdoll.physics import RagdollConfig, Simulation, build_model, plan_bodies
+from active_ragdoll.physics import target_from_world
+from active_ragdoll.physics.config import GRAVITY_MS2
+from active_ragdoll.physics.tracking import TrackingLog
+from humanoid_data import make_skeleton
+from physics_helpers import FPS
+
+FRAMES = 72
+
+
+def lying_log():
+    """TrackingLog of the limp test humanoid (no pin, no joint springs) dropped on its back
+    from 10 cm above the floor and left to lie for FRAMES frames."""
+    config = RagdollConfig(pin_strength=0.0, kp=0.0)
+    skeleton = make_skeleton()
+    ragdoll = build_model(plan_bodies(skeleton, config.total_mass_kg), config, FPS)
+    simulation = Simulation(ragdoll, config)
+    on_back = np.eye(4)
+    on_back[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    lying = on_back @ skeleton.rest_world
+    lying[:, 2, 3] += 0.1 - lying[:, 2, 3].min() + 0.1
+    target = target_from_world(ragdoll, lying)
+    simulation.reset(1, target)
+    log = TrackingLog(simulation, np.arange(2, FRAMES + 2))
+    for _ in range(FRAMES):
+        simulation.step_frame(target, target)
+        log.record()
+    return simulation, log
+
+
+def test_a_body_lying_on_the_floor_is_carried_by_the_ground():
+    simulation, log = lying_log()
+    weight = simulation.model.body_mass[simulation.ragdoll.body_ids].sum() * GRAVITY_MS2
+    settled = log.ground_force_n[-24:] / weight
+    assert settled.mean() == pytest.approx(1.0, abs=0.05)
+    assert not log.sole_contact[-24:].all(axis=1).any(), "it lies, it does not stand"
