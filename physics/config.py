@@ -45,6 +45,13 @@ SETTINGS = (
             "applies from outside (at least the assist); the stance legs make the rest",
             source="the lift sample: with the legs turning the pelvis (0.1) a 30 kg box "
                    "tipped the trunk forward and the carrier fell (docs/DESIGN.md)"),
+    Setting("leg_pull", 0.0, 0.0, 1.0, "fraction", "Leg Pull",
+            "Share of the pull toward the animated path that the stance feet make through "
+            "friction (joint torques, no outside force); helps motion capture that drifts "
+            "behind its animation, at the cost of more foot slip",
+            source="the motion-capture corpus (docs/CORPUS.md): at 1 the walks' pelvis error "
+                   "falls from 15-41 cm to 2-9 cm, the stairs sample's slip doubles, so it is "
+                   "off by default"),
     Setting("physics_hz", 600.0, 60.0, 10000.0, "Hz", "Physics Rate",
             "Requested physics steps per second; rounded so whole steps fill each frame",
             source=WALK_TUNED),
@@ -94,6 +101,7 @@ class RagdollConfig:
     pin_strength: float = SETTINGS_BY_NAME["pin_strength"].default
     assist: float = SETTINGS_BY_NAME["assist"].default
     turn_assist: float = SETTINGS_BY_NAME["turn_assist"].default
+    leg_pull: float = SETTINGS_BY_NAME["leg_pull"].default
     physics_hz: float = SETTINGS_BY_NAME["physics_hz"].default
     bone_gain: dict = field(default_factory=dict)
     bone_pin: dict = field(default_factory=dict)

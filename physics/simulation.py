@@ -142,7 +142,8 @@ class Simulation:
             config = config.with_values(assist=1.0, turn_assist=1.0)
         if self.support is not None:
             self.support.set_share(balance * (1.0 - config.assist),
-                                   balance * (1.0 - max(config.assist, config.turn_assist)))
+                                   balance * (1.0 - max(config.assist, config.turn_assist)),
+                                   balance * (1.0 - config.assist) * config.leg_pull)
         self._root_assist = self._root_assist_key = None
         self.write_root_pin(config.assist if self.help_limit is None else self.help_limit)
 
@@ -342,7 +343,7 @@ class Simulation:
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return
-            wanted = self.config.assist if self.support.stance.any() else max(
+            wanted = self.config.assist if self.support.touching else max(
                 self.config.assist, LOST_CONTACT_ASSIST)
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))

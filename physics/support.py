@@ -19,8 +19,13 @@ touch the ground:
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more. The pelvis's horizontal position is left to the joint servos
-and the pin's share: pushing it through the feet made them skate (docs/DESIGN.md). While no
-sole touches the ground the pin takes over (LOST_CONTACT_ASSIST).
+and the pin's share by default; ``leg_pull`` (physics.config) has the stance feet push the
+body's centre of mass toward the animation's as well, through the legs' joints by the
+transposed positional Jacobian of the sole, each foot within a share of the friction its
+measured contact force allows (docs/DESIGN.md: it keeps motion capture on its path and
+doubles the stairs sample's slip). While nothing of the body touches the ground or a
+collider the pin takes over (LOST_CONTACT_ASSIST); hands, knees or a back on the ground
+count as touching, as the crawl and the get-ups need.
 """
 
 import mujoco
@@ -54,6 +59,13 @@ LEG_SPRING_LEAD_S = 2.0 * LEG_SPRING_DAMPING_RATIO / (2.0 * np.pi * LEG_SPRING_H
 # degrees counted as 60 (a leg that far over would throw the body sideways).
 MIN_LEG_UPRIGHT = 0.5
 LEG_ROLES = ("thigh", "shin", "foot", "toe")
+# The leg pull (``leg_pull``): a critically damped spring of this natural frequency on the
+# body's mass, from its centre of mass to the animation's, horizontal only; each stance
+# foot pushes at most this share of its contact's normal force (the friction coefficient
+# is 1). Set once per frame. Chosen on the corpus's walks: 1-2 Hz left them 11-31 cm behind,
+# 0.8 of the normal force slid the feet 1.5 cm per frame (docs/DESIGN.md).
+PULL_HZ = 3.0
+PULL_FRICTION_SHARE = 0.6
 # Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
 # carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
 # at assist 1, where the pin carries the body and the joints hold the legs under it. At full
@@ -106,23 +118,34 @@ class LegSupport:
         self.feet = np.array([leg["foot"] for leg in legs], dtype=int)
         self._springs = ragdoll.leg_springs
         self._jacr = np.zeros((3, model.nv))
+        self._jacp = np.zeros((3, model.nv))
+        self._body_fraction = model.body_mass[ragdoll.body_ids] / self.mass_kg
+        self._own_geom = np.zeros(model.ngeom, dtype=bool)
+        self._own_geom[ragdoll.geoms] = True
+        self._own_geom[ragdoll.foot_geoms] = True
+        self._contact_force = np.zeros(6)
         self._error, self._goal_spin = np.zeros(3), np.zeros(3)
         self.torque = np.zeros((len(ragdoll.joint_dof_adr), 3))
         self._foot_sites = [model.site(f"{ragdoll.prefix}{ragdoll.layout.names[foot]}_com").id
                             for foot in self.feet]
         self._ground = model.geom_group == ENVIRONMENT_GROUP
-        self.share = self.turn_share = 0.0
+        self.share = self.turn_share = self.pull_share = 0.0
         self.stance = np.zeros(len(legs), dtype=bool)
+        self.touching = False
 
-    def set_share(self, share, turn_share):
+    def set_share(self, share, turn_share, pull_share=0.0):
         """Set the fractions (0..) of the root's balance the legs make: of its weight and
-        height (pin strength times (1 - assist) times what the weak balance leaves), and of
-        the pelvis's orientation (the same with the turn assist)."""
+        height (pin strength times (1 - assist) times what the weak balance leaves), of
+        the pelvis's orientation (the same with the turn assist), and of the pull toward the
+        animated path (the same times ``leg_pull``)."""
         self.share, self.turn_share = float(share), float(turn_share)
+        self.pull_share = float(pull_share)
 
     def _ground_contacts(self):
-        """(leg (k,), sole rank (k,), position (k, 3)) of the contacts between a sole geom and
-        a ground or collider geom now; rank 0 is the foot (capsule or heel), 1 the toe."""
+        """(leg (k,), sole rank (k,), position (k, 3), contact index (k,)) of the contacts
+        between a sole geom and a ground or collider geom now; rank 0 is the foot (capsule or
+        heel), 1 the toe. Also sets ``touching``: whether any of the body's geoms touches the
+        ground or a collider."""
         data = self.simulation.data
         count = data.ncon
         pairs = data.contact.geom[:count]
@@ -130,8 +153,11 @@ class LegSupport:
         sole = np.where(first_is_sole, pairs[:, 0], pairs[:, 1])
         other = np.where(first_is_sole, pairs[:, 1], pairs[:, 0])
         keep = (self._sole_owner[sole] >= 0) & self._ground[other]
+        own = self._own_geom[pairs]
+        self.touching = bool((own[:, 0] & self._ground[pairs[:, 1]]).any()
+                             or (own[:, 1] & self._ground[pairs[:, 0]]).any())
         return (self._sole_owner[sole[keep]], self._sole_rank[sole[keep]],
-                data.contact.pos[:count][keep])
+                data.contact.pos[:count][keep], np.flatnonzero(keep))
 
     def update(self, target, next_target):
         """Set the stance legs' springs for the coming frame from the state now, and return
@@ -141,7 +167,7 @@ class LegSupport:
             target, next_target: one-frame TargetPoses the frame tracks from and to.
         """
         self.torque[:] = 0.0
-        legs, ranks, positions = self._ground_contacts()
+        legs, ranks, positions, contacts = self._ground_contacts()
         stance = np.zeros(len(self.legs), dtype=bool)
         stance[legs] = True
         self.stance = stance
@@ -154,6 +180,9 @@ class LegSupport:
         soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
         shares = self._leg_shares(soles, com, stance)
         self._write_springs(shares * self.share, mass)
+        if self.pull_share > 0.0:
+            self._add_pull(target, next_target, shares, soles,
+                           self._leg_normal_forces(legs, contacts))
         if self.turn_share <= 0.0:
             return self.torque
         turn = self.turn_share * self._pelvis_torque(target, next_target)
@@ -165,6 +194,44 @@ class LegSupport:
             tau = -self._jacr[:, self._leg_dofs[leg]].T @ (leg_share * turn)
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
+
+    def _leg_normal_forces(self, legs, contacts):
+        """(legs,) normal force, N, of each leg's sole contacts now."""
+        model, data = self.simulation.model, self.simulation.data
+        normals = np.zeros(len(self.legs))
+        for leg, contact in zip(legs, contacts):
+            mujoco.mj_contactForce(model, data, int(contact), self._contact_force)
+            normals[leg] += self._contact_force[0]
+        return normals
+
+    def _add_pull(self, target, next_target, shares, soles, normals):
+        """Add to ``torque`` the stance legs' joint torques that push the body's centre of
+        mass horizontally toward the animation's (a PULL_HZ spring and damper on the body's
+        mass, times ``pull_share``): each leg its share of it, within PULL_FRICTION_SHARE of
+        its sole's normal force ``normals`` (legs,), N."""
+        model, data = self.simulation.model, self.simulation.data
+        frame_dt = self.simulation.ragdoll.frame_dt_s
+        goal = self._body_fraction @ next_target.com_pos
+        goal_velocity = (goal - self._body_fraction @ target.com_pos) / frame_dt
+        mujoco.mj_subtreeVel(model, data)
+        offset = goal - data.subtree_com[self._root_body]
+        velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
+        omega = 2.0 * np.pi * PULL_HZ
+        pull = self.pull_share * self.mass_kg * (omega**2 * offset
+                                                  + 2.0 * omega * velocity_error)
+        pull[2] = 0.0
+        for leg, leg_share in enumerate(shares):
+            if leg_share <= 0.0:
+                continue
+            force = leg_share * pull
+            most = PULL_FRICTION_SHARE * normals[leg]
+            size = float(np.linalg.norm(force))
+            if size > most:
+                force *= most / size
+            point, sole = soles[leg]
+            mujoco.mj_jac(model, data, self._jacp, None, point, sole)
+            tau = -self._jacp[:, self._leg_dofs[leg]].T @ force
+            self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
 
     def _pelvis_torque(self, target, next_target):
         """(3,) world torque of the root pin's orientation servo at full strength and

@@ -18,6 +18,32 @@ from physics_helpers import FPS
 FRAMES = 72
 
 
+def lying_pose(skeleton):
+    """(n, 4, 4) world frames of the skeleton's rest pose turned onto its back, its lowest
+    bone head 20 cm above the floor."""
+    on_back = np.eye(4)
+    on_back[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    lying = on_back @ skeleton.rest_world
+    lying[:, 2, 3] += 0.2 - lying[:, 2, 3].min()
+    return lying
+
+
+def legs_up(skeleton, pose):
+    """``pose`` (lying on the back) with both legs turned 90 degrees at the hips to point
+    up, so that no sole touches the floor."""
+    pose = pose.copy()
+    up = np.eye(4)
+    up[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    for side in "LR":
+        leg = [i for i, name in enumerate(skeleton.names)
+               if name.split(".")[0] in ("thigh", "shin", "foot", "toe") and name.endswith(side)]
+        hip = pose[leg[0], :3, 3].copy()
+        turn = up.copy()
+        turn[:3, 3] = hip - up[:3, :3] @ hip
+        pose[leg] = turn @ pose[leg]
+    return pose
+
+
 def lying_log():
     """TrackingLog of the limp test humanoid (no pin, no joint springs) dropped on its back
     from 10 cm above the floor and left to lie for FRAMES frames."""
@@ -25,11 +51,7 @@ def lying_log():
     skeleton = make_skeleton()
     ragdoll = build_model(plan_bodies(skeleton, config.total_mass_kg), config, FPS)
     simulation = Simulation(ragdoll, config)
-    on_back = np.eye(4)
-    on_back[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
-    lying = on_back @ skeleton.rest_world
-    lying[:, 2, 3] += 0.1 - lying[:, 2, 3].min() + 0.1
-    target = target_from_world(ragdoll, lying)
+    target = target_from_world(ragdoll, lying_pose(skeleton))
     simulation.reset(1, target)
     log = TrackingLog(simulation, np.arange(2, FRAMES + 2))
     for _ in range(FRAMES):
@@ -44,3 +66,19 @@ def test_a_body_lying_on_the_floor_is_carried_by_the_ground():
     settled = log.ground_force_n[-24:] / weight
     assert settled.mean() == pytest.approx(1.0, abs=0.05)
     assert not log.sole_contact[-24:].all(axis=1).any(), "it lies, it does not stand"
+
+
+def test_a_body_lying_on_the_floor_is_touching_so_the_pin_keeps_only_the_assist():
+    """The pin takes over (LOST_CONTACT_ASSIST) only while nothing of the body touches the
+    ground: a crawl or a get-up rests on its hands, knees or back, not on its soles."""
+    config = RagdollConfig()
+    skeleton = make_skeleton()
+    ragdoll = build_model(plan_bodies(skeleton, config.total_mass_kg), config, FPS)
+    simulation = Simulation(ragdoll, config)
+    target = target_from_world(ragdoll, legs_up(skeleton, lying_pose(skeleton)))
+    simulation.reset(1, target)
+    for _ in range(FRAMES):
+        simulation.step_frame(target, target)
+    assert not simulation.support.stance.any(), "no sole touches"
+    assert simulation.support.touching
+    assert simulation._root_assist == pytest.approx(config.assist)
