@@ -91,9 +91,10 @@ corpus-scenes: setup
 	$(PY) tools/mocap_corpus.py
 
 # Every corpus clip baked with default settings: docs/CORPUS.md, docs/corpus/figures.json and
-# a side-view contact sheet per clip in docs/corpus/ (about 10 minutes on 2 cores).
+# a side-view contact sheet per clip in docs/corpus/; the everyday clips again with the leg
+# pull on, for a second table (about 8 minutes on 2 cores).
 corpus: setup
-	$(PY) tools/corpus_report.py
+	$(PY) tools/corpus_report.py --compare leg_pull=1
 
 # docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
 docs: setup

@@ -2,6 +2,7 @@
 
     python tools/corpus_report.py                   # all 20 clips, 2 at a time
     python tools/corpus_report.py --only humanoid3d_walk --jobs 1   # that row again
+    python tools/corpus_report.py --compare leg_pull=1   # plus the everyday clips with it
 
 Builds the scenes first where .cache/corpus/ lacks them (tools/mocap_corpus.py), then bakes
 each in its own process with the command line (``bake`` and ``render --view side``), and
@@ -47,15 +48,21 @@ def _run(command, what):
     return result.stdout
 
 
-def bake_clip(clip, work_dir):
-    """Bake and render one clip; return its figures (dict)."""
+def bake_clip(clip, work_dir, setting=None):
+    """Bake and render one clip (with ``setting``, a ``KEY=VALUE`` of ``--set``, baked
+    only, with no sheet); return its figures (dict)."""
     scene = os.path.join(CORPUS_DIR, f"{clip}.blend")
-    baked = os.path.join(work_dir, f"{clip}.blend")
-    report_path = os.path.join(work_dir, f"{clip}.json")
+    tag = clip if setting is None else f"{clip}_{setting.replace('=', '_')}"
+    baked = os.path.join(work_dir, f"{tag}.blend")
+    report_path = os.path.join(work_dir, f"{tag}.json")
     started = time.perf_counter()
     _run([sys.executable, "-m", "active_ragdoll", "bake", scene, "--out", baked,
-          "--report", report_path], f"baking {clip}")
+          "--report", report_path] + ([] if setting is None else ["--set", setting]),
+         f"baking {clip}")
     bake_s = time.perf_counter() - started
+    if setting is not None:
+        with open(report_path) as handle:
+            return figures(json.load(handle), bake_s)
     sheet = os.path.join(work_dir, f"{clip}_rgba.png")
     _run([sys.executable, "-m", "active_ragdoll", "render", baked, "--view", "side",
           "--out", sheet], f"rendering {clip}")
@@ -103,7 +110,7 @@ def _number(value, digits):
 
 
 def table(results):
-    """The Markdown table of CORPUS.md, everyday clips first."""
+    """A Markdown table of CORPUS.md, everyday clips first."""
     lines = ["| clip | frames (fps) | pin force / weight | pin torque, N·m | pelvis error, cm: "
              "mean / max / drift | joint error, rad | planted-foot slip, cm/frame (the "
              "clip's own) | frames with no foot down | fell |",
@@ -132,7 +139,22 @@ def _median(values):
     return values[middle] if len(values) % 2 else 0.5 * (values[middle - 1] + values[middle])
 
 
-def write_docs(results, commit, elapsed_s):
+def comparison(compared, setting):
+    """The CORPUS.md section of the everyday clips baked with ``setting`` (or '')."""
+    if not compared:
+        return ""
+    median = _median([compared[c]["pin_force_fraction_of_weight_mean"] for c in compared])
+    return f"""
+## With `{setting}`
+
+The everyday clips baked again with `--set {setting}` (docs/SETTINGS.md), everything else
+default. Median pin force: {_number(median, 2)} of the weight.
+
+{table(compared)}
+"""
+
+
+def write_docs(results, commit, elapsed_s, compared=None, setting=""):
     everyday = [results[c]["pin_force_fraction_of_weight_mean"] for c in EVERYDAY
                 if c in results]
     median = _median(everyday)
@@ -165,7 +187,7 @@ force over the everyday clips: {_number(median, 2)} of the weight. `make corpus`
 {elapsed_s / 60.0:.1f} min on 2 cores.
 
 {table(results)}
-
+{comparison(compared, setting)}
 ## Contact sheets
 
 The animation above, the physics below, from the side; six frames across the clip.
@@ -176,7 +198,8 @@ The animation above, the physics below, from the side; six frames across the cli
         handle.write(text)
     with open(os.path.join(SHEETS, "figures.json"), "w") as handle:
         json.dump({"commit": commit, "settings": "defaults",
-                   "median_pin_force_fraction_everyday": median, "clips": results},
+                   "median_pin_force_fraction_everyday": median, "clips": results,
+                   "compared": {"setting": setting, "clips": compared or {}}},
                   handle, indent=1, sort_keys=True)
         handle.write("\n")
 
@@ -185,6 +208,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--only", action="append", help="bake only this clip (repeatable)")
     parser.add_argument("--jobs", type=int, default=2, help="bakes at a time (default 2)")
+    parser.add_argument("--compare", metavar="KEY=VALUE",
+                        help="bake the everyday clips again with this --set, for a second table")
     args = parser.parse_args(argv)
     started = time.perf_counter()
     clips = args.only or list(EVERYDAY + ACROBATIC)
@@ -198,11 +223,14 @@ def main(argv=None):
     try:
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             futures = {clip: pool.submit(bake_clip, clip, work_dir) for clip in clips}
+            again = {clip: pool.submit(bake_clip, clip, work_dir, args.compare)
+                     for clip in clips if args.compare and clip in EVERYDAY}
             for clip, future in futures.items():
                 results[clip] = future.result()
                 print(f"{clip}: pin {results[clip]['pin_force_fraction_of_weight_mean']:.2f} "
                       f"of the weight, pelvis error {results[clip]['pelvis_error_cm_mean']:.1f}"
                       f" cm", flush=True)
+        compared = {clip: future.result() for clip, future in again.items()}
     finally:
         shutil.rmtree(work_dir, ignore_errors=True)
     kept = os.path.join(SHEETS, "figures.json")
@@ -211,7 +239,7 @@ def main(argv=None):
             results = {**json.load(handle)["clips"], **results}
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                             capture_output=True, text=True).stdout.strip() or "unknown"
-    write_docs(results, commit, time.perf_counter() - started)
+    write_docs(results, commit, time.perf_counter() - started, compared, args.compare or "")
     print(f"wrote {os.path.join(DOCS, 'CORPUS.md')} and {SHEETS}/ "
           f"in {time.perf_counter() - started:.0f} s")
     return 0

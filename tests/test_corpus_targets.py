@@ -1,0 +1,149 @@
+"""Issue 24's targets on DeepMimic's motion capture, measured from the bake report.
+
+Each clip is built from the pybullet wheel (tools/mocap_corpus.py) and baked once with the
+default settings, the walks once more with ``leg_pull`` 1. The targets met are tests; the
+ones the control does not meet yet are strict xfails, so the day one is met it says so.
+docs/CORPUS.md has every clip's figures (``make corpus``); this file bakes a cross-section:
+two straight walks and a turn, the crawl and a get-up (carried by hands, knees and back),
+a dance that pivots on its feet, and a backflip.
+"""
+
+import os
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+from active_ragdoll.addon.bake import bake
+from active_ragdoll.addon.settings_io import write_setting
+from conftest import REPO
+
+sys.path.insert(0, os.path.join(REPO, "tools"))
+import mocap_corpus  # noqa: E402
+from corpus import deepmimic  # noqa: E402
+from corpus.scene import ARMATURE_NAME  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+WALKS = ("humanoid3d_walk", "walker_0walk_forward", "walker_turn_left1")
+ON_THE_GROUND = ("humanoid3d_crawl", "humanoid3d_getup_faceup")
+EVERYDAY = WALKS + ON_THE_GROUND + ("humanoid3d_dance_b",)
+ACROBATIC = ("humanoid3d_backflip",)
+# The pin's mean force / weight and mean torque (N*m) at 1d40407, before this control
+# (docs/CORPUS.md's first table, the same converter).
+BEFORE = {"humanoid3d_walk": (0.34, 178), "walker_0walk_forward": (0.29, 167),
+          "walker_turn_left1": (0.29, 168), "humanoid3d_crawl": (0.96, 121),
+          "humanoid3d_getup_faceup": (0.43, 83), "humanoid3d_dance_b": (0.52, 179)}
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    try:
+        deepmimic.fetch_wheel(mocap_corpus.WHEEL_DIR)
+    except deepmimic.CorpusError as error:
+        pytest.skip(f"the pybullet wheel could not be fetched (offline?): {error}")
+    return mocap_corpus.build_scenes(str(tmp_path_factory.mktemp("corpus")),
+                                     EVERYDAY + ACROBATIC)
+
+
+def baked(scenes, clip, **settings):
+    """The bake report of ``clip`` with ``settings`` changed from the defaults, and the
+    baked action's keys (an array of every key's value)."""
+    bpy.ops.wm.open_mainfile(filepath=scenes[clip]["path"])
+    source = bpy.data.objects[ARMATURE_NAME]
+    for name, value in settings.items():
+        write_setting(source, name, value)
+    report = bake(source, bpy.context.scene)
+    action = bpy.data.actions[report["output_action"]]
+    values = [point.co[1] for layer in action.layers for strip in layer.strips
+              for bag in strip.channelbags for curve in bag.fcurves
+              for point in curve.keyframe_points]
+    return report, np.array(values)
+
+
+@pytest.fixture(scope="module")
+def reports(scenes):
+    return {clip: baked(scenes, clip)[0] for clip in EVERYDAY}
+
+
+@pytest.fixture(scope="module")
+def pulled(scenes):
+    return {clip: baked(scenes, clip, leg_pull=1.0)[0] for clip in WALKS}
+
+
+def pin(report):
+    return report["external_help"]["mean_fraction_of_weight"]
+
+
+def test_everyday_clips_stay_up_and_track_their_joints(reports):
+    for clip, report in reports.items():
+        assert not report["fell"], f"{clip} fell at frame {report['fall_frame']}"
+        assert report["tracking"]["mean_joint_error_rad"] <= 0.05, clip
+
+
+def test_a_crawl_and_a_get_up_are_carried_by_hands_knees_and_back_not_the_pin(reports):
+    """Before, the pin took over while no sole touched: 96% of the crawl's weight."""
+    for clip in ON_THE_GROUND:
+        assert pin(reports[clip]) < BEFORE[clip][0] - 0.1, clip
+    assert pin(reports["humanoid3d_crawl"]) < 0.6
+
+
+def test_no_clip_needs_more_pin_than_before_and_the_walks_less_torque(reports):
+    for clip, report in reports.items():
+        assert pin(report) <= BEFORE[clip][0] + 0.03, clip
+    for clip in WALKS:
+        assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
+
+
+def test_with_the_leg_pull_the_walks_stay_near_their_animation(reports, pulled):
+    """By default the walks fall 15-25 cm behind; pushed by the feet, 2-6 cm."""
+    for clip, report in pulled.items():
+        error = report["pelvis"]["mean_error_cm"]
+        assert error <= 0.35 * reports[clip]["pelvis"]["mean_error_cm"], clip
+        assert error <= 7.0, clip
+        assert pin(report) < pin(reports[clip]), clip
+        assert report["tracking"]["mean_joint_error_rad"] <= 0.05, clip
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24: with leg_pull the forward walk still ends "
+                   "18 cm behind (it falls behind in one stride and the friction-limited push "
+                   "does not make it up)")
+def test_with_the_leg_pull_every_walk_follows_within_5_cm(pulled):
+    for clip, report in pulled.items():
+        assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
+        assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
+
+
+def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(scenes):
+    for clip in ACROBATIC:
+        report, keys = baked(scenes, clip)
+        assert keys.size and np.isfinite(keys).all(), clip
+        if report["fell"]:
+            assert report["fall_frame"] is not None
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.16-0.5 of the weight "
+                   "(no foot down in the flight after a heel strike, hands and knees pushed "
+                   "by the pin's position spring)")
+def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
+    assert max(pin(report) for report in reports.values()) <= 0.2
+    assert np.median([pin(report) for report in reports.values()]) <= 0.10
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24: by default the walks drift 10-50 cm behind "
+                   "their animation; leg_pull keeps them within 5 cm but slips the feet")
+def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
+    for clip, report in reports.items():
+        assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
+        assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip 2-6x the capture's own "
+                   "(at heel strike and toe-off, where the body lags its animation)")
+def test_planted_feet_slip_at_most_twice_the_captures_own(reports, pulled):
+    for report in list(reports.values()) + list(pulled.values()):
+        feet = report["feet"]
+        slip = feet["slip_cm_per_frame"]["mean"]
+        own = feet["animation_slip_cm_per_frame"]["mean"]
+        assert slip <= max(0.3, 2.0 * own)
