@@ -3,19 +3,21 @@
 
 def register():
     from .. import operators, panels
-    from . import diagnostics, live, properties
+    from . import diagnostics, live, modal_bake, properties
 
     properties.register()
     diagnostics.register()
     operators.register()
     panels.register()
     live.register()
+    modal_bake.register()
 
 
 def unregister():
     from .. import operators, panels
-    from . import diagnostics, live, properties
+    from . import diagnostics, live, modal_bake, properties
 
+    modal_bake.unregister()
     live.unregister()
     panels.unregister()
     operators.unregister()

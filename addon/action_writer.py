@@ -4,6 +4,7 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
+from .bake_steps import PAUSE, run_inline
 from .compat import new_fcurve
 
 CHANNELS = (("location", 3), ("rotation_quaternion", 4), ("scale", 3))
@@ -28,17 +29,24 @@ def write_bone_action(rig, bone_names, frames, channels, action_name):
     Raises:
         RagdollError: if any value is not finite (nothing is written then).
     """
-    return _write_action(rig, frames, channels, action_name, bone_names)
+    return run_inline(write_bone_action_steps(rig, bone_names, frames, channels, action_name))
 
 
-def _write_action(owner, frames, channels, action_name, bone_names):
-    """Build the action for ``owner``; ``bone_names`` None means object channels."""
+def write_bone_action_steps(rig, bone_names, frames, channels, action_name):
+    """``write_bone_action`` as a step generator (addon/bake_steps.py), a curve per step."""
+    return _write_action_steps(rig, frames, channels, action_name, bone_names)
+
+
+def _write_action_steps(owner, frames, channels, action_name, bone_names):
+    """Build the action for ``owner`` (a step generator); ``bone_names`` None means object
+    channels."""
     curves = {}
     for bone_index, bone in enumerate(bone_names):
         prefix = "" if bone is None else f'pose.bones["{bpy.utils.escape_identifier(bone)}"].'
         curves[bone or "Object"] = [(f"{prefix}{channel}", channels[channel][:, bone_index])
                                     for channel, _ in CHANNELS]
-    action, slot = build_action(owner.name, frames, curves, f"{action_name}.baking")
+    action, slot = yield from build_action_steps(owner.name, frames, curves,
+                                                 f"{action_name}.baking")
     old = bpy.data.actions.get(action_name)
     if old is not None:
         bpy.data.actions.remove(old)
@@ -64,6 +72,12 @@ def build_action(slot_name, frames, curves, action_name):
     Raises:
         RagdollError: if any value is not finite (no action is left then).
     """
+    return run_inline(build_action_steps(slot_name, frames, curves, action_name))
+
+
+def build_action_steps(slot_name, frames, curves, action_name):
+    """``build_action`` as a step generator (addon/bake_steps.py), a curve per step; closed
+    before its end, it leaves no action."""
     for group in curves.values():
         for path, values in group:
             if not np.isfinite(values).all():
@@ -86,6 +100,7 @@ def build_action(slot_name, frames, curves, action_name):
                     curve.keyframe_points.add(len(frames))
                     curve.keyframe_points.foreach_set("co", coords.ravel())
                     curve.update()
+                    yield PAUSE
     except BaseException:
         bpy.data.actions.remove(action)
         raise
@@ -106,4 +121,4 @@ def write_object_action(obj, frames, matrices, action_name):
             quat_from_matrix(matrices[:, :3, :3] / scale[:, None, :]))[:, None],
         "scale": scale[:, None],
     }
-    return _write_action(obj, frames, channels, action_name, [None])
+    return run_inline(_write_action_steps(obj, frames, channels, action_name, [None]))

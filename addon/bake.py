@@ -13,16 +13,19 @@ import numpy as np
 from ..physics import RagdollError
 from ..physics.bake_run import physics_report, run_bake
 from . import live
-from .action_writer import write_bone_action, write_object_action
+from .action_writer import write_bone_action_steps, write_object_action
 from .armature_io import basis_channels, require_armature
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
+from .bake_steps import PAUSE, WRITING, Offload, run_inline
 from .ball.io import ball_object
 from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
-from .session import build_sessions
-from .source_bake import bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable
-from .source_checks import animation_warnings, evaluable, require_finite_keys, require_memory
+from .session import build_steps
+from .source_bake import (bake_onto_source_steps, ragdoll_tracks_muted, source_basis,
+                          source_writable)
+from .source_checks import (animation_warnings, evaluable, require_finite_keys_steps,
+                            require_memory)
 
 REPORT_VERSION = 2
 ACTION_SUFFIX = "_physics"
@@ -88,36 +91,47 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     Raises:
         RagdollError: for bad input or an unstable simulation; nothing is written then.
     """
+    return run_inline(bake_steps(sources, scene, frame_start, frame_end, configs, progress))
+
+
+def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, progress=None):
+    """``bake_together`` as a step generator (addon/bake_steps.py): the modal bake's ticks
+    and ``run_inline`` drive the same code. Returns the reports."""
     started = time.perf_counter()
     if not sources:
         raise RagdollError("No armature to bake: select or name at least one")
     for source in sources:
         require_armature(source)
-        require_finite_keys(source)
+        yield from require_finite_keys_steps(source)
     start, end = shared_frame_range(sources, scene, frame_start, frame_end)
     progress = progress or (lambda fraction, text: None)
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
-        sessions = build_sessions(sources, scene, configs)
+        yield PAUSE
+        sessions = yield from build_steps(sources, scene, configs)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:
-            run = run_bake([session.simulation for session in sessions], frames, reader,
-                           progress)
+            run = yield Offload(run_bake, [session.simulation for session in sessions], frames,
+                                reader, progress, reads=reader)
         finally:
             scene.frame_set(original_frame)
     for session, source, character in zip(sessions, sources, run.characters):
         session.warnings += found[source.name] + _setting_warnings(session) + (
             animation_warnings(source, start, end, character.poses))
+    parts = yield Offload(lambda: [physics_report(record, session.config)
+                                   for session, record in zip(sessions, run.records)])
 
+    yield WRITING
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
-    reports = [_key_character(session, source, record, reader.object_matrices[index], scene,
-                              progress)
-               for index, (session, source, record)
-               in enumerate(zip(sessions, sources, run.records))]
+    reports = []
+    for index, (session, source, record, part) in enumerate(zip(sessions, sources,
+                                                                run.records, parts)):
+        reports.append((yield from _key_character(
+            session, source, record, part, reader.object_matrices[index], scene, progress)))
     keys_s = time.perf_counter() - keys_started
     progress(1.0, "done")
     timing = {"total": time.perf_counter() - started, "physics": run.stepping_s,
@@ -151,35 +165,39 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, object_matrices, scene, progress):
+def _key_character(session, source, record, physics_part, object_matrices, scene, progress):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
-    Ragdoll track; returns its report (no timing).
+    Ragdoll track; a step generator that returns its report (no timing).
 
     Args:
+        physics_part: (report dict, warnings) of physics_report for ``record``.
         object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
     """
     frames, log, targets = record.frames, record.log, record.character.targets
-    measures, physics_warnings = physics_report(record, session.config)
+    measures, physics_warnings = physics_part
     measures["settings"] = dict(session.settings)
     rig = ensure_physics_rig(source)
-    basis = session.bridge.compose_basis(record.character.poses, session.layout.bones,
-                                         log.body_world(), np.array(rig.matrix_world))
-    location, quaternion, scale = basis_channels(basis)
-    action = write_bone_action(
+    basis, (location, quaternion, scale) = yield Offload(
+        _rig_basis, session, record.character.poses, log.body_world(),
+        np.array(rig.matrix_world))
+    action = yield from write_bone_action_steps(
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},
         f"{source.name}{ACTION_SUFFIX}")
+    yield PAUSE
     source_action = controls = None
     if source.active_ragdoll.bake_to == "SOURCE":
         refused = source_writable(source)
         if refused:
             session.warnings.append(refused)
         else:
-            source_action, warnings, controls = bake_onto_source(
-                source, scene, session.bridge, source_basis(
-                    session.bridge, basis, np.array(rig.matrix_world), object_matrices),
+            basis_on_source = yield Offload(source_basis, session.bridge, basis,
+                                            np.array(rig.matrix_world), object_matrices)
+            source_action, warnings, controls = yield from bake_onto_source_steps(
+                source, scene, session.bridge, basis_on_source,
                 frames, session.layout.names, object_matrices, progress)
             session.warnings += warnings
+            yield PAUSE
     diagnostics = _key_diagnostics(source, rig, action, frames, measures,
                                    log.joint_error_rad(targets), session.layout.names[1:])
     carry = measures.get("load")
@@ -205,6 +223,13 @@ def _key_character(session, source, record, object_matrices, scene, progress):
     }
     report.update(measures)
     return report
+
+
+def _rig_basis(session, poses, body_world, rig_matrix):
+    """(matrix_basis (F, n, 4, 4) of the physics rig's bones, their (location, quaternion,
+    scale) channels) from the target poses and the simulated bodies' world frames."""
+    basis = session.bridge.compose_basis(poses, session.layout.bones, body_world, rig_matrix)
+    return basis, basis_channels(basis)
 
 
 def _key_diagnostics(source, rig, action, frames, measures, errors, joint_names):

@@ -12,6 +12,7 @@ from ..physics.features import (BalanceFeature, BallFeature, DragFeature,
                                 FootPlacementFeature, LoadFeature)
 from ..physics.load import LOAD_SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
+from .bake_steps import PAUSE, Offload, run_inline
 from .ball.io import read_ball
 from .load.io import read_load
 from .neutral_io import animation_signature, neutral_pose, neutral_warning
@@ -224,6 +225,12 @@ def build_sessions(sources, scene, configs=None, fps=None):
     Raises:
         RagdollError: for an unusable armature, invalid settings, or an armature given twice.
     """
+    return run_inline(build_steps(sources, scene, configs, fps))
+
+
+def build_steps(sources, scene, configs=None, fps=None):
+    """``build_sessions`` as a step generator (addon/bake_steps.py): each armature is read in
+    a step of its own and the world compiles off the main thread; returns the sessions."""
     names = [source.name for source in sources]
     twice = sorted({name for name in names if names.count(name) > 1})
     if twice:
@@ -231,20 +238,30 @@ def build_sessions(sources, scene, configs=None, fps=None):
                            "armature once")
     configs = [None] * len(sources) if configs is None else configs
     fps = scene_fps(scene) if fps is None else fps
-    sessions = [RagdollSession.read(source, fps, config,
-                                    character_prefix(source) if len(sources) > 1 else "")
-                for source, config in zip(sources, configs, strict=True)]
-    _build_world(sessions, scene, sources)
+    sessions = []
+    for source, config in zip(sources, configs, strict=True):
+        sessions.append(RagdollSession.read(source, fps, config,
+                                            character_prefix(source) if len(sources) > 1
+                                            else ""))
+        yield PAUSE
+    yield from _build_world_steps(sessions, scene, sources)
     return sessions
 
 
 def _build_world(sessions, scene, sources):
     """Compile one world of ``sessions`` (read from ``sources``) and hand each its part."""
+    run_inline(_build_world_steps(sessions, scene, sources))
+
+
+def _build_world_steps(sessions, scene, sources):
+    """``_build_world`` as a step generator: the colliders are read, then the world compiles
+    off the main thread."""
     warnings = []
     colliders, animated = read_colliders(scene, sources, warnings)
     drag = max(session.drag for session in sessions)
-    world = build_world([session.character(colliders) for session in sessions],
-                        sessions[0].fps, colliders)
+    yield PAUSE
+    world = yield Offload(build_world, [session.character(colliders) for session in sessions],
+                          sessions[0].fps, colliders)
     if len(sessions) > 1:
         rates = {session.config.physics_hz for session in sessions}
         if len(rates) > 1:

@@ -16,7 +16,8 @@ import mathutils
 import numpy as np
 
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
-from .action_writer import build_action
+from .action_writer import build_action_steps
+from .bake_steps import Offload, run_inline
 from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
                           plan_controls, solve_controls, uses_controls)
 from .source_checks import evaluable
@@ -192,25 +193,35 @@ def source_channels(source, bridge, basis):
     A scale that is 1 but for rounding is not keyed: a channel keyed only by the Ragdoll
     strip keeps its last value when the track is muted, and the bone's own scale stays.
     """
-    channels, scale = _pose_channels(source, bridge.names, basis)
-    for bone, name in enumerate(bridge.names):
+    return bone_channels(bridge.names, rotation_modes(source, bridge.names), basis)
+
+
+def rotation_modes(source, names):
+    """The rotation mode of each pose bone of ``names``."""
+    return [source.pose.bones[name].rotation_mode for name in names]
+
+
+def bone_channels(names, modes, basis):
+    """``source_channels`` from the bones' rotation ``modes``; touches no bpy data."""
+    channels, scale = _pose_channels(names, modes, basis)
+    for bone, name in enumerate(names):
         if np.abs(scale[:, bone] - 1.0).max() > SCALE_NOISE:
             prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
             channels[name].append((f"{prefix}scale", scale[:, bone]))
     return channels
 
 
-def _pose_channels(source, names, basis):
+def _pose_channels(names, modes, basis):
     """({bone: [(location path, (F, 3)), (rotation path in the bone's own mode, (F, k))]},
-    (F, n) scale) of the matrix_basis ``basis`` (F, n, 4, 4) of bones ``names``."""
+    (F, n) scale) of the matrix_basis ``basis`` (F, n, 4, 4) of bones ``names`` with
+    rotation ``modes``."""
     location = basis[..., :3, 3]
     scale = np.linalg.norm(basis[..., :3, :3], axis=-2)
     rotation = basis[..., :3, :3] / scale[..., None, :]
     channels = {}
-    for index, name in enumerate(names):
+    for index, (name, mode) in enumerate(zip(names, modes, strict=True)):
         prefix = f'pose.bones["{bpy.utils.escape_identifier(name)}"].'
-        path, values = rotation_channels(rotation[:, index],
-                                         source.pose.bones[name].rotation_mode)
+        path, values = rotation_channels(rotation[:, index], mode)
         channels[name] = [(f"{prefix}location", location[:, index]), (f"{prefix}{path}", values)]
     return channels, scale
 
@@ -222,7 +233,7 @@ def control_channels(source, plan, basis):
     Args:
         basis: (F, c, 4, 4) matrix_basis of ``plan.controls``.
     """
-    channels, _ = _pose_channels(source, plan.controls, basis)
+    channels, _ = _pose_channels(plan.controls, rotation_modes(source, plan.controls), basis)
     frames = len(basis)
     for (bone, key), value in sorted(plan.switches.items()):
         path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{key}"]'
@@ -238,8 +249,16 @@ def write_source_track(source, frames, channels, keep_previous=False, skip_locke
     ``keep_previous``; ``skip_locked`` leaves the bones' locked channels unkeyed. Returns
     the new action.
     """
+    return run_inline(write_source_track_steps(source, frames, channels, keep_previous,
+                                               skip_locked))
+
+
+def write_source_track_steps(source, frames, channels, keep_previous=False, skip_locked=False):
+    """``write_source_track`` as a step generator (addon/bake_steps.py): the action is built a
+    curve per step, then the track is made in one."""
     name = f"{source.name}{SOURCE_ACTION_SUFFIX}"
-    action, slot = build_action(source.name, frames, channels, f"{name}.baking")
+    action, slot = yield from build_action_steps(source.name, frames, channels,
+                                                 f"{name}.baking")
     if skip_locked:
         _drop_locked(source, action.layers[0].strips[0].channelbag(slot))
     remember_static_channels(source, channels)
@@ -308,8 +327,16 @@ def _drop_locked(source, channelbag):
 
 def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_matrices,
                      progress=None):
+    """Key the physics on ``source`` as its Ragdoll track; see bake_onto_source_steps."""
+    return run_inline(bake_onto_source_steps(source, scene, bridge, basis, frames, simulated,
+                                             object_matrices, progress))
+
+
+def bake_onto_source_steps(source, scene, bridge, basis, frames, simulated, object_matrices,
+                           progress=None):
     """Key the physics on ``source`` as its Ragdoll track: on its own bones, or on a control
-    rig's controls (addon/control_rig.py).
+    rig's controls (addon/control_rig.py). A step generator (addon/bake_steps.py): the
+    keys are written a curve per step; a control rig is solved in one.
 
     Args:
         bridge: the source's ArmatureBridge.
@@ -329,8 +356,9 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
     skip, keep = settings.skip_locked_channels, settings.keep_previous_bakes
     if not uses_controls(source):
         warnings = source_warnings(source, bridge.names, skip)
-        action = write_source_track(source, frames, source_channels(source, bridge, basis),
-                                    keep, skip)
+        channels = yield Offload(bone_channels, bridge.names,
+                                 rotation_modes(source, bridge.names), basis)
+        action = yield from write_source_track_steps(source, frames, channels, keep, skip)
         return action.name, warnings, None
     pose = bridge.pose_from_basis(basis)
     position = {name: index for index, name in enumerate(bridge.names)}
@@ -350,8 +378,8 @@ def bake_onto_source(source, scene, bridge, basis, frames, simulated, object_mat
             warnings.append("No value of the IK/FK switches " + ", ".join(
                 f"{bone}['{key}']" for bone, key in plan.stuck_switches) + " turns their IK "
                 "constraints off: those limbs may not show the physics")
-        action = write_source_track(source, frames, control_channels(source, plan, solved),
-                                    keep, skip)
+        action = yield from write_source_track_steps(
+            source, frames, control_channels(source, plan, solved), keep, skip)
         measured = plan.measured
         with evaluable([source], scene, {source.name: []}):
             error = measure(source, scene, measured, frames,

@@ -9,6 +9,7 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
+from .bake_steps import PAUSE, run_inline
 
 # A bake refuses when its per-frame arrays would need more than this share of the machine's
 # memory, and never more than MEMORY_CAP_BYTES.
@@ -236,9 +237,15 @@ def require_finite_keys(source):
     """Raise RagdollError naming the keys of the armature's animation that are not finite
     (value or handle NaN, infinite or FLOAT32_MAX), with their bones and frames, before any
     frame is read."""
+    run_inline(require_finite_keys_steps(source))
+
+
+def require_finite_keys_steps(source):
+    """``require_finite_keys`` as a step generator (addon/bake_steps.py), a curve per step."""
     bad = []
     for action, curves in _curves_in_play(source):
         for curve in curves:
+            yield PAUSE
             count = len(curve.keyframe_points)
             points = np.empty((3, count * 2))
             for row, name in enumerate(("co", "handle_left", "handle_right")):

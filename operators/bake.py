@@ -2,15 +2,92 @@
 
 import bpy
 
+from ..addon import modal_bake
 from ..addon.bake import bake, bake_together
 from ..addon.physics_rig import ragdoll_sources, source_of
 from ..addon.report_json import strict_json
 from ..addon.summary import summary_line
 from ..physics import RagdollError
-from ..addon.operator_base import RagdollOperatorMixin
+from ..addon.operator_base import RagdollOperatorMixin, resolve_armature
 
 
-class RAGDOLL_OT_bake(RagdollOperatorMixin, bpy.types.Operator):
+class ModalBakeMixin:
+    """From the UI (``invoke``) the bake runs as a modal operator: timer ticks drive an
+    addon.modal_bake.ModalBake, the panel and the status bar show its progress, Esc or the
+    panel's Cancel stops it. In background mode, or called with ``execute`` (scripts), it
+    bakes at once. The operator gives ``bake_inputs(context)`` -> (sources, frame_start,
+    frame_end) and ``show_reports(sources, reports)``."""
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            sources, frame_start, frame_end = self.bake_inputs(context)
+            self.bake = modal_bake.start(sources, context.scene, frame_start, frame_end)
+        except RagdollError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.sources = sources
+        window_manager = context.window_manager
+        self.timer = window_manager.event_timer_add(modal_bake.TICK_INTERVAL_S,
+                                                    window=context.window)
+        window_manager.progress_begin(0, 100)
+        window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        bake = self.bake
+        if event.type == "ESC" and event.value == "PRESS":
+            if not bake.cancel():
+                self.report({"INFO"}, "The keys are being written: the bake ends in a moment")
+        elif event.type == "TIMER":
+            bake.tick()
+        elif event.type == "Z" and (event.ctrl or event.oskey):
+            return {"RUNNING_MODAL"}  # no undo while the bake holds the file's objects
+        else:
+            return {"PASS_THROUGH"}
+        if bake.finished:
+            return self.end(context)
+        context.window_manager.progress_update(int(bake.fraction * 100))
+        _redraw(context)
+        return {"RUNNING_MODAL"}
+
+    def cancel(self, context):
+        """Blender ends the operator (a file load, closing the window): end the bake."""
+        if not self.bake.cancel():
+            self.bake.finish_now()
+        self.end(context)
+
+    def end(self, context):
+        window_manager = context.window_manager
+        window_manager.event_timer_remove(self.timer)
+        window_manager.progress_end()
+        _redraw(context)
+        bake = self.bake
+        if bake.cancelled:
+            self.report({"WARNING"}, "Bake cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if isinstance(bake.error, RagdollError):
+            self.report({"ERROR"}, str(bake.error))
+            return {"CANCELLED"}
+        if bake.error is not None:
+            raise bake.error
+        self.show_reports(self.sources, bake.reports)
+        return {"FINISHED"}
+
+    def show_reports(self, sources, reports):
+        for source, report in zip(sources, reports):
+            show_report(self, source, report)
+
+
+def _redraw(context):
+    """Redraw the 3D Viewports (the panel's progress) and the status bar."""
+    for area in context.screen.areas if context.screen else ():
+        if area.type in {"VIEW_3D", "STATUSBAR"}:
+            area.tag_redraw()
+
+
+class RAGDOLL_OT_bake(ModalBakeMixin, RagdollOperatorMixin, bpy.types.Operator):
     """Simulate the frame range and key the result on a new action of the physics rig"""
 
     bl_idname = "ragdoll.bake"
@@ -22,14 +99,20 @@ class RAGDOLL_OT_bake(RagdollOperatorMixin, bpy.types.Operator):
         default=0)
     frame_end: bpy.props.IntProperty(name="End", description="Last frame", default=0)
 
-    def run(self, context, source):
-        window_manager = context.window_manager
+    def frames_given(self):
+        """(frame_start, frame_end), or (None, None) for the default range."""
         use_given = not (self.frame_start == 0 and self.frame_end == 0)
+        return (self.frame_start, self.frame_end) if use_given else (None, None)
+
+    def bake_inputs(self, context):
+        return ([resolve_armature(self, context)], *self.frames_given())
+
+    def run(self, context, source):
+        modal_bake.require_idle()
+        window_manager = context.window_manager
         window_manager.progress_begin(0, 100)
         try:
-            report = bake(source, context.scene,
-                          self.frame_start if use_given else None,
-                          self.frame_end if use_given else None,
+            report = bake(source, context.scene, *self.frames_given(),
                           progress=lambda fraction, text: window_manager.progress_update(
                               int(fraction * 100)))
         finally:
@@ -61,7 +144,7 @@ def selected_sources(context):
     return sources
 
 
-class RAGDOLL_OT_bake_together(bpy.types.Operator):
+class RAGDOLL_OT_bake_together(ModalBakeMixin, bpy.types.Operator):
     """Simulate several armatures in one world, where they collide, and key each physics rig"""
 
     bl_idname = "ragdoll.bake_together"
@@ -78,15 +161,20 @@ class RAGDOLL_OT_bake_together(bpy.types.Operator):
     def poll(cls, context):
         return context.scene is not None
 
-    def execute(self, context):
+    def bake_inputs(self, context):
         sources = (selected_sources(context) if self.scope == "SELECTED"
                    else ragdoll_sources(context.scene))
+        if not sources:
+            raise RagdollError("No armature to bake together: select armatures, or bake "
+                               "all of the scene's")
+        return sources, None, None
+
+    def execute(self, context):
         window_manager = context.window_manager
         window_manager.progress_begin(0, 100)
         try:
-            if not sources:
-                raise RagdollError("No armature to bake together: select armatures, or bake "
-                                   "all of the scene's")
+            modal_bake.require_idle()
+            sources = self.bake_inputs(context)[0]
             reports = bake_together(sources, context.scene, progress=lambda fraction, text:
                                     window_manager.progress_update(int(fraction * 100)))
         except RagdollError as error:
@@ -94,6 +182,21 @@ class RAGDOLL_OT_bake_together(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             window_manager.progress_end()
-        for source, report in zip(sources, reports):
-            show_report(self, source, report)
+        self.show_reports(sources, reports)
+        return {"FINISHED"}
+
+
+class RAGDOLL_OT_cancel_bake(bpy.types.Operator):
+    """Stop the running bake: the file stays as it was before it"""
+
+    bl_idname = "ragdoll.cancel_bake"
+    bl_label = "Cancel Bake"
+
+    @classmethod
+    def poll(cls, context):
+        return modal_bake.running() is not None
+
+    def execute(self, context):
+        if not modal_bake.running().cancel():
+            self.report({"INFO"}, "The keys are being written: the bake ends in a moment")
         return {"FINISHED"}

@@ -4,6 +4,7 @@ import bpy
 
 from ..addon.bone_roles import role_summary
 from ..addon.load.panel import VIEW3D_PT_active_ragdoll_load
+from ..addon.modal_bake import running as running_bake
 from ..addon.panel_base import RagdollPanelMixin, RagdollSubpanelMixin, draw_settings
 from ..addon.physics_rig import ragdoll_sources
 from ..addon.world.panel import VIEW3D_PT_active_ragdoll_world, VIEW3D_PT_ragdoll_collider
@@ -22,6 +23,7 @@ class VIEW3D_PT_active_ragdoll(RagdollPanelMixin, bpy.types.Panel):
             return
         settings = source.active_ragdoll
         layout.label(text=source.name, icon="ARMATURE_DATA")
+        layout = _draw_bake_progress(layout)
         row = layout.row(align=True)
         row.operator("ragdoll.create", icon="PHYSICS").armature = source.name
         row.operator("ragdoll.export_mjcf", text="", icon="EXPORT").armature = source.name
@@ -60,6 +62,7 @@ class VIEW3D_PT_active_ragdoll_settings(RagdollSubpanelMixin, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        layout.enabled = running_bake() is None
         layout.use_property_split = True
         settings = active_source(context).active_ragdoll
         draw_settings(layout, settings, SETTINGS)
@@ -82,6 +85,7 @@ class VIEW3D_PT_active_ragdoll_bone(RagdollPanelMixin, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        layout.enabled = running_bake() is None
         layout.use_property_split = True
         source = active_source(context)
         pose_bone = source.pose.bones[source.data.bones.active.name]
@@ -119,6 +123,7 @@ class VIEW3D_PT_active_ragdoll_roles(RagdollSubpanelMixin, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        layout.enabled = running_bake() is None
         source = active_source(context)
         summary = role_summary(source)
         if summary.error:
@@ -147,6 +152,22 @@ class VIEW3D_PT_active_ragdoll_roles(RagdollSubpanelMixin, bpy.types.Panel):
         layout.prop(source.active_ragdoll, "show_all_bones")
         layout.template_list("RAGDOLL_UL_bone_roles", "", source.pose, "bones",
                              source.active_ragdoll, "bone_role_index", rows=8)
+
+
+def _draw_bake_progress(layout):
+    """The running bake's progress bar and Cancel button; returns the layout for the rest
+    of the panel, disabled while a bake runs (its inputs must not change)."""
+    bake = running_bake()
+    if bake is None:
+        return layout
+    box = layout.box()
+    box.progress(factor=bake.fraction, type="BAR", text=bake.status_text())
+    row = box.row()
+    row.label(text=f"Baking {', '.join(bake.source_names)}", icon="TIME")
+    row.operator("ragdoll.cancel_bake", text="Cancel", icon="CANCEL")
+    rest = layout.column()
+    rest.enabled = False
+    return rest
 
 
 def _wrap(text, width):

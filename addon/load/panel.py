@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ...physics.load import LOAD_SETTINGS
 from ..panel_base import RagdollSubpanelMixin, draw_settings
@@ -12,6 +13,7 @@ class VIEW3D_PT_active_ragdoll_load(RagdollSubpanelMixin, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        layout.enabled = running_bake() is None
         layout.use_property_split = True
         source = active_source(context)
         settings = source.active_ragdoll.load

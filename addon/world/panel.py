@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ...physics.balance import BALANCE_SETTINGS
 from ...physics.foot_placement import FOOT_SETTINGS
@@ -16,6 +17,7 @@ class VIEW3D_PT_active_ragdoll_world(RagdollSubpanelMixin, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        layout.enabled = running_bake() is None
         layout.use_property_split = True
         source = active_source(context)
         world = source.active_ragdoll.world
