@@ -1,0 +1,181 @@
+"""The modal bake (addon/modal_bake.py): driven tick by tick as the operator's timer drives
+it, it bakes the same keys as the synchronous bake, keeps each tick short, shows a rising
+progress, and a cancel, a file load or unregister leave the file as it was."""
+
+import threading
+import time
+
+import bpy
+import numpy as np
+import pytest
+
+import active_ragdoll
+from active_ragdoll.addon import modal_bake
+from active_ragdoll.physics import RagdollError
+from id_snapshot import diff, snapshot
+from test_panels import RecordingLayout, StandIn, _context, _select
+
+# The walk sample, lengthened to this many frames (it has 120).
+FRAMES = 1000
+# Longest main-thread time of one tick, s: Blender's interface must stay responsive.
+MAX_TICK_S = 0.05
+MAX_CANCEL_S = 0.2
+
+
+def _walk(walk_scene, frames=FRAMES):
+    walk_scene.frame_end = walk_scene.frame_start + frames - 1
+    return walk_scene, walk_scene.objects["Humanoid"]
+
+
+def _baked_keys():
+    """{(action, slot, data path, index): keyframe co bytes} of every baked action."""
+    keys = {}
+    for action in bpy.data.actions:
+        if "_physics" not in action.name:
+            continue
+        for layer in action.layers:
+            for strip in layer.strips:
+                for bag in strip.channelbags:
+                    for curve in bag.fcurves:
+                        co = np.empty(len(curve.keyframe_points) * 2, dtype=np.float32)
+                        curve.keyframe_points.foreach_get("co", co)
+                        keys[(action.name, bag.slot.identifier, curve.data_path,
+                              curve.array_index)] = co.tobytes()
+    return keys
+
+
+def _drive(bake, until=None, interval_s=0.002):
+    """Tick ``bake`` as the operator's timer would until it finishes (or ``until()``);
+    returns [(tick wall time s, progress after it, phase after it)]."""
+    ticks = []
+    while not (until and until()):
+        begun = time.perf_counter()
+        done = bake.tick()
+        ticks.append((time.perf_counter() - begun, bake.fraction, bake.phase))
+        if done:
+            break
+        time.sleep(interval_s)
+    return ticks
+
+
+@pytest.mark.slow
+def test_modal_bake_matches_the_synchronous_bake_with_short_ticks(walk_scene):
+    scene, source = _walk(walk_scene)
+    assert bpy.ops.ragdoll.bake(armature=source.name) == {"FINISHED"}
+    synchronous = _baked_keys()
+    assert synchronous and len(next(iter(synchronous.values()))) == FRAMES * 2 * 4
+
+    bpy.ops.wm.open_mainfile(filepath=bpy.data.filepath)
+    scene, source = _walk(bpy.context.scene)
+    bake = modal_bake.start([source], scene)
+    assert modal_bake.running() is bake and bake.fraction == 0.0
+    ticks = _drive(bake)
+    assert bake.error is None and not bake.cancelled and modal_bake.running() is None
+    progress = [0.0] + [fraction for _, fraction, _ in ticks]
+    phases = {phase.split(" frame")[0] for _, _, phase in ticks}
+    assert all(later >= earlier for earlier, later in zip(progress, progress[1:]))
+    assert progress[-1] == 1.0 and len(set(progress)) > 20, "it rises step by step"
+    assert {"reading", "stepping", "writing keys"} <= phases
+    longest = max(seconds for seconds, _, _ in ticks)
+    assert longest < MAX_TICK_S, f"a tick took {longest * 1000:.0f} ms"
+    assert _baked_keys() == synchronous, "the same keys, bit for bit"
+    assert bake.reports[0]["armature"] == source.name
+
+
+@pytest.mark.slow
+def test_a_cancel_at_half_leaves_every_id_as_before(walk_scene):
+    scene, source = _walk(walk_scene)
+    _select(source)
+    before = snapshot()
+    bake = modal_bake.start([source], scene)
+    _drive(bake, until=lambda: bake.fraction >= 0.5)
+    assert not bake.finished and not bake.writing
+    worker = bake._job.thread if bake._job is not None else None
+    begun = time.perf_counter()
+    assert bpy.ops.ragdoll.cancel_bake() == {"FINISHED"}
+    assert bake.tick() and bake.cancelled
+    assert time.perf_counter() - begun < MAX_CANCEL_S
+    assert modal_bake.running() is None
+    bake.join()
+    assert worker is None or not worker.is_alive(), "the worker stops too"
+    assert diff(before, snapshot()) == []
+    assert "Humanoid_ragdoll" not in bpy.data.objects
+    assert not [action for action in bpy.data.actions if "_physics" in action.name]
+
+
+def test_scripts_and_background_mode_bake_at_once(walk_scene):
+    scene, source = _walk(walk_scene, frames=12)
+    assert bpy.app.background
+    assert bpy.ops.ragdoll.bake("INVOKE_DEFAULT", armature=source.name) == {"FINISHED"}
+    assert modal_bake.running() is None and "Humanoid_physics" in bpy.data.actions
+    assert bpy.ops.ragdoll.bake_together("INVOKE_DEFAULT", scope="ALL") == {"FINISHED"}
+
+
+def test_a_second_bake_is_refused_while_one_runs(walk_scene):
+    scene, source = _walk(walk_scene, frames=12)
+    bake = modal_bake.start([source], scene)
+    try:
+        with pytest.raises(RagdollError, match="is running"):
+            modal_bake.start([source], scene)
+        with pytest.raises(RuntimeError, match="is running"):
+            bpy.ops.ragdoll.bake(armature=source.name)
+    finally:
+        bake.cancel()
+    assert modal_bake.running() is None
+
+
+def test_a_file_load_cancels_a_running_bake(walk_scene):
+    scene, source = _walk(walk_scene, frames=200)
+    bake = modal_bake.start([source], scene)
+    _drive(bake, until=lambda: bake.fraction > 0.05)
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    assert bake.cancelled and modal_bake.running() is None
+
+
+def test_unregister_cancels_a_running_bake_and_finishes_one_writing_keys(walk_scene):
+    scene, source = _walk(walk_scene, frames=200)
+    before = snapshot()
+    bake = modal_bake.start([source], scene)
+    _drive(bake, until=lambda: bake.fraction > 0.05)
+    active_ragdoll.unregister()
+    active_ragdoll.register()
+    assert bake.cancelled and modal_bake.running() is None
+    assert diff(before, snapshot()) == []
+
+    bake = modal_bake.start([source], scene)
+    _drive(bake, until=lambda: bake.writing)
+    assert not bake.cancel(), "keys being written are not cut off"
+    active_ragdoll.unregister()
+    active_ragdoll.register()
+    assert bake.finished and not bake.cancelled and bake.error is None
+    assert bake.reports and "Humanoid_physics" in bpy.data.actions
+    assert not [thread for thread in threading.enumerate() if thread.name == "ragdoll-bake"
+                and thread.is_alive()]
+
+
+def _draw(panel_name, context):
+    panel = getattr(bpy.types, panel_name)
+    layout = RecordingLayout(context)
+    panel.draw(StandIn(panel, layout=layout), context)
+    return layout
+
+
+def test_the_panel_shows_the_progress_and_disables_the_inputs(walk_scene):
+    scene, source = _walk(walk_scene, frames=200)
+    _select(source)
+    bake = modal_bake.start([source], scene)
+    try:
+        _drive(bake, until=lambda: bake.phase.startswith("reading") and bake.fraction > 0)
+        context = _context()
+        main = _draw("VIEW3D_PT_active_ragdoll", context)
+        bars = [arguments for name, arguments in main.calls if name == "progress"]
+        assert bars and bars[0]["factor"] == pytest.approx(bake.fraction)
+        assert bars[0]["text"].startswith("reading frame ") and " of 200" in bars[0]["text"]
+        assert ("operator", {"operator": "ragdoll.cancel_bake", "text": "Cancel",
+                             "icon": "CANCEL"}) in main.calls
+        for panel in ("VIEW3D_PT_active_ragdoll_settings", "VIEW3D_PT_active_ragdoll_roles",
+                      "VIEW3D_PT_active_ragdoll_load", "VIEW3D_PT_active_ragdoll_world"):
+            assert _draw(panel, context).enabled is False, panel
+    finally:
+        bake.cancel()
+    assert _draw("VIEW3D_PT_active_ragdoll_settings", _context()).enabled is True
