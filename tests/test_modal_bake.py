@@ -2,6 +2,7 @@
 it, it bakes the same keys as the synchronous bake, keeps each tick short, shows a rising
 progress, and a cancel, a file load or unregister leave the file as it was."""
 
+import os
 import threading
 import time
 
@@ -11,8 +12,11 @@ import pytest
 
 import active_ragdoll
 from active_ragdoll.addon import modal_bake
+from active_ragdoll.addon.physics_rig import ragdoll_sources
 from active_ragdoll.physics import RagdollError
 from id_snapshot import diff, snapshot
+from key_hashes import (REPO, SCENES, action_fingerprint, bake_scene_fingerprints,
+                        blender_version, cpu_kind, recorded)
 from test_panels import RecordingLayout, StandIn, _context, _select
 
 # The walk sample, lengthened to this many frames (it has 120).
@@ -80,6 +84,25 @@ def test_modal_bake_matches_the_synchronous_bake_with_short_ticks(walk_scene):
     assert longest < MAX_TICK_S, f"a tick took {longest * 1000:.0f} ms"
     assert _baked_keys() == synchronous, "the same keys, bit for bit"
     assert bake.reports[0]["armature"] == source.name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_name", SCENES)
+def test_every_sample_scene_bakes_modally_to_the_synchronous_keys(scene_name):
+    expected = recorded().get(blender_version(), {}).get(cpu_kind(), {}).get(scene_name)
+    if expected is None:
+        expected = bake_scene_fingerprints(scene_name)
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes",
+                                                   f"{scene_name}.blend"))
+    before = set(bpy.data.actions.keys())
+    sources = ragdoll_sources(bpy.context.scene)
+    for source in sources:
+        source.active_ragdoll.bake_to = "PHYSICS"
+    bake = modal_bake.start(sources, bpy.context.scene)
+    _drive(bake, interval_s=0)
+    assert bake.error is None and bake.fraction == 1.0
+    assert {action.name: action_fingerprint(action) for action in bpy.data.actions
+            if action.name not in before} == expected
 
 
 @pytest.mark.slow
