@@ -40,8 +40,10 @@ class ModalBakeMixin:
         if event.type == "ESC" and event.value == "PRESS":
             if not bake.cancel():
                 self.report({"INFO"}, "The keys are being written: the bake ends in a moment")
+            handled = {"RUNNING_MODAL"}
         elif event.type == "TIMER":
             bake.tick()
+            handled = {"PASS_THROUGH"}  # other operators' timers go on
         elif event.type == "Z" and (event.ctrl or event.oskey):
             return {"RUNNING_MODAL"}  # no undo while the bake holds the file's objects
         else:
@@ -49,8 +51,10 @@ class ModalBakeMixin:
         if bake.finished:
             return self.end(context)
         context.window_manager.progress_update(int(bake.fraction * 100))
+        _show_status(context, f"Baking {', '.join(bake.source_names)}: {bake.status_text()}"
+                              " (Esc cancels)")
         _redraw(context)
-        return {"RUNNING_MODAL"}
+        return handled
 
     def cancel(self, context):
         """Blender ends the operator (a file load, closing the window): end the bake."""
@@ -62,6 +66,7 @@ class ModalBakeMixin:
         window_manager = context.window_manager
         window_manager.event_timer_remove(self.timer)
         window_manager.progress_end()
+        _show_status(context, None)
         _redraw(context)
         bake = self.bake
         if bake.cancelled:
@@ -78,6 +83,12 @@ class ModalBakeMixin:
     def show_reports(self, sources, reports):
         for source, report in zip(sources, reports):
             show_report(self, source, report)
+
+
+def _show_status(context, text):
+    """Show ``text`` in the status bar (None: Blender's own hints again)."""
+    if context.workspace is not None:
+        context.workspace.status_text_set(text)
 
 
 def _redraw(context):

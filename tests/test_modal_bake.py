@@ -5,6 +5,7 @@ progress, and a cancel, a file load or unregister leave the file as it was."""
 import os
 import threading
 import time
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -202,3 +203,46 @@ def test_the_panel_shows_the_progress_and_disables_the_inputs(walk_scene):
     finally:
         bake.cancel()
     assert _draw("VIEW3D_PT_active_ragdoll_settings", _context()).enabled is True
+
+
+def _event(kind, value="PRESS"):
+    """A synthetic window event, as the operator's ``modal`` reads it."""
+    return SimpleNamespace(type=kind, value=value, ctrl=False, oskey=False)
+
+
+def _modal_operator(scene, sources):
+    """The bake operator as ``invoke`` leaves it in the UI (a stand-in for its instance:
+    Blender makes operator instances only in its own calls), and the reports it gives."""
+    reports = []
+    window_manager = bpy.context.window_manager
+    operator = StandIn(bpy.types.RAGDOLL_OT_bake, sources=sources,
+                       report=lambda kind, text: reports.append((kind, text)),
+                       bake=modal_bake.start(sources, scene),
+                       timer=window_manager.event_timer_add(modal_bake.TICK_INTERVAL_S,
+                                                            window=bpy.context.window))
+    window_manager.progress_begin(0, 100)
+    context = SimpleNamespace(window_manager=window_manager, workspace=bpy.context.workspace,
+                              screen=bpy.context.screen)
+    return operator, context, reports
+
+
+def test_the_operator_bakes_on_its_timer_events_and_stops_on_escape(walk_scene):
+    scene, source = _walk(walk_scene, frames=40)
+    operator, context, reports = _modal_operator(scene, [source])
+    assert bpy.types.RAGDOLL_OT_bake.modal(operator, context, _event("MOUSEMOVE")) == {
+        "PASS_THROUGH"}
+    result = {"PASS_THROUGH"}
+    while result == {"PASS_THROUGH"}:
+        result = bpy.types.RAGDOLL_OT_bake.modal(operator, context, _event("TIMER", "NOTHING"))
+    assert result == {"FINISHED"} and "Humanoid_physics" in bpy.data.actions
+    assert source.active_ragdoll.status and reports
+
+    before = snapshot()
+    operator, context, reports = _modal_operator(scene, [source])
+    for _ in range(3):
+        bpy.types.RAGDOLL_OT_bake.modal(operator, context, _event("TIMER", "NOTHING"))
+    begun = time.perf_counter()
+    assert bpy.types.RAGDOLL_OT_bake.modal(operator, context, _event("ESC")) == {"CANCELLED"}
+    assert time.perf_counter() - begun < MAX_CANCEL_S
+    assert reports == [({"WARNING"}, "Bake cancelled: nothing was changed")]
+    assert modal_bake.running() is None and diff(before, snapshot()) == []
