@@ -5,6 +5,7 @@ import json
 import bpy
 
 from ..addon.diagnostics import worst_bones
+from ..addon.modal_bake import running as running_bake
 from ..addon.operator_base import active_source
 from .sidebar import RagdollSubpanelMixin
 
@@ -17,6 +18,7 @@ class VIEW3D_PT_active_ragdoll_diagnostics(RagdollSubpanelMixin, bpy.types.Panel
         source = active_source(context)
         settings = source.active_ragdoll_diagnostics
         column = layout.column()
+        column.enabled = running_bake() is None
         column.use_property_split = True
         column.prop(settings, "per_bone")
         column.prop(settings, "highlight_count")

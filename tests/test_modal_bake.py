@@ -14,6 +14,7 @@ import pytest
 import active_ragdoll
 from active_ragdoll.addon import modal_bake
 from active_ragdoll.addon.physics_rig import ragdoll_sources
+from active_ragdoll.addon.settings_io import all_settings
 from active_ragdoll.physics import RagdollError
 from id_snapshot import diff, snapshot
 from key_hashes import (REPO, SCENES, action_fingerprint, bake_scene_fingerprints,
@@ -47,6 +48,14 @@ def _baked_keys():
                         keys[(action.name, bag.slot.identifier, curve.data_path,
                               curve.array_index)] = co.tobytes()
     return keys
+
+
+def _settings(source):
+    """Every setting of an armature, its status and last report (Python-defined properties,
+    which Blender 5 keeps apart from the ID properties id_snapshot fingerprints)."""
+    ragdoll = source.active_ragdoll
+    return {**all_settings(source), "status": ragdoll.status, "report": ragdoll.last_report,
+            "bake_to": ragdoll.bake_to, "live": ragdoll.live}
 
 
 def _drive(bake, until=None, interval_s=0.002):
@@ -110,7 +119,7 @@ def test_every_sample_scene_bakes_modally_to_the_synchronous_keys(scene_name):
 def test_a_cancel_at_half_leaves_every_id_as_before(walk_scene):
     scene, source = _walk(walk_scene)
     _select(source)
-    before = snapshot()
+    before, settings = snapshot(), _settings(source)
     bake = modal_bake.start([source], scene)
     _drive(bake, until=lambda: bake.fraction >= 0.5)
     assert not bake.finished and not bake.writing
@@ -122,7 +131,7 @@ def test_a_cancel_at_half_leaves_every_id_as_before(walk_scene):
     assert modal_bake.running() is None
     bake.join()
     assert worker is None or not worker.is_alive(), "the worker stops too"
-    assert diff(before, snapshot()) == []
+    assert diff(before, snapshot()) == [] and _settings(source) == settings
     assert "Humanoid_ragdoll" not in bpy.data.objects
     assert not [action for action in bpy.data.actions if "_physics" in action.name]
 
