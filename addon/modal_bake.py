@@ -5,7 +5,7 @@ synchronous bake) a short slice per ``tick``: bpy is only touched on the main th
 ``tick``; the offloaded work (the MuJoCo world's compile, the stepping, the report's and the
 keys' numpy work) runs in a worker thread, and the frames the stepping asks for are read on
 the main thread, a few per tick (``MainThreadFrames``). One bake runs at a time: ``running()``
-is it (the panel draws its progress); a file load and ``unregister`` cancel it.
+is it (the panel draws its progress); a file load, an undo and ``unregister`` cancel it.
 
 A cancel is immediate while the bake reads and steps: the generator is closed at its yield,
 so its ``with`` blocks put back what the bake changed for reading (frame, muted tracks,
@@ -290,18 +290,26 @@ def cancel_running(wait=True):
 
 
 @persistent
-def on_load_pre(*_args):
-    """A file load ends the bake of the file it replaces."""
+def on_file_change(*_args):
+    """A file load, an undo or a redo (Edit menu) replaces the data the bake holds: the bake
+    ends first, while that data is still valid."""
     cancel_running()
 
 
+def _handler_lists():
+    handlers = bpy.app.handlers
+    return handlers.load_pre, handlers.undo_pre, handlers.redo_pre
+
+
 def register():
-    if on_load_pre not in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.append(on_load_pre)
+    for handlers in _handler_lists():
+        if on_file_change not in handlers:
+            handlers.append(on_file_change)
 
 
 def unregister():
     cancel_running()
     _state["bake"] = None
-    while on_load_pre in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.remove(on_load_pre)
+    for handlers in _handler_lists():
+        while on_file_change in handlers:
+            handlers.remove(on_file_change)
