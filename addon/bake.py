@@ -178,8 +178,7 @@ def _key_character(session, source, record, physics_part, object_matrices, scene
     measures["settings"] = dict(session.settings)
     rig = ensure_physics_rig(source)
     basis, (location, quaternion, scale) = yield Offload(
-        _rig_basis, session, record.character.poses, log.body_world(),
-        np.array(rig.matrix_world))
+        _rig_basis, session, record.character.poses, log, np.array(rig.matrix_world))
     action = yield from write_bone_action_steps(
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},
@@ -198,8 +197,10 @@ def _key_character(session, source, record, physics_part, object_matrices, scene
                 frames, session.layout.names, object_matrices, progress)
             session.warnings += warnings
             yield PAUSE
-    diagnostics = _key_diagnostics(source, rig, action, frames, measures,
-                                   log.joint_error_rad(targets), session.layout.names[1:])
+    errors = yield Offload(log.joint_error_rad, targets)
+    diagnostics = _key_diagnostics(source, rig, action, frames, measures, errors,
+                                   session.layout.names[1:])
+    yield PAUSE
     carry = measures.get("load")
     if carry is not None:
         load_action = key_load_copy(source, session.load, carry.pop("load_pose"), frames)
@@ -225,10 +226,11 @@ def _key_character(session, source, record, physics_part, object_matrices, scene
     return report
 
 
-def _rig_basis(session, poses, body_world, rig_matrix):
+def _rig_basis(session, poses, log, rig_matrix):
     """(matrix_basis (F, n, 4, 4) of the physics rig's bones, their (location, quaternion,
-    scale) channels) from the target poses and the simulated bodies' world frames."""
-    basis = session.bridge.compose_basis(poses, session.layout.bones, body_world, rig_matrix)
+    scale) channels) from the target poses and the bodies' world frames in the TrackingLog."""
+    basis = session.bridge.compose_basis(poses, session.layout.bones, log.body_world(),
+                                         rig_matrix)
     return basis, basis_channels(basis)
 
 
