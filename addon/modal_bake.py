@@ -5,7 +5,8 @@ synchronous bake) a short slice per ``tick``: bpy is only touched on the main th
 ``tick``; the offloaded work (the MuJoCo world's compile, the stepping, the report's and the
 keys' numpy work) runs in a worker thread, and the frames the stepping asks for are read on
 the main thread, a few per tick (``MainThreadFrames``). One bake runs at a time: ``running()``
-is it (the panel draws its progress); a file load, an undo and ``unregister`` cancel it.
+is it (the panel draws its progress); a file load or save, an undo and ``unregister``
+cancel it.
 
 A cancel is immediate while the bake reads and steps: the generator is closed at its yield,
 so its ``with`` blocks put back what the bake changed for reading (frame, muted tracks,
@@ -291,14 +292,15 @@ def cancel_running(wait=True):
 
 @persistent
 def on_file_change(*_args):
-    """A file load, an undo or a redo (Edit menu) replaces the data the bake holds: the bake
+    """A file load, an undo or a redo (Edit menu) replaces the data the bake holds, and a
+    save would write what the bake changed for reading (muted tracks, the frame): the bake
     ends first, while that data is still valid."""
     cancel_running()
 
 
 def _handler_lists():
     handlers = bpy.app.handlers
-    return handlers.load_pre, handlers.undo_pre, handlers.redo_pre
+    return handlers.load_pre, handlers.undo_pre, handlers.redo_pre, handlers.save_pre
 
 
 def register():

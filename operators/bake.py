@@ -44,8 +44,10 @@ class ModalBakeMixin:
         elif event.type == "TIMER":
             bake.tick()
             handled = {"PASS_THROUGH"}  # other operators' timers go on
-        elif event.type == "Z" and (event.ctrl or event.oskey):
-            return {"RUNNING_MODAL"}  # no undo while the bake holds the file's objects
+        elif event.type in {"Z", "S"} and (event.ctrl or event.oskey):
+            if event.value == "PRESS":  # an undo or a save would cancel the bake
+                self.report({"INFO"}, "Wait for the bake to end (or cancel it with Esc)")
+            return {"RUNNING_MODAL"}
         else:
             return {"PASS_THROUGH"}
         if bake.finished:

@@ -165,6 +165,16 @@ def test_a_file_load_cancels_a_running_bake(walk_scene):
     assert bake.cancelled and modal_bake.running() is None
 
 
+def test_a_save_cancels_a_running_bake_first(walk_scene, tmp_path):
+    scene, source = _walk(walk_scene, frames=200)
+    before = snapshot()
+    bake = modal_bake.start([source], scene)
+    _drive(bake, until=lambda: bake.fraction > 0.05)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved.blend"), copy=True)
+    assert bake.cancelled and modal_bake.running() is None
+    assert diff(before, snapshot()) == [], "what was saved is the file as it was"
+
+
 def test_unregister_cancels_a_running_bake_and_finishes_one_writing_keys(walk_scene):
     scene, source = _walk(walk_scene, frames=200)
     before = snapshot()
