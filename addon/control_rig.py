@@ -24,6 +24,7 @@ import mathutils
 import numpy as np
 
 from .armature_io import orthonormal_frames
+from .bake_steps import PAUSE, run_inline
 from .source_checks import evaluated_depsgraph, view_layer
 
 MECHANISM_PREFIXES = ("DEF-", "ORG-", "MCH-")
@@ -504,6 +505,13 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False, prog
         targets: (F, len(plan.anchors), 4, 4) armature-space pose of the anchors.
         progress: optional callable(fraction 0..1, text), told 0.95 to 1 over the frames.
     """
+    return run_inline(solve_controls_steps(source, scene, plan, frames, targets, hold_locked,
+                                           progress))
+
+
+def solve_controls_steps(source, scene, plan, frames, targets, hold_locked=False,
+                         progress=None):
+    """``solve_controls`` as a step generator (addon/bake_steps.py), a frame per step."""
     solver = None
     pose_bones = source.pose.bones
     saved = [(name, pose_bones[name].matrix_basis.copy()) for name in plan.controls]
@@ -522,6 +530,7 @@ def solve_controls(source, scene, plan, frames, targets, hold_locked=False, prog
                                                result[index - 1] if index else None)
             if progress is not None:
                 progress(0.95 + 0.05 * (index + 1) / len(frames), "keying the controls")
+            yield PAUSE
     finally:
         for name, matrix in saved:
             pose_bones[name].matrix_basis = matrix
@@ -542,6 +551,11 @@ def measure(source, scene, names, frames, targets, object_matrices):
         {"max_position_error_m", "max_rotation_error_rad", "worst_bone", "worst_frame",
         "bone_errors": {bone: [max m, max rad]}}.
     """
+    return run_inline(measure_steps(source, scene, names, frames, targets, object_matrices))
+
+
+def measure_steps(source, scene, names, frames, targets, object_matrices):
+    """``measure`` as a step generator (addon/bake_steps.py), a frame per step."""
     bones = source.data.bones
     index = np.array([list(bones.keys()).index(name) for name in names], dtype=int)
     buffer = np.empty(len(bones) * 16, dtype=np.float32)
@@ -553,6 +567,7 @@ def measure(source, scene, names, frames, targets, object_matrices):
         want = object_matrices[row] @ targets[row]
         moved[row] = np.linalg.norm(got[:, :3, 3] - want[:, :3, 3], axis=-1)
         turned[row] = _rotation_error(got, want)
+        yield PAUSE
     worst = np.unravel_index(np.argmax(moved / WARN_POSITION_M + turned / WARN_ROTATION_RAD),
                              moved.shape)
     return {"max_position_error_m": float(moved.max()),

@@ -18,8 +18,8 @@ import numpy as np
 from ..physics.transforms import make_sign_continuous, quat_from_matrix
 from .action_writer import build_action_steps
 from .bake_steps import Offload, run_inline
-from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure,
-                          plan_controls, solve_controls, uses_controls)
+from .control_rig import (WARN_POSITION_M, WARN_ROTATION_RAD, locked_components, measure_steps,
+                          plan_controls, solve_controls_steps, uses_controls)
 from .source_checks import evaluable
 
 TRACK = "Ragdoll"
@@ -336,7 +336,7 @@ def bake_onto_source_steps(source, scene, bridge, basis, frames, simulated, obje
                            progress=None):
     """Key the physics on ``source`` as its Ragdoll track: on its own bones, or on a control
     rig's controls (addon/control_rig.py). A step generator (addon/bake_steps.py): the
-    keys are written a curve per step; a control rig is solved in one.
+    keys are written a curve per step, a control rig solved a frame per step.
 
     Args:
         bridge: the source's ArmatureBridge.
@@ -369,8 +369,8 @@ def bake_onto_source_steps(source, scene, bridge, basis, frames, simulated, obje
             if not plan.controls:
                 return None, [_unmatched_warning(plan) + ": nothing was keyed on the source"], None
             targets = pose[:, [position[name] for name in plan.anchors]]
-            solved, passes = solve_controls(source, scene, plan, frames, targets, skip,
-                                            progress)
+            solved, passes = yield from solve_controls_steps(source, scene, plan, frames,
+                                                             targets, skip, progress)
         warnings = source_warnings(source, plan.controls, skip)
         if plan.unmatched:
             warnings.append(_unmatched_warning(plan))
@@ -382,8 +382,9 @@ def bake_onto_source_steps(source, scene, bridge, basis, frames, simulated, obje
             source, frames, control_channels(source, plan, solved), keep, skip)
         measured = plan.measured
         with evaluable([source], scene, {source.name: []}):
-            error = measure(source, scene, measured, frames,
-                            pose[:, [position[name] for name in measured]], object_matrices)
+            error = yield from measure_steps(
+                source, scene, measured, frames,
+                pose[:, [position[name] for name in measured]], object_matrices)
         if (error["max_position_error_m"] > WARN_POSITION_M
                 or error["max_rotation_error_rad"] > WARN_ROTATION_RAD):
             warnings.append(

@@ -13,12 +13,14 @@ import pytest
 
 import active_ragdoll
 from active_ragdoll.addon import modal_bake
+from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.physics_rig import ragdoll_sources
 from active_ragdoll.addon.settings_io import all_settings
 from active_ragdoll.physics import RagdollError
 from id_snapshot import diff, snapshot
 from key_hashes import (REPO, SCENES, action_fingerprint, bake_scene_fingerprints,
                         blender_version, cpu_kind, recorded)
+from test_control_rig import generated_rig  # noqa: F401 (a fixture)
 from test_panels import RecordingLayout, StandIn, _context, _select
 
 # The walk sample, lengthened to this many frames (it has 120).
@@ -265,3 +267,30 @@ def test_the_operator_bakes_on_its_timer_events_and_stops_on_escape(walk_scene):
     assert time.perf_counter() - begun < MAX_CANCEL_S
     assert reports == [({"WARNING"}, "Bake cancelled: nothing was changed")]
     assert modal_bake.running() is None and diff(before, snapshot()) == []
+
+
+@pytest.mark.slow
+def test_a_control_rig_is_solved_a_frame_per_tick(generated_rig):
+    """The controls are solved a frame per tick: a frame's solve (it evaluates the rig a few
+    times) is the shortest step that cannot be cut, since a frame change between two ticks
+    would reset the animated controls. Re-bakes of this Rigify rig differ from the first
+    bake even when synchronous (in the physics rig's last bits, and in the controls by the
+    solver's path), so the physics rig's keys are compared to 1e-5 and the controls by how
+    close they bring the deform bones to the physics pose."""
+    rig, scene, _ = generated_rig
+    first = bake(rig, scene, 1, 16)["control_rig"]
+    synchronous = _baked_keys()
+    bake_ = modal_bake.start([rig], scene, 1, 16)
+    ticks = _drive(bake_)
+    assert bake_.error is None
+    assert len([phase for _, _, phase in ticks if phase == "writing keys"]) > 2 * 16
+    modal = _baked_keys()
+    assert modal.keys() == synchronous.keys()
+    for key, keys in modal.items():
+        if not key[0].endswith("_physics_source"):
+            assert np.allclose(np.frombuffer(keys, np.float32),
+                               np.frombuffer(synchronous[key], np.float32), atol=1e-5), key
+    controls = bake_.reports[0]["control_rig"]
+    assert controls["controls"] == first["controls"]
+    assert controls["max_position_error_m"] < max(2 * first["max_position_error_m"], 0.01)
+    assert controls["max_rotation_error_rad"] < max(2 * first["max_rotation_error_rad"], 0.02)
