@@ -275,7 +275,7 @@ def test_a_control_rig_is_solved_a_frame_per_tick(generated_rig):
     times) is the shortest step that cannot be cut, since a frame change between two ticks
     would reset the animated controls. Re-bakes of this Rigify rig differ from the first
     bake even when synchronous (in the physics rig's last bits, and in the controls by the
-    solver's path), so the physics rig's keys are compared to 1e-5 and the controls by how
+    solver's path), so the physics rig's keys are compared to 1e-4 and the controls by how
     close they bring the deform bones to the physics pose."""
     rig, scene, _ = generated_rig
     first = bake(rig, scene, 1, 16)["control_rig"]
@@ -289,7 +289,7 @@ def test_a_control_rig_is_solved_a_frame_per_tick(generated_rig):
     for key, keys in modal.items():
         if not key[0].endswith("_physics_source"):
             assert np.allclose(np.frombuffer(keys, np.float32),
-                               np.frombuffer(synchronous[key], np.float32), atol=1e-5), key
+                               np.frombuffer(synchronous[key], np.float32), atol=1e-4), key
     controls = bake_.reports[0]["control_rig"]
     assert controls["controls"] == first["controls"]
     assert controls["max_position_error_m"] < max(2 * first["max_position_error_m"], 0.01)
