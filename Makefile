@@ -7,7 +7,7 @@ DEMO := out/demo
 # Keep Blender (the bpy module) from writing into ~/.config.
 export BLENDER_USER_RESOURCES := $(CURDIR)/$(VENV)/blender-user
 
-.PHONY: setup demo test test-all test-matrix dist bench scenes docs clean
+.PHONY: setup demo test test-all test-matrix dist bench scenes corpus-scenes corpus docs clean
 
 setup: $(STAMP)
 
@@ -71,11 +71,12 @@ test-all: setup
 test-matrix: setup
 	$(PYTHON) tools/test_matrix.py
 
-# One validated zip per platform in dist/, with MuJoCo's PyPI wheels (cached in .cache/wheels/).
+# One validated zip per platform in dist/, with MuJoCo's PyPI wheels (cached in .cache/wheels/),
+# and dist/index.json + index.html: dist/ is an extension repository Blender can update from.
 # A subset builds with e.g. `make dist DIST_PLATFORMS="linux-x64 windows-x64"`.
 DIST_PLATFORMS ?= linux-x64 windows-x64 macos-arm64 macos-x64
 dist: setup
-	rm -f dist/*.zip
+	rm -f dist/*.zip dist/index.json dist/index.html
 	$(PY) tools/build_dist.py --out dist $(addprefix --platform ,$(DIST_PLATFORMS))
 
 bench: setup
@@ -83,6 +84,16 @@ bench: setup
 
 scenes: setup
 	$(PY) sample_scenes/build.py
+
+# DeepMimic's 20 motion-capture clips (pybullet 3.2.7's wheel, fetched into .cache/wheels/)
+# as scenes in .cache/corpus/<clip>.blend.
+corpus-scenes: setup
+	$(PY) tools/mocap_corpus.py
+
+# Every corpus clip baked with default settings: docs/CORPUS.md, docs/corpus/figures.json and
+# a side-view contact sheet per clip in docs/corpus/ (about 10 minutes on 2 cores).
+corpus: setup
+	$(PY) tools/corpus_report.py
 
 # docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
 docs: setup

@@ -15,17 +15,19 @@ from ..physics.bake_run import physics_report, run_bake
 from . import live
 from .action_writer import write_bone_action_steps, write_object_action
 from .armature_io import basis_channels, require_armature
+from .clip_rate import clip_rate_warnings
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .bake_steps import PAUSE, WRITING, Offload, run_inline
+from .bake_transaction import transaction
 from .ball.io import ball_object
 from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_steps
 from .source_bake import (bake_onto_source_steps, ragdoll_tracks_muted, source_basis,
-                          source_writable)
+                          source_writable, tweak_mode_left)
 from .source_checks import (animation_warnings, evaluable, require_finite_keys_steps,
-                            require_memory)
+                            require_memory, scale_warnings)
 
 REPORT_VERSION = 2
 ACTION_SUFFIX = "_physics"
@@ -76,7 +78,29 @@ def bake(source, scene, frame_start=None, frame_end=None, config=None, progress=
 
 def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
                   progress=None):
-    """Simulate several armatures in one MuJoCo world and key each one's physics rig.
+    """Simulate several armatures in one MuJoCo world and key each one's physics rig; a
+    failure leaves the file as it was (bake_transaction), and NLA tweak mode is left for
+    the bake and entered again. See ``_bake_together``."""
+    return run_inline(bake_steps(sources, scene, frame_start, frame_end, configs, progress))
+
+
+def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, progress=None):
+    """``bake_together`` as a step generator (addon/bake_steps.py): the modal bake's ticks
+    and ``run_inline`` drive the same code. Closed before its end (a cancel), it undoes its
+    writes as a failure does. Returns the reports."""
+    with tweak_mode_left(sources) as tweaked, transaction():
+        reports = yield from _bake_together(sources, scene, frame_start, frame_end, configs,
+                                            progress)
+    for report in reports:
+        if report["armature"] in tweaked:
+            report["warnings"].append(tweaked[report["armature"]])
+    return reports
+
+
+def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
+                   progress=None):
+    """Simulate several armatures in one MuJoCo world and key each one's physics rig (a step
+    generator).
 
     They collide with each other and share the scene's colliders; see ``bake`` for what is
     read and written. The range covers every armature's (see shared_frame_range).
@@ -91,12 +115,6 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     Raises:
         RagdollError: for bad input or an unstable simulation; nothing is written then.
     """
-    return run_inline(bake_steps(sources, scene, frame_start, frame_end, configs, progress))
-
-
-def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, progress=None):
-    """``bake_together`` as a step generator (addon/bake_steps.py): the modal bake's ticks
-    and ``run_inline`` drive the same code. Returns the reports."""
     started = time.perf_counter()
     if not sources:
         raise RagdollError("No armature to bake: select or name at least one")
@@ -110,7 +128,7 @@ def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, p
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
         yield PAUSE
-        sessions = yield from build_steps(sources, scene, configs)
+        sessions = yield from build_steps(sources, scene, configs, progress=progress)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:
@@ -118,9 +136,13 @@ def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, p
                                 reader, progress, reads=reader)
         finally:
             scene.frame_set(original_frame)
-    for session, source, character in zip(sessions, sources, run.characters):
+    for index, (session, source, character) in enumerate(zip(sessions, sources,
+                                                             run.characters)):
         session.warnings += found[source.name] + _setting_warnings(session) + (
-            animation_warnings(source, start, end, character.poses))
+            animation_warnings(source, start, end, character.poses)) + scale_warnings(
+            source.name, session.bridge, session.layout.bones, frames, character.poses,
+            reader.hidden[index], reader.object_matrices[index]) + (
+            clip_rate_warnings(source, session.fps))
     parts = yield Offload(lambda: [physics_report(record, session.config)
                                    for session, record in zip(sessions, run.records)])
 
@@ -131,7 +153,8 @@ def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, p
     for index, (session, source, record, part) in enumerate(zip(sessions, sources,
                                                                 run.records, parts)):
         reports.append((yield from _key_character(
-            session, source, record, part, reader.object_matrices[index], scene, progress)))
+            session, source, record, part, reader.object_matrices[index], scene, progress,
+            reader.hidden_scales[index])))
     keys_s = time.perf_counter() - keys_started
     progress(1.0, "done")
     timing = {"total": time.perf_counter() - started, "physics": run.stepping_s,
@@ -165,13 +188,16 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, physics_part, object_matrices, scene, progress):
+def _key_character(session, source, record, physics_part, object_matrices, scene, progress,
+                   hidden_scales=None):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
     Ragdoll track; a step generator that returns its report (no timing).
 
     Args:
         physics_part: (report dict, warnings) of physics_report for ``record``.
         object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
+        hidden_scales: (F, n, 3) the bones' own scale where a scale of 0 hides them (1
+            elsewhere), kept on the physics rig; None when no bone is hidden.
     """
     frames, log, targets = record.frames, record.log, record.character.targets
     measures, physics_warnings = physics_part
@@ -179,6 +205,8 @@ def _key_character(session, source, record, physics_part, object_matrices, scene
     rig = ensure_physics_rig(source)
     basis, (location, quaternion, scale) = yield Offload(
         _rig_basis, session, record.character.poses, log, np.array(rig.matrix_world))
+    if hidden_scales is not None:
+        scale = scale * hidden_scales
     action = yield from write_bone_action_steps(
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},

@@ -209,7 +209,7 @@ def character_prefix(source):
     return f"{source.name}/"
 
 
-def build_sessions(sources, scene, configs=None, fps=None):
+def build_sessions(sources, scene, configs=None, fps=None, progress=None):
     """RagdollSessions of one or more armatures that share one MuJoCo world.
 
     They collide with each other, the scene's colliders and each other's loads. The world
@@ -221,14 +221,16 @@ def build_sessions(sources, scene, configs=None, fps=None):
         scene: the scene they are in (its colliders join the world).
         configs: one physics.RagdollConfig (or None: the armature's settings) per armature.
         fps: animation frame rate (default: the scene's).
+        progress: optional callable(fraction 0..1, text), told how reading the scene goes
+            (a big terrain takes seconds to sample).
 
     Raises:
         RagdollError: for an unusable armature, invalid settings, or an armature given twice.
     """
-    return run_inline(build_steps(sources, scene, configs, fps))
+    return run_inline(build_steps(sources, scene, configs, fps, progress))
 
 
-def build_steps(sources, scene, configs=None, fps=None):
+def build_steps(sources, scene, configs=None, fps=None, progress=None):
     """``build_sessions`` as a step generator (addon/bake_steps.py): each armature is read in
     a step of its own and the world compiles off the main thread; returns the sessions."""
     names = [source.name for source in sources]
@@ -244,20 +246,20 @@ def build_steps(sources, scene, configs=None, fps=None):
                                             character_prefix(source) if len(sources) > 1
                                             else ""))
         yield PAUSE
-    yield from _build_world_steps(sessions, scene, sources)
+    yield from _build_world_steps(sessions, scene, sources, progress)
     return sessions
 
 
-def _build_world(sessions, scene, sources):
+def _build_world(sessions, scene, sources, progress=None):
     """Compile one world of ``sessions`` (read from ``sources``) and hand each its part."""
-    run_inline(_build_world_steps(sessions, scene, sources))
+    run_inline(_build_world_steps(sessions, scene, sources, progress))
 
 
-def _build_world_steps(sessions, scene, sources):
+def _build_world_steps(sessions, scene, sources, progress=None):
     """``_build_world`` as a step generator: the colliders are read, then the world compiles
     off the main thread."""
     warnings = []
-    colliders, animated = read_colliders(scene, sources, warnings)
+    colliders, animated = read_colliders(scene, sources, warnings, progress)
     drag = max(session.drag for session in sessions)
     yield PAUSE
     world = yield Offload(build_world, [session.character(colliders) for session in sessions],
