@@ -8,8 +8,8 @@ A step generator runs on the main thread (it alone touches bpy) and yields:
   back its result, or throws its exception in at the yield. ``reads`` names a frame source
   among the arguments (physics.bake_run) whose ``read`` must still run on the main thread.
 - ``PAUSE``: the main thread may give Blender its turn here (a short slice ends).
-- ``WRITING``: from here on the bake writes into the file; it can no longer be cancelled
-  without leaving part of its keys behind, so it runs to its end.
+- ``WRITING``: from here on the bake writes keys into the file (the phase the modal bake
+  shows); a generator closed after it undoes them through its transaction.
 """
 
 PAUSE = "pause"

@@ -8,11 +8,11 @@ the main thread, a few per tick (``MainThreadFrames``). One bake runs at a time:
 is it (the panel draws its progress); a file load or save, an undo and ``unregister``
 cancel it.
 
-A cancel is immediate while the bake reads and steps: the generator is closed at its yield,
-so its ``with`` blocks put back what the bake changed for reading (frame, muted tracks,
-evaluability), and the worker, which touches no bpy, is left to stop at its next frame
-request or progress report. Once the keys are being written (``WRITING``) a cancel is refused
-and the bake finishes within a few ticks (Undo removes it).
+A cancel is immediate: the generator is closed at its yield, so its ``with`` blocks put
+back what the bake changed for reading (frame, muted tracks, evaluability) and its
+transaction (addon/bake_transaction.py) undoes the keys written so far, as for a failed bake;
+the worker, which touches no bpy, is left to stop at its next frame request or progress
+report.
 """
 
 import re
@@ -137,6 +137,7 @@ class ModalBake:
         reports: the reports (as bake_together's) once finished well.
         error: the exception that ended it (a RagdollError for the user), or None.
         cancelled: whether it was cancelled (the file is as it was before).
+        writing: whether it writes keys (or has written them).
         longest_tick_s: the longest main-thread time of one tick so far.
     """
 
@@ -175,27 +176,17 @@ class ModalBake:
         return self.phase + (f", {left:.0f} s left" if left is not None else "")
 
     def cancel(self):
-        """Stop the bake and put the file back as it was. Returns False (and the bake goes
-        on to its end) once it writes keys."""
+        """Stop the bake and put the file back as it was (nothing once it has finished)."""
         if self.finished:
-            return self.cancelled
-        if self.writing:
-            return False
+            return
         self._cancel.set()
         self.cancelled = self.finished = True
         self._steps.close()
-        return True
 
     def join(self, timeout=WORKER_JOIN_S):
         """Wait up to ``timeout`` s for the worker of a cancelled bake to stop."""
         if self._job is not None:
             self._job.thread.join(timeout)
-
-    def finish_now(self):
-        """Run what is left on this thread at once (unregister while the keys are written)."""
-        while not self.tick(budget_s=float("inf")):
-            if self._job is not None:
-                self._job.done.wait(0.01)
 
     def tick(self, budget_s=TICK_BUDGET_S):
         """Do up to ``budget_s`` of the bake's main-thread work; returns True once finished
@@ -280,12 +271,11 @@ def require_idle():
 
 
 def cancel_running(wait=True):
-    """Cancel the running bake (a bake writing its keys is finished here instead)."""
+    """Cancel the running bake, if any."""
     bake = running()
     if bake is None:
         return
-    if not bake.cancel():
-        bake.finish_now()
+    bake.cancel()
     if wait:
         bake.join()
 

@@ -38,8 +38,7 @@ class ModalBakeMixin:
     def modal(self, context, event):
         bake = self.bake
         if event.type == "ESC" and event.value == "PRESS":
-            if not bake.cancel():
-                self.report({"INFO"}, "The keys are being written: the bake ends in a moment")
+            bake.cancel()
             handled = {"RUNNING_MODAL"}
         elif event.type == "TIMER":
             bake.tick()
@@ -60,8 +59,7 @@ class ModalBakeMixin:
 
     def cancel(self, context):
         """Blender ends the operator (a file load, closing the window): end the bake."""
-        if not self.bake.cancel():
-            self.bake.finish_now()
+        self.bake.cancel()
         self.end(context)
 
     def end(self, context):
@@ -210,6 +208,5 @@ class RAGDOLL_OT_cancel_bake(bpy.types.Operator):
         return modal_bake.running() is not None
 
     def execute(self, context):
-        if not modal_bake.running().cancel():
-            self.report({"INFO"}, "The keys are being written: the bake ends in a moment")
+        modal_bake.running().cancel()
         return {"FINISHED"}

@@ -177,7 +177,7 @@ def test_a_save_cancels_a_running_bake_first(walk_scene, tmp_path):
     assert diff(before, snapshot()) == [], "what was saved is the file as it was"
 
 
-def test_unregister_cancels_a_running_bake_and_finishes_one_writing_keys(walk_scene):
+def test_unregister_cancels_a_running_bake(walk_scene):
     scene, source = _walk(walk_scene, frames=200)
     before = snapshot()
     bake = modal_bake.start([source], scene)
@@ -186,16 +186,24 @@ def test_unregister_cancels_a_running_bake_and_finishes_one_writing_keys(walk_sc
     active_ragdoll.register()
     assert bake.cancelled and modal_bake.running() is None
     assert diff(before, snapshot()) == []
-
-    bake = modal_bake.start([source], scene)
-    _drive(bake, until=lambda: bake.writing)
-    assert not bake.cancel(), "keys being written are not cut off"
-    active_ragdoll.unregister()
-    active_ragdoll.register()
-    assert bake.finished and not bake.cancelled and bake.error is None
-    assert bake.reports and "Humanoid_physics" in bpy.data.actions
     assert not [thread for thread in threading.enumerate() if thread.name == "ragdoll-bake"
                 and thread.is_alive()]
+
+
+@pytest.mark.parametrize("rebake", [False, True], ids=["first bake", "re-bake"])
+@pytest.mark.parametrize("ticks", [1, 40])
+def test_a_cancel_while_keys_are_written_undoes_them(walk_scene, rebake, ticks):
+    scene, source = _walk(walk_scene, frames=200)
+    if rebake:
+        bake(source, scene)
+    before = snapshot()
+    modal = modal_bake.start([source], scene)
+    _drive(modal, until=lambda: modal.writing)
+    for _ in range(ticks):
+        assert not modal.tick(), "still writing"
+    modal.cancel()
+    assert modal.cancelled and modal_bake.running() is None
+    assert diff(before, snapshot()) == []
 
 
 def _draw(panel_name, context):
