@@ -129,7 +129,6 @@ class ModalBake:
 
     Args:
         sources, scene, frame_start, frame_end, configs: as addon.bake.bake_together.
-        frame_count: frames in the bake (for the progress text), or None.
 
     Attributes:
         fraction: progress 0..1, never decreasing; 1 when finished well.
