@@ -4,6 +4,7 @@ import bpy
 import numpy as np
 
 from ..physics import RagdollError
+from .bake_steps import PAUSE, run_inline
 from .bake_transaction import restore_action, retire, undo
 from .compat import new_fcurve
 from .physics_rig import ROLE_KEY, SOURCE_KEY
@@ -34,19 +35,25 @@ def write_bone_action(rig, bone_names, frames, channels, action_name):
     Raises:
         RagdollError: if any value is not finite (nothing is written then).
     """
-    return _write_action(rig, frames, channels, action_name, bone_names)
+    return run_inline(write_bone_action_steps(rig, bone_names, frames, channels, action_name))
 
 
-def _write_action(owner, frames, channels, action_name, bone_names):
-    """Build the action for ``owner`` (an object a bake made, tagged with its source);
-    ``bone_names`` None means object channels. The owner's previous action is removed
-    when nothing else uses it."""
+def write_bone_action_steps(rig, bone_names, frames, channels, action_name):
+    """``write_bone_action`` as a step generator (addon/bake_steps.py), a curve per step."""
+    return _write_action_steps(rig, frames, channels, action_name, bone_names)
+
+
+def _write_action_steps(owner, frames, channels, action_name, bone_names):
+    """Build the action for ``owner`` (an object a bake made, tagged with its source; a step
+    generator); ``bone_names`` None means object channels. The owner's previous action is
+    removed when nothing else uses it."""
     curves = {}
     for bone_index, bone in enumerate(bone_names):
         prefix = "" if bone is None else f'pose.bones["{bpy.utils.escape_identifier(bone)}"].'
         curves[bone or "Object"] = [(f"{prefix}{channel}", channels[channel][:, bone_index])
                                     for channel, _ in CHANNELS]
-    action, slot = build_action(owner.name, frames, curves, f"{action_name}.baking")
+    action, slot = yield from build_action_steps(owner.name, frames, curves,
+                                                 f"{action_name}.baking")
     action[SOURCE_KEY] = owner.get(SOURCE_KEY, owner.name)
     action[ROLE_KEY] = BAKED_ROLE
     if owner.animation_data is None:
@@ -82,6 +89,12 @@ def build_action(slot_name, frames, curves, action_name):
     Raises:
         RagdollError: if any value is not finite (no action is left then).
     """
+    return run_inline(build_action_steps(slot_name, frames, curves, action_name))
+
+
+def build_action_steps(slot_name, frames, curves, action_name):
+    """``build_action`` as a step generator (addon/bake_steps.py), a curve per step; closed
+    before its end, it leaves no action."""
     for group in curves.values():
         for path, values in group:
             if not np.isfinite(values).all():
@@ -104,6 +117,7 @@ def build_action(slot_name, frames, curves, action_name):
                     curve.keyframe_points.add(len(frames))
                     curve.keyframe_points.foreach_set("co", coords.ravel())
                     curve.update()
+                    yield PAUSE
     except BaseException:
         bpy.data.actions.remove(action)
         raise
@@ -124,4 +138,4 @@ def write_object_action(obj, frames, matrices, action_name):
             quat_from_matrix(matrices[:, :3, :3] / scale[:, None, :]))[:, None],
         "scale": scale[:, None],
     }
-    return _write_action(obj, frames, channels, action_name, [None])
+    return run_inline(_write_action_steps(obj, frames, channels, action_name, [None]))

@@ -13,20 +13,21 @@ import numpy as np
 from ..physics import RagdollError
 from ..physics.bake_run import physics_report, run_bake
 from . import live
-from .action_writer import write_bone_action, write_object_action
+from .action_writer import write_bone_action_steps, write_object_action
 from .armature_io import basis_channels, require_armature
 from .clip_rate import clip_rate_warnings
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
+from .bake_steps import PAUSE, WRITING, Offload, run_inline
 from .bake_transaction import transaction
 from .ball.io import ball_object
 from .frame_reader import FrameReader
 from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
-from .session import build_sessions
-from .source_bake import (bake_onto_source, ragdoll_tracks_muted, source_basis, source_writable,
-                          tweak_mode_left)
-from .source_checks import (animation_warnings, evaluable, require_finite_keys, require_memory,
-                            scale_warnings)
+from .session import build_steps
+from .source_bake import (bake_onto_source_steps, ragdoll_tracks_muted, source_basis,
+                          source_writable, tweak_mode_left)
+from .source_checks import (animation_warnings, evaluable, require_finite_keys_steps,
+                            require_memory, scale_warnings)
 
 REPORT_VERSION = 2
 ACTION_SUFFIX = "_physics"
@@ -80,8 +81,16 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
     """Simulate several armatures in one MuJoCo world and key each one's physics rig; a
     failure leaves the file as it was (bake_transaction), and NLA tweak mode is left for
     the bake and entered again. See ``_bake_together``."""
+    return run_inline(bake_steps(sources, scene, frame_start, frame_end, configs, progress))
+
+
+def bake_steps(sources, scene, frame_start=None, frame_end=None, configs=None, progress=None):
+    """``bake_together`` as a step generator (addon/bake_steps.py): the modal bake's ticks
+    and ``run_inline`` drive the same code. Closed before its end (a cancel), it undoes its
+    writes as a failure does. Returns the reports."""
     with tweak_mode_left(sources) as tweaked, transaction():
-        reports = _bake_together(sources, scene, frame_start, frame_end, configs, progress)
+        reports = yield from _bake_together(sources, scene, frame_start, frame_end, configs,
+                                            progress)
     for report in reports:
         if report["armature"] in tweaked:
             report["warnings"].append(tweaked[report["armature"]])
@@ -90,7 +99,8 @@ def bake_together(sources, scene, frame_start=None, frame_end=None, configs=None
 
 def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=None,
                    progress=None):
-    """Simulate several armatures in one MuJoCo world and key each one's physics rig.
+    """Simulate several armatures in one MuJoCo world and key each one's physics rig (a step
+    generator).
 
     They collide with each other and share the scene's colliders; see ``bake`` for what is
     read and written. The range covers every armature's (see shared_frame_range).
@@ -110,19 +120,20 @@ def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=Non
         raise RagdollError("No armature to bake: select or name at least one")
     for source in sources:
         require_armature(source)
-        require_finite_keys(source)
+        yield from require_finite_keys_steps(source)
     start, end = shared_frame_range(sources, scene, frame_start, frame_end)
     progress = progress or (lambda fraction, text: None)
     frames = np.arange(start, end + 1)
     original_frame = scene.frame_current
     found = {source.name: [] for source in sources}
     with evaluable(sources, scene, found), live.suspended(), ragdoll_tracks_muted(sources):
-        sessions = build_sessions(sources, scene, configs, progress=progress)
+        yield PAUSE
+        sessions = yield from build_steps(sources, scene, configs, progress=progress)
         require_memory(sessions, start, end)
         reader = FrameReader(sessions, sources, scene, frames)
         try:
-            run = run_bake([session.simulation for session in sessions], frames, reader,
-                           progress)
+            run = yield Offload(run_bake, [session.simulation for session in sessions], frames,
+                                reader, progress, reads=reader)
         finally:
             scene.frame_set(original_frame)
     for index, (session, source, character) in enumerate(zip(sessions, sources,
@@ -132,13 +143,18 @@ def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=Non
             source.name, session.bridge, session.layout.bones, frames, character.poses,
             reader.hidden[index], reader.object_matrices[index]) + (
             clip_rate_warnings(source, session.fps))
+    parts = yield Offload(lambda: [physics_report(record, session.config)
+                                   for session, record in zip(sessions, run.records)])
 
+    yield WRITING
     keys_started = time.perf_counter()
     progress(0.95, "writing keys")
-    reports = [_key_character(session, source, record, reader.object_matrices[index], scene,
-                              progress, reader.hidden_scales[index])
-               for index, (session, source, record)
-               in enumerate(zip(sessions, sources, run.records))]
+    reports = []
+    for index, (session, source, record, part) in enumerate(zip(sessions, sources,
+                                                                run.records, parts)):
+        reports.append((yield from _key_character(
+            session, source, record, part, reader.object_matrices[index], scene, progress,
+            reader.hidden_scales[index])))
     keys_s = time.perf_counter() - keys_started
     progress(1.0, "done")
     timing = {"total": time.perf_counter() - started, "physics": run.stepping_s,
@@ -172,42 +188,47 @@ def _setting_warnings(session):
     return warnings
 
 
-def _key_character(session, source, record, object_matrices, scene, progress,
+def _key_character(session, source, record, physics_part, object_matrices, scene, progress,
                    hidden_scales=None):
     """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
-    Ragdoll track; returns its report (no timing).
+    Ragdoll track; a step generator that returns its report (no timing).
 
     Args:
+        physics_part: (report dict, warnings) of physics_report for ``record``.
         object_matrices: (F, 4, 4) the source's evaluated world matrix at each frame.
         hidden_scales: (F, n, 3) the bones' own scale where a scale of 0 hides them (1
             elsewhere), kept on the physics rig; None when no bone is hidden.
     """
     frames, log, targets = record.frames, record.log, record.character.targets
-    measures, physics_warnings = physics_report(record, session.config)
+    measures, physics_warnings = physics_part
     measures["settings"] = dict(session.settings)
     rig = ensure_physics_rig(source)
-    basis = session.bridge.compose_basis(record.character.poses, session.layout.bones,
-                                         log.body_world(), np.array(rig.matrix_world))
-    location, quaternion, scale = basis_channels(basis)
+    basis, (location, quaternion, scale) = yield Offload(
+        _rig_basis, session, record.character.poses, log, np.array(rig.matrix_world))
     if hidden_scales is not None:
         scale = scale * hidden_scales
-    action = write_bone_action(
+    action = yield from write_bone_action_steps(
         rig, session.bridge.names, frames,
         {"location": location, "rotation_quaternion": quaternion, "scale": scale},
         f"{source.name}{ACTION_SUFFIX}")
+    yield PAUSE
     source_action = controls = None
     if source.active_ragdoll.bake_to == "SOURCE":
         refused = source_writable(source)
         if refused:
             session.warnings.append(refused)
         else:
-            source_action, warnings, controls = bake_onto_source(
-                source, scene, session.bridge, source_basis(
-                    session.bridge, basis, np.array(rig.matrix_world), object_matrices),
+            basis_on_source = yield Offload(source_basis, session.bridge, basis,
+                                            np.array(rig.matrix_world), object_matrices)
+            source_action, warnings, controls = yield from bake_onto_source_steps(
+                source, scene, session.bridge, basis_on_source,
                 frames, session.layout.names, object_matrices, progress)
             session.warnings += warnings
-    diagnostics = _key_diagnostics(source, rig, action, frames, measures,
-                                   log.joint_error_rad(targets), session.layout.names[1:])
+            yield PAUSE
+    errors = yield Offload(log.joint_error_rad, targets)
+    diagnostics = _key_diagnostics(source, rig, action, frames, measures, errors,
+                                   session.layout.names[1:])
+    yield PAUSE
     carry = measures.get("load")
     if carry is not None:
         load_action = key_load_copy(source, session.load, carry.pop("load_pose"), frames)
@@ -231,6 +252,14 @@ def _key_character(session, source, record, object_matrices, scene, progress,
     }
     report.update(measures)
     return report
+
+
+def _rig_basis(session, poses, log, rig_matrix):
+    """(matrix_basis (F, n, 4, 4) of the physics rig's bones, their (location, quaternion,
+    scale) channels) from the target poses and the bodies' world frames in the TrackingLog."""
+    basis = session.bridge.compose_basis(poses, session.layout.bones, log.body_world(),
+                                         rig_matrix)
+    return basis, basis_channels(basis)
 
 
 def _key_diagnostics(source, rig, action, frames, measures, errors, joint_names):
