@@ -71,8 +71,10 @@ PIN_MAX_TORQUE_ERROR_RAD = 0.5
 PIN_WEIGHT_SUPPORT = 0.5
 # Joint damping is capped at this many times the joint's smallest effective inertia per
 # physics step (see Simulation.damping_limit). The default kd asks up to ~990 of it (the sample
-# humanoid's shins at 60 Hz), 80 at the default 600 Hz.
-MAX_DAMPING_STEP_RATIO = 1000.0
+# humanoid's shins at 60 Hz, capped there), 80 at the default 600 Hz. At 1000 the walk at the
+# highest kd (10000) hopped 17-27 cm off the ground (the ground kicked the damped legs away);
+# at 500, 9 cm; at 250, 4 cm but more bakes at low physics rates capped.
+MAX_DAMPING_STEP_RATIO = 500.0
 # Least damping ratio of a joint servo, against the smallest inertia the joint moves: an
 # undamped spring (kd 0 with kp above 0) on the toes and hands diverges within a second at
 # 600 Hz (measured on the sample walk, kd 0: ratio 0.05 and 0.1 still diverge, 0.2 holds).

@@ -17,7 +17,7 @@ from active_ragdoll.addon.settings_io import config_from_object, write_setting
 from active_ragdoll.addon.report_json import strict_json
 from active_ragdoll.addon.summary import summary_line
 from active_ragdoll.physics import RagdollConfig, RagdollError
-from active_ragdoll.physics.config import SETTINGS, SETTINGS_BY_NAME
+from active_ragdoll.physics.config import SETTINGS
 from active_ragdoll.physics.setting_tables import ALL_SETTINGS
 from active_ragdoll.physics.tracking import TrackingLog
 from blender_rigs import action_keys, axis_angle, key_action, make_armature
@@ -294,14 +294,8 @@ def test_every_range_end_stays_with_the_animation(name, value):
     assert not report["diverged"], summary_line(report)
     assert report["root_height_m"]["max"] < 1.2, "no launch"
     if not report["fell"]:
-        # With no assist nothing pulls the root back: the legs alone may leave the path. At
-        # the highest kd the bake warns that the physics step cannot keep the joints stable,
-        # and the ground kicks the walker into hops of up to 27 cm (17 cm when it started at
-        # rest): the warning is what the user gets, and the hop stays far from a launch.
-        unstable = (name, value) == ("kd", SETTINGS_BY_NAME["kd"].maximum)
-        if unstable:
-            assert any("keeps stable" in warning for warning in report["warnings"])
-        limit = 0.5 if (name, value) == ("assist", 0.0) or unstable else 0.25
+        # With no assist nothing pulls the root back: the legs alone may leave the path.
+        limit = 0.5 if (name, value) == ("assist", 0.0) else 0.25
         assert report["tracking"]["max_root_position_error_m"] < limit
 
 
