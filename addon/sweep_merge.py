@@ -6,6 +6,9 @@ from .action_writer import BAKED_ROLE
 from .bake import ACTION_SUFFIX
 from .physics_rig import ROLE_KEY
 
+# Custom property on a sweep's variant actions: the variant's label.
+VARIANT_KEY = "active_ragdoll_variant"
+
 
 def merge_variants(variant_files, labels):
     """Put every variant's baked actions on their objects as NLA tracks, in the open file.
@@ -15,6 +18,7 @@ def merge_variants(variant_files, labels):
     and gets a track of that name: the first variant's tracks play, the others are muted.
     Returns {action name: {variant index: renamed action}}.
     """
+    _forget_earlier_variants()
     per_owner = {}
     renamed = {}
     for index, path in enumerate(variant_files):
@@ -22,6 +26,7 @@ def merge_variants(variant_files, labels):
             owner = _owner(action, path)
             per_owner.setdefault(owner.name, []).append((index, action))
             action.name = f"{name} {labels[index]}"
+            action[VARIANT_KEY] = labels[index]
             renamed.setdefault(name, {})[index] = action.name
     for owner_name, actions in per_owner.items():
         animation = bpy.data.objects[owner_name].animation_data_create()
@@ -52,7 +57,21 @@ def _baked_actions(path):
 
 
 def _is_baked(action):
-    return action.get(ROLE_KEY) == BAKED_ROLE
+    """Whether ``action`` is a bake's own keys, not a variant of an earlier sweep (which is
+    tagged baked too, and sits in the variant files when the scene already had a sweep)."""
+    return action.get(ROLE_KEY) == BAKED_ROLE and VARIANT_KEY not in action
+
+
+def _forget_earlier_variants():
+    """Remove an earlier sweep's variants from the open file: their tracks and actions are
+    replaced by this sweep's (and their names would otherwise be taken)."""
+    for obj in bpy.data.objects:
+        for track in list(obj.animation_data.nla_tracks if obj.animation_data else ()):
+            if any(strip.action is not None and VARIANT_KEY in strip.action
+                   for strip in track.strips):
+                obj.animation_data.nla_tracks.remove(track)
+    for action in [action for action in bpy.data.actions if VARIANT_KEY in action]:
+        bpy.data.actions.remove(action)
 
 
 def _owner(action, path):

@@ -128,7 +128,7 @@ def test_plot_refuses_bad_reports_and_writes_nothing(bakes, tmp_path, kind, mess
 
 @pytest.mark.parametrize("extra, status, message", [
     (("--out", "{tmp}/no/such/plot.png"), 1, "does not exist"),
-    (("--out", "{tmp}"), 1, "is a folder"),
+    (("--out", "{tmp}"), 2, "is a folder"),
     (("--out", "{tmp}/p.png", "--label", "a", "--label", "b"), 2, "one per report"),
     (("--out", "{tmp}/p.png", "--size", "12x9"), 2, "--size"),
 ])
