@@ -131,12 +131,16 @@ def restore_action(animation):
 
 
 def restore_props(block):
-    """Undo later changes to ``block``'s custom properties if the transaction fails."""
+    """Undo later changes to ``block``'s custom properties if the transaction fails. The
+    add-on's registered settings groups are not among them (Blender before 5.0 keeps them
+    in the same place, and refuses a plain value written over one)."""
     if _active:
-        saved = {key: _copied(value) for key, value in block.items()}
+        registered = block.bl_rna.properties.keys()
+        saved = {key: _copied(value) for key, value in block.items() if key not in registered}
 
         def put_back():
-            for key in [key for key in block.keys() if key not in saved]:
+            for key in [key for key in block.keys()
+                        if key not in saved and key not in registered]:
                 del block[key]
             for key, value in saved.items():
                 block[key] = value

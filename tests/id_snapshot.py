@@ -63,7 +63,9 @@ def _hash(value):
 
 
 def _props(block):
-    """Custom properties as plain values (ID pointers by name)."""
+    """Custom properties as plain values (ID pointers by name). Properties an add-on
+    registered (the extension's settings groups) are not custom properties: Blender before
+    5.0 stores them among them, and creates an empty group when one is first read."""
     def plain(value):
         if hasattr(value, "to_dict"):
             return value.to_dict()
@@ -72,7 +74,8 @@ def _props(block):
         if isinstance(value, bpy.types.ID):
             return f"ID:{value.name}"
         return value
-    return {key: plain(value) for key, value in block.items()}
+    registered = block.bl_rna.properties.keys()
+    return {key: plain(value) for key, value in block.items() if key not in registered}
 
 
 def _floats(collection, attribute, width):
