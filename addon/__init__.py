@@ -3,14 +3,13 @@
 
 def register():
     from .. import operators, panels
-    from . import diagnostics, live, modal_bake, properties
+    from . import diagnostics, live, properties
 
     properties.register()
     diagnostics.register()
     operators.register()
     panels.register()
     live.register()
-    modal_bake.register()
 
 
 def unregister():

@@ -199,6 +199,8 @@ class ModalBake:
                 self._advance()
         finally:
             self.longest_tick_s = max(self.longest_tick_s, time.perf_counter() - begun)
+        if self.finished:
+            _watch_files(False)
         return self.finished
 
     def _wait_job(self, deadline):
@@ -258,6 +260,7 @@ def start(sources, scene, frame_start=None, frame_end=None, configs=None):
     """
     require_idle()
     _state["bake"] = ModalBake(sources, scene, frame_start, frame_end, configs)
+    _watch_files(True)
     return _state["bake"]
 
 
@@ -292,15 +295,19 @@ def _handler_lists():
     return handlers.load_pre, handlers.undo_pre, handlers.redo_pre, handlers.save_pre
 
 
-def register():
+def _watch_files(watching):
+    """Add ``on_file_change`` to the file handlers while a bake runs, remove it after. It is
+    never there otherwise: a command-line bake runs no Python in a save (a Ctrl+C during the
+    save would land in the handler, where Blender prints it and saves on)."""
     for handlers in _handler_lists():
-        if on_file_change not in handlers:
+        while not watching and on_file_change in handlers:
+            handlers.remove(on_file_change)
+        if watching and on_file_change not in handlers:
             handlers.append(on_file_change)
+
 
 
 def unregister():
     cancel_running()
     _state["bake"] = None
-    for handlers in _handler_lists():
-        while on_file_change in handlers:
-            handlers.remove(on_file_change)
+    _watch_files(False)
