@@ -62,12 +62,16 @@ def _settings(source):
 
 def _drive(bake, until=None, interval_s=0.002):
     """Tick ``bake`` as the operator's timer would until it finishes (or ``until()``);
-    returns [(tick wall time s, progress after it, phase after it)]."""
+    returns [(tick main-thread CPU time s, progress after it, phase after it)].
+
+    The main thread's own time, not the wall clock: on this shared 2-core machine a tick of
+    23 ms at a load of 2 took 36-60 ms of wall time under a load of 4-12, waiting for a core
+    (make bench is where wall-clock figures belong)."""
     ticks = []
     while not (until and until()):
-        begun = time.perf_counter()
+        begun = time.thread_time()
         done = bake.tick()
-        ticks.append((time.perf_counter() - begun, bake.fraction, bake.phase))
+        ticks.append((time.thread_time() - begun, bake.fraction, bake.phase))
         if done:
             break
         time.sleep(interval_s)
