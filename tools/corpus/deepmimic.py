@@ -53,8 +53,12 @@ def fetch_wheel(cache_dir):
     """
     found = sorted(glob.glob(os.path.join(cache_dir, "pybullet-3.2.7-*.whl")))
     if not found:
+        # The clips are data: the same in every wheel. Ask for one wheel whatever Python runs
+        # pip (pybullet 3.2.7 has none for 3.13, where pip would fetch the source archive).
         command = [sys.executable, "-m", "pip", "download", "--no-deps", "--quiet",
-                   "--disable-pip-version-check", WHEEL_SPEC, "-d", cache_dir]
+                   "--disable-pip-version-check", "--only-binary=:all:",
+                   "--python-version", "3.11", "--implementation", "cp", "--abi", "cp311",
+                   "--platform", "manylinux2014_x86_64", WHEEL_SPEC, "-d", cache_dir]
         result = subprocess.run(command, capture_output=True, text=True)
         found = sorted(glob.glob(os.path.join(cache_dir, "pybullet-3.2.7-*.whl")))
         if result.returncode or not found:
