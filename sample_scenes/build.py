@@ -181,6 +181,13 @@ def rest_skeleton():
 
 def create_humanoid(name="Humanoid"):
     """Armature object ``name`` (data ``name``) at the origin in its rest pose."""
+    return armature_from_bones(name, rest_skeleton())
+
+
+def armature_from_bones(name, bones):
+    """Armature object ``name`` (data ``name``) at the origin, made of ``bones``: {bone name:
+    (head (3,), tail (3,), parent name or None, connected)}, in metres; quaternion pose
+    bones and a skinned low-poly body (add_body)."""
     arm = bpy.data.armatures.new(name)
     obj = bpy.data.objects.new(name, arm)
     bpy.context.scene.collection.objects.link(obj)
@@ -191,13 +198,12 @@ def create_humanoid(name="Humanoid"):
     view_layer.objects.active = obj
     obj.select_set(True)
     bpy.ops.object.mode_set(mode="EDIT")
-    skel = rest_skeleton()
-    for bname, (head, tail, parent, connected) in skel.items():
+    for bname, (head, tail, parent, connected) in bones.items():
         eb = arm.edit_bones.new(bname)
         eb.head = head
         eb.tail = tail
         eb.roll = 0.0
-    for bname, (head, tail, parent, connected) in skel.items():
+    for bname, (head, tail, parent, connected) in bones.items():
         if parent:
             eb = arm.edit_bones[bname]
             eb.parent = arm.edit_bones[parent]

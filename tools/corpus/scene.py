@@ -122,28 +122,14 @@ def lowest_point(bones, heads, rotations):
 
 
 def create_armature(bones, name=ARMATURE_NAME):
-    """Armature object ``name`` in the rest pose of ``bones`` (see rest_bones)."""
-    data = bpy.data.armatures.new(name)
-    obj = bpy.data.objects.new(name, data)
-    bpy.context.scene.collection.objects.link(obj)
-    obj.show_in_front = True
-    view_layer = bpy.context.view_layer
-    for other in view_layer.objects:
-        other.select_set(False)
-    view_layer.objects.active = obj
-    obj.select_set(True)
-    bpy.ops.object.mode_set(mode="EDIT")
-    for bone_name, parent, head, tail, _ in bones:
-        edit = data.edit_bones.new(bone_name)
-        edit.head, edit.tail, edit.roll = tuple(head), tuple(tail), 0.0
-        if parent:
-            edit.parent = data.edit_bones[parent]
-            edit.use_connect = bool(np.allclose(data.edit_bones[parent].tail, head))
-    bpy.ops.object.mode_set(mode="OBJECT")
-    for pose_bone in obj.pose.bones:
-        pose_bone.rotation_mode = "QUATERNION"
-    samples.add_body(obj)
-    return obj
+    """Armature object ``name`` in the rest pose of ``bones`` (see rest_bones), built as the
+    samples' rig is (sample_scenes/build.py): a bone is connected where it starts at its
+    parent's tail."""
+    tails = {bone_name: tuple(tail) for bone_name, _, _, tail, _ in bones}
+    return samples.armature_from_bones(name, {
+        bone_name: (tuple(head), tuple(tail), parent,
+                    bool(parent) and bool(np.allclose(tails[parent], head)))
+        for bone_name, parent, head, tail, _ in bones})
 
 
 def build_clip_scene(clip, offsets, name):
