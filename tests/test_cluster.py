@@ -46,15 +46,21 @@ def cluster(tmp_path):
             client.wait_for_workers(2, timeout=60)
         yield address, workers
     finally:
-        for process in reversed(processes):
-            if process.poll() is None:
-                process.terminate()
-        for process in processes:
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(processes)
         logs.close()
+
+
+def stop(processes):
+    """Terminate ``processes`` (scheduler and workers), newest first; kill any that linger."""
+    for process in reversed(processes):
+        if process.poll() is None:
+            process.terminate()
+    for process in processes:
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=10)
 
 
 class ProgressReader:

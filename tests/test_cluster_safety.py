@@ -18,7 +18,7 @@ from active_ragdoll.addon import cluster
 from active_ragdoll.addon.commands import run
 from active_ragdoll.physics import RagdollError
 from conftest import REPO, WALK_BLEND
-from test_cluster import DASK, LOCAL_HTTP, ProgressReader, free_port
+from test_cluster import DASK, LOCAL_HTTP, ProgressReader, free_port, stop
 from test_sweep import fingerprints
 
 SWEEP = ["--end", "20", "--sweep", "kp=600,700"]
@@ -264,18 +264,6 @@ def wait_for_port(port, timeout_s):
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.2)
-
-
-def stop(processes):
-    for process in reversed(processes):
-        if process.poll() is None:
-            process.terminate()
-    for process in processes:
-        try:
-            process.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=10)
 
 
 def listening_addresses(pid):
