@@ -131,6 +131,14 @@ class RagdollModel:
         """The model's name of this character's element ``name`` (a bone, 'load', ...)."""
         return self.prefix + name
 
+    def own_geom_mask(self):
+        """(ngeom,) bool: the geoms of this character's body, its capsules and the heel
+        spheres both (what touches the ground for it)."""
+        mask = np.zeros(self.model.ngeom, dtype=bool)
+        mask[self.geoms] = True
+        mask[self.foot_geoms] = True
+        return mask
+
     @property
     def physics_dt_s(self):
         """Fixed physics timestep in seconds."""

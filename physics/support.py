@@ -120,9 +120,7 @@ class LegSupport:
         self._jacr = np.zeros((3, model.nv))
         self._jacp = np.zeros((3, model.nv))
         self._body_fraction = model.body_mass[ragdoll.body_ids] / self.mass_kg
-        self._own_geom = np.zeros(model.ngeom, dtype=bool)
-        self._own_geom[ragdoll.geoms] = True
-        self._own_geom[ragdoll.foot_geoms] = True
+        self._own_geom = ragdoll.own_geom_mask()
         self._contact_force = np.zeros(6)
         self._error, self._goal_spin = np.zeros(3), np.zeros(3)
         self.torque = np.zeros((len(ragdoll.joint_dof_adr), 3))

@@ -38,9 +38,7 @@ class TrackingLog:
         self._feet = ragdoll.foot_geoms
         self._root = ragdoll.root_qpos_adr
         self._root_dof = ragdoll.root_dof_adr
-        self._own_geom = np.zeros(ragdoll.model.ngeom, dtype=bool)
-        self._own_geom[ragdoll.geoms] = True
-        self._own_geom[ragdoll.foot_geoms] = True
+        self._own_geom = ragdoll.own_geom_mask()
         self.qpos = np.empty((count, data.qpos.size))
         self.qvel = np.empty((count, data.qvel.size))
         self.actuator_force = np.empty((count, data.actuator_force.size))
