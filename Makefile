@@ -7,7 +7,7 @@ DEMO := out/demo
 # Keep Blender (the bpy module) from writing into ~/.config.
 export BLENDER_USER_RESOURCES := $(CURDIR)/$(VENV)/blender-user
 
-.PHONY: setup demo test test-all test-matrix dist bench scenes corpus-scenes corpus docs clean
+.PHONY: setup demo test test-physics test-all test-matrix dist bench scenes corpus-scenes corpus docs clean
 
 setup: $(STAMP)
 
@@ -65,6 +65,18 @@ test: setup
 
 test-all: setup
 	$(PY) -m pytest
+
+# The physics tests (tests/physics/) in a virtual environment of their own with numpy, mujoco
+# and pytest only: no bpy, so they prove the physics core needs no Blender.
+PHYSICS_VENV := .venvs/physics
+test-physics:
+	test -x $(PHYSICS_VENV)/bin/python || $(PYTHON) -m venv $(PHYSICS_VENV)
+	$(PHYSICS_VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
+	  numpy==1.26.4 mujoco==4.0.1 pytest
+	$(PHYSICS_VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	$(PHYSICS_VENV)/bin/python -c "import importlib.util as u, sys; \
+	  sys.exit('bpy is installed in $(PHYSICS_VENV)' if u.find_spec('bpy') else 0)"
+	$(PHYSICS_VENV)/bin/python -m pytest tests/physics --confcutdir=tests/physics -p no:cacheprovider
 
 # The whole suite, slow tests included, on Blender 4.5 LTS, 5.0 and the newest 5.x, each in its
 # own venv under .venvs/.

@@ -13,15 +13,14 @@ import numpy as np
 from ..physics import RagdollError
 from ..physics.bake_run import physics_report, run_bake
 from . import live
-from .action_writer import write_bone_action_steps, write_object_action
+from .action_writer import write_bone_action_steps
 from .armature_io import basis_channels, require_armature
 from .clip_rate import clip_rate_warnings
 from .diagnostics import CURVES, highlight_worst_bones, key_diagnostics
 from .bake_steps import PAUSE, WRITING, Offload, run_inline
 from .bake_transaction import transaction
-from .ball.io import ball_object
+from .feature_registry import blender_features
 from .frame_reader import FrameReader
-from .load.io import key_load_copy
 from .physics_rig import ensure_physics_rig
 from .session import build_steps
 from .source_bake import (bake_onto_source_steps, ragdoll_tracks_muted, source_basis,
@@ -161,14 +160,14 @@ def _bake_together(sources, scene, frame_start=None, frame_end=None, configs=Non
               "blender": run.reading_s, "keys": keys_s}
     for report in reports:
         report["timing_s"] = dict(timing)
-        report["world"] = {"armatures": [source.name for source in sources],
-                           "shared": len(sources) > 1}
+        # The armatures baked together in one physics world (physics/world.py).
+        report["shared_world"] = {"armatures": [source.name for source in sources],
+                                  "shared": len(sources) > 1}
     return reports
 
 
 def _setting_warnings(session):
-    """Warnings about settings the physics cannot follow as given: capped damping, and a
-    ball fast enough to pass through the body between two physics steps."""
+    """Warnings about settings the physics cannot follow as given: capped damping."""
     warnings = []
     simulation, dt = session.simulation, session.ragdoll.physics_dt_s
     capped = simulation.damping_capped
@@ -178,20 +177,14 @@ def _setting_warnings(session):
             f"stable for {len(capped)} joint{'s' if len(capped) > 1 else ''} ("
             f"{', '.join(capped[:4])}{', ...' if len(capped) > 4 else ''}): they get the "
             "most that is stable; raise physics_hz for more")
-    ball = session.ball
-    if ball is not None and ball.speed_ms * dt > ball.radius_m:
-        warnings.append(
-            f"The ball '{ball.name}' moves {ball.speed_ms * dt * 100:.3g} cm per physics step "
-            f"({ball.speed_ms:g} m/s at {1 / dt:.0f} Hz), more than its radius "
-            f"({ball.radius_m * 100:g} cm): it can pass through the body without hitting it; "
-            f"lower its speed below {ball.radius_m / dt:.3g} m/s, or raise physics_hz")
     return warnings
 
 
 def _key_character(session, source, record, physics_part, object_matrices, scene, progress,
                    hidden_scales=None):
-    """Key one armature's physics rig, load copy, ball and (Bake to: Source rig) the source's
-    Ragdoll track; a step generator that returns its report (no timing).
+    """Key one armature's physics rig, its features' objects (the load's copy, the ball) and
+    (Bake to: Source rig) the source's Ragdoll track; a step generator that returns its
+    report (no timing).
 
     Args:
         physics_part: (report dict, warnings) of physics_report for ``record``.
@@ -229,14 +222,9 @@ def _key_character(session, source, record, physics_part, object_matrices, scene
     diagnostics = _key_diagnostics(source, rig, action, frames, measures, errors,
                                    session.layout.names[1:])
     yield PAUSE
-    carry = measures.get("load")
-    if carry is not None:
-        load_action = key_load_copy(source, session.load, carry.pop("load_pose"), frames)
-        carry["output_action"] = load_action.name
-    ball = measures.pop("ball", None)
-    if ball is not None:
-        shown = ball_object(source, session.ball.radius_m)
-        write_object_action(shown, frames, ball["ball_pose"], f"{shown.name}{ACTION_SUFFIX}")
+    for feature in blender_features():
+        if feature.key is not None:
+            feature.key(session, source, measures, frames)
     report = {
         "version": REPORT_VERSION,
         "armature": source.name,

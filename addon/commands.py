@@ -282,7 +282,7 @@ def _bake(args):
             if args.bake_to:
                 source.active_ragdoll.bake_to = args.bake_to.upper()
             for prop, action in get_up_actions.items():
-                setattr(source.active_ragdoll.world, prop, action)
+                setattr(source.active_ragdoll.balance, prop, action)
         reports = bake_together(sources, scene, args.start, args.end,
                                 progress=progress_printer("bake"))
         saved = files.write(out, lambda path: save_blend(path, out))

@@ -16,8 +16,7 @@ from mathutils import Matrix
 
 from ..physics import RagdollError
 
-from .ball.io import ball_object
-from .load.io import load_copy, load_matrices
+from .feature_registry import blender_features
 from .physics_rig import ensure_physics_rig, write_pose
 from .session import build_sessions, scene_fps
 from .settings_io import config_from_object
@@ -135,8 +134,7 @@ def sessions_for(sources, scene):
         if session.config != config:
             session.simulation.apply_gains(config)
             session.config = config
-        if session.simulation.hold is not None:
-            session.update_load_settings(source)
+        session.update_features(source)
     return sessions
 
 
@@ -202,32 +200,16 @@ def _rig_of(session, source):
 
 
 def _show(session, source, rig, pose):
-    """Write the simulated pose onto the physics rig and the load's copy."""
+    """Write the simulated pose onto the physics rig, and each feature's objects (the load's
+    copy, the ball)."""
     simulation = session.simulation
     data, bodies = simulation.data, simulation.ragdoll.body_ids
     location, quaternion, scale = session.live_frames().channels(
         pose, data.xmat[bodies].reshape(-1, 3, 3), data.xpos[bodies], rig.matrix_world)
     write_pose(rig, location, quaternion, scale)
-    if simulation.hold is not None:
-        copy = load_copy(source, session.load)
-        if copy.animation_data and copy.animation_data.action:
-            copy.animation_data.action = None
-        copy.matrix_world = Matrix(load_matrices(session.load, simulation.load_pose()).tolist())
-    if session.ball is not None:
-        _show_ball(session, source)
-
-
-def _show_ball(session, source):
-    """Put the ball's sphere (``<armature>_ball``, as a bake keys it) where the simulated ball
-    is: parked below the floor until its launch frame, then in flight and bouncing."""
-    simulation = session.simulation
-    body = simulation.model.body(simulation.ragdoll.named("projectile_0")).id
-    shown = ball_object(source, session.ball.radius_m)
-    _detach_baked_action(shown)
-    matrix = np.eye(4)
-    matrix[:3, :3] = simulation.data.xmat[body].reshape(3, 3)
-    matrix[:3, 3] = simulation.data.xpos[body]
-    shown.matrix_world = Matrix(matrix.tolist())
+    for feature in blender_features():
+        if feature.show is not None:
+            feature.show(session, source)
 
 
 def _show_on_character(session, source, rig):
@@ -282,7 +264,7 @@ def _watch_saves(on):
         handlers.remove(on_save)
 
 
-def _detach_baked_action(rig):
+def detach_baked_action(rig):
     if rig.animation_data and rig.animation_data.action:
         rig.animation_data.action.use_fake_user = True
         rig.animation_data.action = None
@@ -365,7 +347,7 @@ def start(source, scene):
         RagdollError: when the first step fails; live preview is off again then.
     """
     rig = ensure_physics_rig(source)
-    _detach_baked_action(rig)
+    detach_baked_action(rig)
     show_animation(source)
     source.active_ragdoll.status = ""
     source.active_ragdoll.live_error = ""

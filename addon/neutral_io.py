@@ -3,7 +3,7 @@
 A frame's pose is the one Blender shows (constraints, drivers, NLA blending). Where the
 action's F-curves alone give it (keys_are_the_pose) they are evaluated directly; otherwise
 the frame is evaluated on a temporary copy of the armature (sharing its armature data,
-animation data and actions) in a temporary scene, as addon/world/get_up_io.py samples a
+animation data and actions) in a temporary scene, as addon/balance/get_up_io.py samples a
 get-up action: the armature, its animation and the artist's scene (its current frame
 included) are only read, no frame change handler runs, and both temporaries are removed
 whatever happens. Blender refuses to create them while a panel draws (bpy.data is read-only

@@ -5,12 +5,9 @@ from bpy.app.handlers import persistent
 
 from ..physics.config import SETTINGS
 from ..physics.recognition import OVERRIDE_ROLES
-from .ball.property_group import RagdollBallSettings
-from .load.property_group import RagdollLoadSettings
-from .props import props
+from .environment.property_group import register_collider_toggle, unregister_collider_toggle
+from .feature_registry import blender_features
 from .settings_io import AUTO_ROLE, rename_old_settings, setting_properties
-from .world.property_group import (RagdollWorldSettings, register_collider_toggle,
-                                   unregister_collider_toggle)
 
 
 def _on_live_toggle(self, context):
@@ -74,9 +71,6 @@ class RagdollSettings(bpy.types.PropertyGroup):
             name="Live Preview Error", description="Why live preview last turned itself off"),
         last_report=bpy.props.StringProperty(
             name="Last Bake", description="JSON summary of the last bake"),
-        load=bpy.props.PointerProperty(type=RagdollLoadSettings),
-        world=bpy.props.PointerProperty(type=RagdollWorldSettings),
-        ball=bpy.props.PointerProperty(type=RagdollBallSettings),
         show_all_bones=bpy.props.BoolProperty(name="Show Rig Bones", description="List controls"),
         bone_role_index=bpy.props.IntProperty(name="Bone Roles Row", options={"SKIP_SAVE"}),
         use_neutral_frame=bpy.props.BoolProperty(
@@ -109,19 +103,22 @@ class RagdollBoneSettings(bpy.types.PropertyGroup):
                     "(empty: the bone itself, or its Rigify control)")
 
 
-# The props' groups on every armature (addon/props.py), registered before RagdollSettings.
-PROPS = props()
+# Every feature's group on every armature (addon/feature_registry.py), registered before
+# RagdollSettings; then the features' panels and operators.
+FEATURES = blender_features()
 RagdollSettings.__annotations__.update(
-    {prop.name: bpy.props.PointerProperty(type=prop.property_group) for prop in PROPS})
-CLASSES = (RagdollLoadSettings, RagdollWorldSettings, RagdollBallSettings,
-           *(prop.property_group for prop in PROPS), RagdollSettings, RagdollBoneSettings,
-           *(cls for prop in PROPS for cls in prop.classes))
+    {feature.name: bpy.props.PointerProperty(type=feature.property_group)
+     for feature in FEATURES})
+CLASSES = (*(feature.property_group for feature in FEATURES), RagdollSettings,
+           RagdollBoneSettings)
+# Settings a file saved under old names, by group (settings_io.rename_old_settings).
+OLD_NAMES = {feature.name: dict(feature.old_names) for feature in FEATURES if feature.old_names}
 
 
 @persistent
 def _rename_old_settings(*_args):
     """load_post handler: a file saved before settings had one name keeps its values."""
-    rename_old_settings(bpy.data.objects)
+    rename_old_settings(bpy.data.objects, OLD_NAMES)
 
 
 def register():
@@ -132,7 +129,7 @@ def register():
     register_collider_toggle()
     bpy.app.handlers.load_post.append(_rename_old_settings)
     if isinstance(bpy.data, bpy.types.BlendData):
-        rename_old_settings(bpy.data.objects)
+        rename_old_settings(bpy.data.objects, OLD_NAMES)
 
 
 def unregister():

@@ -1,39 +1,23 @@
 """Armatures' ragdolls (skeleton, MuJoCo model, simulation) built from Blender data, alone or
 sharing one world."""
 
-from dataclasses import replace
-
 import bpy
 import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
 from ..physics.config import SETTINGS
-from ..physics.features import (BalanceFeature, BallFeature, DragFeature,
-                                FootPlacementFeature, LoadFeature)
-from ..physics.load import LOAD_SETTINGS
+from ..physics.feet.feature import FootPlacementFeature
 from .armature_io import ArmatureBridge, LiveFrames
 from .bake_steps import PAUSE, Offload, run_inline
-from .ball.io import read_ball
-from .load.io import read_load
+from .environment.io import read_colliders
+from .feature_registry import blender_features, feature_signatures
 from .neutral_io import animation_signature, neutral_pose, neutral_warning
-from .props import prop_features, prop_signature
-from .settings_io import all_settings, config_from_object, read_settings, role_overrides
-from .world.get_up_io import get_up_signature
-from .world.io import balance_settings, drag_coefficient, foot_settings, read_colliders
+from .settings_io import all_settings, config_from_object, role_overrides
 
 
 def scene_fps(scene):
     """Frames per second of a scene (fps / fps_base)."""
     return scene.render.fps / scene.render.fps_base
-
-
-def load_signature(source):
-    """What about the load needs a rebuild when it changes (which object, its shape)."""
-    settings = source.active_ragdoll.load
-    obj = settings.object
-    if obj is None or settings.load_mass_kg <= 0:
-        return None
-    return (obj.name, settings.use_box, tuple(obj.dimensions), len(obj.data.vertices))
 
 
 def rest_signature(source):
@@ -94,13 +78,8 @@ class RagdollSession:
                                   role_overrides=overrides)
         warning = neutral_warning(source, self.neutral)
         self.warnings = [warning] if warning else []
-        self.load = read_load(source, self.warnings)
-        self.ball = read_ball(source, self.layout)
-        self.drag = drag_coefficient(source)
-        self.posture_method = source.active_ragdoll.load.posture
-        self.balance = balance_settings(source, self.bridge, fps)
-        self.foot_settings = foot_settings(source)
-        self.prop_features = prop_features(source)
+        # Each registered feature's plain data read from the armature (addon/feature_registry.py).
+        self.specs = {feature.name: feature.read(source, self) for feature in blender_features()}
         self.feet_placed = None
         self.last_target = None
         self.last_grab = False
@@ -109,28 +88,21 @@ class RagdollSession:
         # Preview on Character: each pose bone's channels before the preview wrote to them.
         self.character_base = None
         self._rest_signature = rest_signature(source)
-        self._load_signature = load_signature(source)
         self._neutral_signature = neutral_signature(source)
         self._animation_signature = (None if self.neutral.label == "rest"
                                      else animation_signature(source, values=False))
-        self._get_up_signature = get_up_signature(source)
-        self._prop_signature = prop_signature(source)
+        self._feature_signatures = feature_signatures(source)
         # Every setting, as baked: the ragdoll's from the config (which may be given).
         self.settings = {**all_settings(source),
                          **{s.name: float(getattr(self.config, s.name)) for s in SETTINGS}}
 
     def character(self, colliders=()):
-        """The physics.CharacterSpec of this armature, with its features (physics.features):
-        the load, the ball, the weak balance, in the order they run, then air drag, and foot
-        placement where the scene's ``colliders`` (ColliderSpec) are not all flat floors."""
-        features = [LoadFeature(self.load, self.posture_method)] if self.load is not None else []
-        features += [BallFeature(self.ball, 0)] if self.ball else []
-        features += [BalanceFeature(self.balance)] if self.balance is not None else []
-        features += [DragFeature(self.drag)] if self.drag > 0 else []
-        features += self.prop_features
-        if any(not collider.is_floor() for collider in colliders):
-            features.append(FootPlacementFeature(self.foot_settings))
-        self.features = tuple(features)
+        """The physics.CharacterSpec of this armature, with its features (physics.features)
+        in the registry's order, as the scene's ``colliders`` (ColliderSpec) ask for them
+        (foot placement: where they are not all flat floors)."""
+        self.features = tuple(physics_feature for feature in blender_features()
+                              for physics_feature in feature.features(
+                                  self.specs[feature.name], colliders))
         return CharacterSpec(self.layout, self.config, self.features, self.prefix)
 
     def _attach(self, ragdoll, simulation, colliders, animated_colliders):
@@ -138,16 +110,15 @@ class RagdollSession:
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
         simulation.attach(self.features)
-        self.foot_feature = next((feature for feature in self.features
-                                  if isinstance(feature, FootPlacementFeature)), None)
+        self.foot_feature = simulation.feature(FootPlacementFeature)
         self.feet = self.foot_feature.placer if self.foot_feature is not None else None
 
     def matches(self, source, fps, config):
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
-        scale, mass, physics rate, pinned bones, the neutral frame setting, which get-up
-        actions are assigned and the props' settings may not, nor the animation's make-up
+        scale, mass, physics rate, pinned bones, the neutral frame setting and the features'
+        signatures (the load's object, the get-up actions, ...) may not, nor the animation's make-up
         (strips, curves, key counts) where the neutral pose is a frame of it. Cheap enough
         for every frame.
         """
@@ -155,27 +126,17 @@ class RagdollSession:
                 and (config == self.config
                      or self.config.structure_key() == config.structure_key())
                 and rest_signature(source).tobytes() == self._rest_signature.tobytes()
-                and load_signature(source) == self._load_signature
                 and neutral_signature(source) == self._neutral_signature
-                and get_up_signature(source) == self._get_up_signature
-                and prop_signature(source) == self._prop_signature
+                and feature_signatures(source) == self._feature_signatures
                 and (self._animation_signature is None
                      or animation_signature(source, values=False)
                      == self._animation_signature))
 
-    def update_load_settings(self, source):
-        """Apply load mass, break force, reach and posture method changes without a rebuild."""
-        simulation = self.simulation
-        if simulation.hold is None:
-            return
-        values = read_settings(source, LOAD_SETTINGS)
-        mass = values["load_mass_kg"]
-        if mass > 0 and mass != simulation.hold.load.mass_kg:
-            simulation.set_load_mass(mass)
-        simulation.hold.load = replace(simulation.hold.load,
-                                       break_force_n=values["load_break_force_n"],
-                                       grab_distance_m=values["load_grab_distance_m"])
-        simulation.posture.method = source.active_ragdoll.load.posture
+    def update_features(self, source):
+        """Apply the features' setting changes that need no rebuild (the load's mass, ...)."""
+        for feature in blender_features():
+            if feature.live_update is not None:
+                feature.live_update(self, source)
 
     def live_frames(self):
         """The LiveFrames (one-frame conversions) of this armature and its current ragdoll."""
@@ -260,7 +221,7 @@ def _build_world_steps(sessions, scene, sources, progress=None):
     off the main thread."""
     warnings = []
     colliders, animated = read_colliders(scene, sources, warnings, progress)
-    drag = max(session.drag for session in sessions)
+    drags = [session.specs["drag"]["drag_coefficient"] for session in sessions]
     yield PAUSE
     world = yield Offload(build_world, [session.character(colliders) for session in sessions],
                           sessions[0].fps, colliders)
@@ -269,9 +230,9 @@ def _build_world_steps(sessions, scene, sources, progress=None):
         if len(rates) > 1:
             warnings.append(f"The armatures ask for physics rates {sorted(rates)} Hz: they "
                             f"share one world, which steps at {max(rates):g} Hz")
-        if len({session.drag for session in sessions}) > 1:
+        if len(set(drags)) > 1:
             warnings.append(f"The armatures ask for different air drag: they share one world, "
-                            f"which uses the strongest, {drag:g}")
+                            f"which uses the strongest, {max(drags):g}")
     simulations = simulate_world(world, [session.config for session in sessions])
     for session, ragdoll, simulation in zip(sessions, world.characters, simulations):
         session.warnings += warnings

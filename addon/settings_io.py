@@ -2,8 +2,9 @@
 reading (validated) and writing.
 
 A setting's Blender property has the setting's name and lives on ``object.active_ragdoll``
-(ragdoll settings) or on the feature's property group (``.load``, ``.ball``, ``.world``).
-This module imports no other Blender-side module, so any of them can read settings.
+(ragdoll settings) or on its feature's property group, named as the feature (``.load``,
+``.ball``, ``.balance``, ...; addon/feature_registry.py). This module imports no other
+Blender-side module, so any of them can read settings.
 """
 
 import bpy
@@ -14,19 +15,10 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME, FEATURE
 # Blender (unit, subtype) of a setting's unit.
 _BLENDER_UNITS = {"kg": ("MASS", "NONE"), "m": ("LENGTH", "NONE"), "m/s": ("VELOCITY", "NONE"),
                   "s": ("TIME_ABSOLUTE", "NONE"), "fraction": ("NONE", "FACTOR")}
-# The property group of ``object.active_ragdoll`` that holds a feature's settings ("": itself);
-# a prop's (addon/props.py) is named as its feature.
-GROUP_OF_FEATURE = {"ragdoll": "", "load": "load", "ball": "ball", "balance": "world",
-                    "get_up": "world", "drag": "world", "feet": "world"}
 AUTO_ROLE = "AUTO"
-# Settings a file saved under their group's old names, before each setting had one name:
-# {group: {old name: name}}.
-OLD_NAMES = {
-    "load": {"mass_kg": "load_mass_kg", "break_force_n": "load_break_force_n",
-             "grab_distance_m": "load_grab_distance_m"},
-    "ball": {"mass_kg": "ball_mass_kg", "radius_m": "ball_radius_m", "speed_ms": "ball_speed_ms",
-             "launch_frame": "ball_launch_frame", "distance_m": "ball_distance_m"},
-}
+# Groups a file saved that are others now: the balance, get-up, drag and feet settings were one
+# "world" group; each value moves to the group that has a property of its name.
+MOVED_GROUPS = ("world",)
 
 
 def setting_property(setting):
@@ -35,6 +27,12 @@ def setting_property(setting):
     unit, subtype = _BLENDER_UNITS.get(setting.unit, ("NONE", "NONE"))
     description = (f"{setting.description} ({setting.unit})" if setting.unit
                    else setting.description)
+    if setting.kind == "switch":
+        return bpy.props.BoolProperty(name=setting.label, description=description,
+                                      default=setting.default)
+    if setting.kind == "choice":
+        return bpy.props.EnumProperty(name=setting.label, description=description,
+                                      items=setting.choices, default=setting.default)
     if setting.integer:
         return bpy.props.IntProperty(
             name=setting.label, description=description, default=int(setting.default),
@@ -52,9 +50,8 @@ def setting_properties(table):
 def settings_group(obj, name):
     """The property group of armature ``obj`` that holds setting ``name``."""
     feature = FEATURE_OF[name]
-    group = GROUP_OF_FEATURE.get(feature, feature)  # a prop's group has its feature's name
     settings = obj.active_ragdoll
-    return getattr(settings, group) if group else settings
+    return settings if feature == "ragdoll" else getattr(settings, feature)
 
 
 def read_settings(obj, table):
@@ -79,14 +76,33 @@ def write_setting(obj, name, value):
     setattr(settings_group(obj, name), name, value)
 
 
-def rename_old_settings(objects):
-    """Move values a file saved under old names (OLD_NAMES) onto the settings' names, on the
-    local armatures of ``objects``; returns how many were moved."""
+def rename_old_settings(objects, old_names):
+    """Move values a file saved under old names onto the settings' names, and from old
+    groups (MOVED_GROUPS) into the groups that hold them now, on the local armatures of
+    ``objects``; returns how many were moved.
+
+    Args:
+        old_names: {group: {old name: name}} (each feature's BlenderFeature.old_names).
+    """
     moved = 0
     for obj in objects:
         if obj.type != "ARMATURE" or obj.library is not None:
             continue
-        for group_name, names in OLD_NAMES.items():
+        settings = obj.active_ragdoll
+        groups = [getattr(settings, prop.identifier) for prop in settings.bl_rna.properties
+                  if prop.type == "POINTER" and prop.identifier not in MOVED_GROUPS]
+        for old_group in MOVED_GROUPS:
+            stored = settings.get(old_group)
+            if stored is None:
+                continue
+            for name in stored.keys():
+                group = next((group for group in groups if name in group.bl_rna.properties),
+                             None)
+                if group is not None:
+                    setattr(group, name, stored[name])
+                    moved += 1
+            del settings[old_group]
+        for group_name, names in old_names.items():
             group = getattr(obj.active_ragdoll, group_name)
             for old, new in names.items():
                 if old in group.keys():

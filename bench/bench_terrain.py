@@ -1,7 +1,7 @@
 """How long a big terrain collider takes to sample into its height field.
 
 Builds a bumpy grid mesh of ``--faces`` faces (default 1M) over ``--size`` metres (default
-100) and reads it as a collider (addon/world/io.py ``read_collider``: one downward ray per
+100) and reads it as a collider (addon/environment/io.py ``read_collider``: one downward ray per
 5 cm, cast in batches by Blender's Geometry Nodes Raycast). With ``--per-point`` it also
 times the earlier way, one ``Object.ray_cast`` call per point from Python, and checks both
 give the same heights to the bit.
@@ -60,7 +60,7 @@ def main():
     parser.add_argument("--per-point", action="store_true")
     args = parser.parse_args()
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    from active_ragdoll.addon.world.io import HEIGHTFIELD_CELL_M, read_collider
+    from active_ragdoll.addon.environment.io import HEIGHTFIELD_CELL_M, read_collider
 
     grid = bumpy_grid(args.faces, args.size)
     started = time.perf_counter()

@@ -2,8 +2,10 @@
 
 import bpy
 
-from . import diagnostics, sidebar
+from ..addon.environment import panel as environment
+from . import diagnostics, feature_panels, sidebar
 
-CLASSES = sidebar.CLASSES + diagnostics.CLASSES
+CLASSES = (sidebar.MAIN_CLASSES + feature_panels.CLASSES + sidebar.CLASSES
+           + environment.CLASSES + diagnostics.CLASSES)
 
 register, unregister = bpy.utils.register_classes_factory(CLASSES)

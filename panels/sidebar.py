@@ -3,11 +3,9 @@
 import bpy
 
 from ..addon.bone_roles import role_summary
-from ..addon.load.panel import VIEW3D_PT_active_ragdoll_load
 from ..addon.modal_bake import running as running_bake
 from ..addon.panel_base import RagdollPanelMixin, RagdollSubpanelMixin, draw_settings
 from ..addon.physics_rig import ragdoll_sources
-from ..addon.world.panel import VIEW3D_PT_active_ragdoll_world, VIEW3D_PT_ragdoll_collider
 from ..addon.operator_base import active_source
 from ..physics.config import SETTINGS
 
@@ -181,7 +179,8 @@ def _wrap(text, width):
     return lines + [line] if line else lines
 
 
-CLASSES = (VIEW3D_PT_active_ragdoll, VIEW3D_PT_active_ragdoll_settings,
-           VIEW3D_PT_active_ragdoll_load, VIEW3D_PT_active_ragdoll_world,
-           VIEW3D_PT_active_ragdoll_bone, RAGDOLL_UL_bone_roles, VIEW3D_PT_active_ragdoll_roles,
-           VIEW3D_PT_ragdoll_collider)
+# The main panel and its Physics subpanel, registered before the features' subpanels
+# (panels/feature_panels.py), then the rest.
+MAIN_CLASSES = (VIEW3D_PT_active_ragdoll, VIEW3D_PT_active_ragdoll_settings)
+CLASSES = (VIEW3D_PT_active_ragdoll_bone, RAGDOLL_UL_bone_roles,
+           VIEW3D_PT_active_ragdoll_roles)

@@ -32,15 +32,10 @@ from functools import partial
 import numpy as np
 
 from .config import SETTINGS
-from .features import FootPlacementFeature
-from .fallen import fallen_state
-from .feet_report import external_help, feet_figures, pelvis_path, planted_feet
-from .projectile import throw_warning
+from .feature_registry import feature_kinds
 from .recognition import role_report
-from .rejoin import moved_targets
 from .simulation import target_from_world
 from .tracking import MAX_ROOT_SPEED_MS, TrackingLog
-from .world_report import world_summary
 
 # How much nearer than their animations two characters may drift before they touch, m.
 TOUCH_MARGIN_M = 0.5
@@ -331,7 +326,9 @@ def _simulate(simulations, frames, characters, progress, chunk_rows=256):
 
 def physics_report(record, config):
     """The physics part of one character's bake report (JSON-ready but for the raw load and
-    ball poses under ``load`` / ``ball``, which the keys need), and its warnings.
+    ball poses under ``load`` / ``ball``, which the keys need), and its warnings: the core's
+    figures, each registered feature's section (FeatureKind.report), each feature's
+    recorder's and warnings.
 
     Args:
         record: the character's CharacterRecord of a finished run.
@@ -341,20 +338,13 @@ def physics_report(record, config):
         (report dict, list of warnings).
     """
     simulation, log = record.simulation, record.log
-    balance = simulation.balance
     targets = record.character.targets
-    if balance is not None:
-        targets = moved_targets(targets, record.frames, balance.rejoin.events)
+    for feature in simulation.features:
+        targets = feature.reported_targets(simulation, targets, record.frames)
     layout, ragdoll = simulation.ragdoll.layout, simulation.ragdoll
     measures = log.summary(targets)
-    placement = next((feature for feature in simulation.features
-                      if isinstance(feature, FootPlacementFeature)), None)
-    feet = placement.placer if placement is not None else None
-    first_frame, last_frame = int(record.frames[0]), int(record.frames[-1])
     fps = 1.0 / ragdoll.frame_dt_s
-    warnings = [throw_warning(thrower.projectile, first_frame, last_frame, fps)
-                for thrower in simulation.throwers]
-    warnings = [warning for warning in warnings if warning]
+    warnings = []
     limit = measures["divergence_limit_m"]
     if measures["diverged"]:
         warnings.append(
@@ -380,15 +370,10 @@ def physics_report(record, config):
     }
     report.update(measures)
     report.update(role_report(layout))
-    report.update(world_summary(simulation, log, targets, feet))
-    surface_below = feet.surface_below if feet is not None else None
-    animated_world = (placement.unplaced_bodies(simulation, record.frames)
-                      if placement is not None else None)
-    planted = planted_feet(log, targets, surface_below, animated_world)
-    report["external_help"] = external_help(log, planted.mask)
-    report["fallen"] = fallen_state(log, targets, measures["fall_frame"])
-    report["feet"] = feet_figures(log, planted, surface_below)
-    report["pelvis"] = pelvis_path(log, targets)
+    report["deepest_penetration_m"] = float(log.deepest_contact_m.max())
+    for kind in feature_kinds():
+        if kind.report is not None:
+            report.update(kind.report(simulation, log, targets, report))
     report["per_frame"]["external_force_n"] = [[round(float(v), 3) for v in row]
                                                for row in log.external_force_n]
     report["per_frame"]["external_torque_nm"] = [[round(float(v), 3) for v in row]
@@ -398,13 +383,8 @@ def physics_report(record, config):
         report["per_frame"][key] = [round(float(v), 3)
                                     for v in np.linalg.norm(values, axis=-1)]
     report.update(record.feature_reports())
-    get_up = simulation.balance.get_up if simulation.balance is not None else None
-    if get_up is not None:
-        warnings += get_up.warnings
-    carry = report.get("load")
-    if carry is not None and carry["grab_frames"] and not carry["held_frames"]:
-        warnings.append(f"The hands never reached the load '{carry['object']}' while grab "
-                        "was on: it was not lifted")
+    for feature in simulation.features:
+        warnings += feature.warnings(simulation, record.frames, report)
     return report, warnings
 
 

@@ -25,29 +25,22 @@ import mujoco
 import numpy as np
 
 from .anthropometry import HEEL_BACK_FRACTION
-from .config import AIR_DENSITY_KG_M3, GRAVITY_MS2
-from .balance import RAGDOLL_GROUP
+from .config import GRAVITY_MS2
 from .environment import ENVIRONMENT_GROUP, add_colliders
-from .features import BallFeature, BuildContext, LoadFeature
+from .features import BuildContext
 from .joint_ranges import AXIS_NAMES, joint_ranges
-from .settings import Setting
 from .support import find_legs
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
+# The geom group of every ragdoll capsule (contacts with it are the hits physics.balance.weak_balance watches).
+RAGDOLL_GROUP = 1
 WORLD_SITE = "world_origin"
 FOOT_ROLES = ("foot", "toe")
 # Contact time constant (s) and damping ratio of the body capsules. MuJoCo's default 0.02 s
 # lets a standing character sink ~2 cm into the floor; 4 ms keeps it to a few mm. MuJoCo
 # raises the time constant to twice the timestep at low physics rates.
 CONTACT_SOLREF = [0.004, 1.0]
-DRAG_SETTINGS = (
-    Setting("drag_coefficient", 0.0, 0.0, 1e5, "", "Air Drag",
-            "Air drag on the bodies: 0 off, 1 still air (1.2 kg/m^3), higher values act like "
-            "a strong head wind",
-            source="off: still air pushes a walker with under 1 N, and MuJoCo's drag model "
-                   "doubles the cost of a step", soft_maximum=5000.0),
-)
 # Joint-limit time constant (s) and damping ratio. MuJoCo's default 0.02 s lets a limb run far
 # past its cone (an elbow driven by 60 N*m: 26 degrees); with 4 ms a servo driving a joint
 # 30 degrees past its cone at full strength is stopped within 4 degrees of it
@@ -192,23 +185,20 @@ def substeps_per_frame(physics_hz, fps):
     return max(1, int(round(physics_hz / fps)))
 
 
-def build_model(layout, config, fps, load=None, colliders=(), projectiles=(), drag=0.0):
+def build_model(layout, config, fps, features=(), colliders=()):
     """Compile the MuJoCo model of one character alone in its world; see build_world.
 
-    ``load`` (physics.load.LoadSpec) and ``projectiles`` (ProjectileSpec) are built into it
-    as a LoadFeature and BallFeatures; their control is attached to its Simulation with
-    Simulation.attach_load and attach_world.
+    ``features`` (physics.features.Feature) add their parts to it; attach the same objects
+    to its Simulation (Simulation.attach).
 
     Returns:
         Its RagdollModel (names carry no prefix).
     """
-    features = ([LoadFeature(load)] if load is not None else []) + [
-        BallFeature(projectile, index) for index, projectile in enumerate(projectiles)]
     character = CharacterSpec(layout, config, tuple(features))
-    return build_world([character], fps, colliders, drag).characters[0]
+    return build_world([character], fps, colliders).characters[0]
 
 
-def build_world(characters, fps, colliders=(), drag=0.0):
+def build_world(characters, fps, colliders=()):
     """Compile one MuJoCo model of ``characters`` for an animation at ``fps`` frames per second.
 
     All characters step at the highest physics rate any of them asks for.
@@ -218,7 +208,6 @@ def build_world(characters, fps, colliders=(), drag=0.0):
         fps: animation frame rate (Blender's fps / fps_base).
         colliders: physics.environment.ColliderSpec of the scene; without any, a ground
             plane at z = 0.
-        drag: air drag multiplier (0 = none, 1 = still air of density 1.2 kg/m^3).
 
     Returns:
         WorldModel.
@@ -230,7 +219,6 @@ def build_world(characters, fps, colliders=(), drag=0.0):
     frame_dt = 1.0 / fps
     name = characters[0].layout.skeleton.name if len(characters) == 1 else "world"
     spec = _make_spec(name, frame_dt / substeps, ground=not colliders)
-    spec.option.density = AIR_DENSITY_KG_M3 * drag
     pinned, ranges = [], []
     for character in characters:
         _add_bodies(spec, character.layout, character.prefix)

@@ -33,7 +33,7 @@ FOOT_HEIGHT_FRACTION = 0.15     # the foot starts below this fraction of the leg
 MIDLINE_FRACTION = 0.5          # a clavicle/hip bone starts this close to the body's axis
 
 # What humanoid-only features need: (role, side) pairs that must have a body. The load
-# posture leans the spine (physics/posture.py); foot IK needs both legs down to the feet.
+# posture leans the spine (physics/load/posture.py); foot IK needs both legs down to the feet.
 FEATURE_NEEDS = {
     "load_posture": (("pelvis", ""), ("spine", "")),
     "foot_ik": (("thigh", "L"), ("shin", "L"), ("foot", "L"), ("thigh", "R"), ("shin", "R"),

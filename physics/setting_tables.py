@@ -1,45 +1,30 @@
-"""Every feature's settings table, and the docs table generated from them (docs/SETTINGS.md)."""
+"""Every feature's settings table, from the feature registry, and the docs table generated
+from them (docs/SETTINGS.md)."""
 
-from .balance import BALANCE_SETTINGS
 from .config import SETTINGS
-from .foot_placement import FOOT_SETTINGS
-from .get_up import GET_UP_SETTINGS
-from .load import LOAD_SETTINGS
-from .model_builder import DRAG_SETTINGS
-from .projectile import BALL_SETTINGS
+from .feature_registry import feature_kinds
 from .settings import by_name
 
-
-def _prop_tables():
-    """(feature, table) of every physics module that declares ``PROP_SETTINGS = (feature,
-    table)``: a prop added in a module of its own (addon/props.py) joins the panels,
-    ``--set``, the report and the docs without a line here."""
-    import importlib
-    import pkgutil
-
-    package = importlib.import_module(__package__)
-    found = []
-    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda info: info.name):
-        entry = getattr(importlib.import_module(f"{__package__}.{info.name}"), "PROP_SETTINGS",
-                        None)
-        if entry is not None:
-            found.append(entry)
-    return tuple(found)
-
-
-# (feature, its table), in the order of the panels and the docs.
-FEATURE_SETTINGS = (
-    ("ragdoll", SETTINGS),
-    ("load", LOAD_SETTINGS),
-    ("balance", BALANCE_SETTINGS),
-    ("get_up", GET_UP_SETTINGS),
-    ("drag", DRAG_SETTINGS),
-    ("feet", FOOT_SETTINGS),
-    ("ball", BALL_SETTINGS),
-) + _prop_tables()
+# (feature, its table), the ragdoll's own first, then the registry's order: the order of
+# the panels and the docs.
+FEATURE_SETTINGS = (("ragdoll", SETTINGS),) + tuple(
+    (kind.name, kind.settings) for kind in feature_kinds() if kind.settings)
 ALL_SETTINGS = tuple(setting for _, table in FEATURE_SETTINGS for setting in table)
 ALL_SETTINGS_BY_NAME = by_name(ALL_SETTINGS)
 FEATURE_OF = {setting.name: feature for feature, table in FEATURE_SETTINGS for setting in table}
+
+
+def _row(s):
+    """One SETTINGS.md row of Setting ``s``."""
+    if s.kind == "switch":
+        default, allowed = ("on" if s.default else "off"), "on, off"
+    elif s.kind == "choice":
+        default, allowed = f"`{s.default}`", ", ".join(f"`{name}`" for name, _, _ in s.choices)
+    else:
+        low = "(" if s.above_minimum else "["
+        default, allowed = f"{s.default:g}", f"{low}{s.minimum:g}, {s.maximum:g}]"
+    return (f"| `{s.name}` | {default} | {allowed} | {s.unit or '-'} | {s.label} "
+            f"| {s.description} | {s.source} |")
 
 
 def settings_markdown():
@@ -47,14 +32,12 @@ def settings_markdown():
     lines = ["# Settings", "",
              "Generated from the settings tables in physics/ by `make docs` "
              "(tests/test_settings.py checks it is current). Every name is the Blender "
-             "property, the `--set` key and the report's `settings` key.", ""]
+             "property, the `--set` key and the report's `settings` key; a switch is set "
+             "with `--set NAME=1` or `0`, a choice by its name.", ""]
     for feature, table in FEATURE_SETTINGS:
         lines += [f"## {feature}", "",
                   "| name | default | range | unit | label | description | source of the default |",
                   "|---|---|---|---|---|---|---|"]
-        for s in table:
-            low = "(" if s.above_minimum else "["
-            lines.append(f"| `{s.name}` | {s.default:g} | {low}{s.minimum:g}, {s.maximum:g}] "
-                         f"| {s.unit or '-'} | {s.label} | {s.description} | {s.source} |")
+        lines += [_row(s) for s in table]
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"

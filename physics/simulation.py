@@ -1,15 +1,10 @@
 """Step a ragdoll so that it follows target poses, one animation frame at a time."""
 
-from dataclasses import replace
-
 import numpy as np
 
 from . import config as cfg
 from . import segments
-from .features import (BalanceFeature, BallFeature, FootPlacementFeature, FrameInputs,
-                       LoadFeature)
-from .load import HELD_HAND_DAMPING, HELD_HAND_GAIN
-from .posture import DEFAULT_POSTURE
+from .features import FrameInputs
 from .support import (ASSIST_SETTLE_PER_S, LEG_JOINT_DAMPING, LEG_JOINT_STIFFNESS,
                       LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST, LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
@@ -110,10 +105,8 @@ class Simulation:
         strength = layout.strength_nm[1:]
         multiplier = np.array([config.bone_gain.get(name, 1.0) for name in names[1:]])
         damping = multiplier.copy()
-        if self.hold is not None and self.hold.held:
-            hands = np.asarray(self.hold.hand_indices, dtype=int) - 1
-            multiplier[hands] *= HELD_HAND_GAIN
-            damping[hands] *= HELD_HAND_DAMPING
+        for feature in self.features:
+            feature.scale_gains(self, multiplier, damping)
         stiffness = multiplier.copy()
         if (self.support is not None and self.base_config.pin_strength > 0.0
                 and self.help_limit is None):
@@ -160,9 +153,9 @@ class Simulation:
 
     def set_help_limit(self, limit):
         """Hold the root pin's share at ``limit`` (0..1) whatever the contacts, or None to give
-        it back to the assist and the contacts (physics.get_up). While it is held the leg
-        joints have their full gains: a get-up pushes the body up through its hips and
-        knees, mostly with no sole on the ground for the legs' springs to push from."""
+        it back to the assist and the contacts (a get-up through the limbs). While it is held
+        the leg joints have their full gains: a get-up pushes the body up through its hips
+        and knees, mostly with no sole on the ground for the legs' springs to push from."""
         if limit == self.help_limit:
             return
         self.help_limit = limit
@@ -238,24 +231,12 @@ class Simulation:
         self.world.impulses.append((int(self.ragdoll.body_ids[body]),
                                     np.asarray(impulse_ns, dtype=float)))
 
-    def attach_load(self, load, posture_method=DEFAULT_POSTURE):
-        """Carry ``load`` (a LoadSpec already built into the model); see physics.features."""
-        self.attach([LoadFeature(load, posture_method)])
-
-    def set_load_mass(self, mass_kg):
-        """Change the load's mass (and inertia in proportion) without rebuilding the model."""
-        body = self.hold.body
-        scale = mass_kg / self.model.body_mass[body]
-        self.model.body_mass[body] = mass_kg
-        self.model.body_inertia[body] *= scale
-        self.hold.load = replace(self.hold.load, mass_kg=mass_kg)
-
     def step_frame(self, target, next_target, grab=False):
         """Advance one animation frame, tracking from ``target`` (now) to ``next_target``.
 
-        With a load, the grab switch ``grab`` of this frame first attaches, keeps or releases
-        the hold, and the posture correction for the held load is applied to both targets.
-        The ragdoll must be alone in its world (else step the World).
+        The features' hooks run first (a load's grab switch ``grab`` of this frame attaches,
+        keeps or releases its hold). The ragdoll must be alone in its world (else step the
+        World).
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
@@ -315,12 +296,6 @@ class Simulation:
             self.features.append(feature)
             feature.attach(self)
 
-    def attach_world(self, balance=None, projectiles=()):
-        """Thrown balls (ProjectileSpec, already in the model, in order) and the weak root
-        balance (physics.balance.BalanceSettings, or None): see physics.features."""
-        self.attach([BallFeature(projectile, index) for index, projectile in
-                     enumerate(projectiles)] + ([BalanceFeature(balance)] if balance else []))
-
     @property
     def interactive(self):
         """Whether a feature needs the ragdoll stepped one frame at a time."""
@@ -348,36 +323,24 @@ class Simulation:
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))
 
-    def _feature(self, kind):
+    def feature(self, kind):
+        """This ragdoll's first feature of class ``kind``, or None without one."""
         return next((feature for feature in self.features if isinstance(feature, kind)), None)
 
     @property
     def hold(self):
-        """The load's physics.load.Hold, or None without a load."""
-        feature = self._feature(LoadFeature)
-        return feature.hold if feature else None
+        """What the hands hold (a feature's ``hold``: ``held``, ``body``,
+        ``carried_mass_kg``), or None: the legs' support and the measures add its weight."""
+        return next((feature.hold for feature in self.features if feature.hold is not None),
+                    None)
 
-    @property
-    def posture(self):
-        """The load's physics.posture.Posture, or None without a load."""
-        feature = self._feature(LoadFeature)
-        return feature.posture if feature else None
-
-    @property
-    def foot_placement(self):
-        """The physics.features.FootPlacementFeature, or None without one."""
-        return self._feature(FootPlacementFeature)
-
-    @property
-    def balance(self):
-        """The physics.balance.WeakBalance, or None without one."""
-        feature = self._feature(BalanceFeature)
-        return feature.balance if feature else None
-
-    @property
-    def throwers(self):
-        """The physics.projectile.Thrower of each thrown ball, in order."""
-        return [feature.thrower for feature in self.features if isinstance(feature, BallFeature)]
+    def moved_targets(self, move):
+        """(target, next target) of the frame about to be stepped, with the animation moved
+        rigidly by ``move`` (4, 4), as the first feature that adapts targets places them
+        again (Feature.moved_targets), or None where none does."""
+        return next((moved for moved in (feature.moved_targets(self, move)
+                                         for feature in self.features) if moved is not None),
+                    None)
 
     def set_mocap_pose(self, collider_name, pose):
         """Place an animated collider (its mocap body) at a rigid world pose (4, 4)."""
@@ -456,8 +419,3 @@ class Simulation:
         """(nb, 4, 4) rigid world transform of each body (bone rest frame), metres."""
         ids = self.ragdoll.body_ids
         return rigid(matrix_from_quat(self.data.xquat[ids]), self.data.xpos[ids])
-
-    def load_pose(self):
-        """(4, 4) rigid world pose of the load body (requires attach_load)."""
-        body = self.hold.body
-        return rigid(self.data.xmat[body].reshape(3, 3), self.data.xpos[body])

@@ -4,7 +4,6 @@ import mujoco
 import numpy as np
 
 from .environment import ENVIRONMENT_GROUP
-from .posture import SUPPORT_HEIGHT_M
 from .transforms import matrix_from_quat, quat_angle, rigid
 
 # The ragdoll counts as fallen when its root is lower than this fraction of the root height
@@ -17,6 +16,8 @@ FALL_HEIGHT_FRACTION = 0.5
 # of the samples comes near either.
 DIVERGED_REACH_MULTIPLE = 1.5
 MAX_ROOT_SPEED_MS = 20.0
+# Feet count as supporting while their lowest point is this close to the ground (m).
+SUPPORT_HEIGHT_M = 0.08
 
 
 class TrackingLog:
@@ -48,8 +49,8 @@ class TrackingLog:
         self.foot_axis = np.empty((count, len(self._feet), 3))
         self.deepest_contact_m = np.zeros(count)
         self.body_com = np.empty((count, len(self._bodies), 3))
-        self.load_com = np.full((count, 3), np.nan)
-        self.load_carried_kg = np.zeros(count)
+        self.held_com = np.full((count, 3), np.nan)
+        self.held_mass_kg = np.zeros(count)
         self.external_force_n = np.zeros((count, 3))
         self.external_torque_nm = np.zeros((count, 3))
         self.ground_force_n = np.zeros(count)
@@ -77,8 +78,8 @@ class TrackingLog:
         self.body_com[index] = data.xipos[self._bodies]
         hold = self.simulation.hold
         if hold is not None and hold.held:
-            self.load_com[index] = data.xipos[hold.body]
-            self.load_carried_kg[index] = hold.carried_mass_kg
+            self.held_com[index] = data.xipos[hold.body]
+            self.held_mass_kg[index] = hold.carried_mass_kg
         self._record_help(index)
         self.recorded += 1
 
@@ -160,20 +161,20 @@ class TrackingLog:
         masses = self.simulation.model.body_mass[self._bodies]
         moment, mass = np.einsum("b,fbi->fi", masses, self.body_com), np.full(
             len(self.frames), masses.sum())
-        held = ~np.isnan(self.load_com[:, 0])
+        held = ~np.isnan(self.held_com[:, 0])
         if held.any():
-            load_mass = self.load_carried_kg[held]
-            moment[held] += load_mass[:, None] * self.load_com[held]
-            mass[held] += load_mass
+            held_mass = self.held_mass_kg[held]
+            moment[held] += held_mass[:, None] * self.held_com[held]
+            mass[held] += held_mass
         return moment / mass[:, None]
 
     def com_support_distance_m(self):
         """(F,) horizontal distance of the centre of mass outside the feet's support, metres.
 
         The support is the convex hull of the foot and toe capsules within
-        posture.SUPPORT_HEIGHT_M of the ground, grown by their radius; 0 while the centre of
-        mass is over it (the measure of posture.Posture.support_distance_m, for all frames at
-        once). NaN at frames with no foot on the ground, and for rigs without feet.
+        SUPPORT_HEIGHT_M of the ground, grown by their radius; 0 while the centre of
+        mass is over it (a held load's posture measures the same frame by frame; here all
+        frames at once). NaN at frames with no foot on the ground, and for rigs without feet.
         """
         count = len(self.frames)
         if not len(self._feet):

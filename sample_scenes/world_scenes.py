@@ -378,7 +378,7 @@ def build_two_walkers_scene(duration_s=4.0, fps=24):
     walker = build_walk_scene(duration_s=duration_s, fps=fps)
     bystander = _build.add_humanoid_copy(walker, "Bystander", BYSTANDER_OFFSET_M, animated=False)
     for character in (walker, bystander):
-        character.active_ragdoll.world.balance_threshold_ns = TWO_WALKERS_BALANCE_NS
+        character.active_ragdoll.balance.balance_threshold_ns = TWO_WALKERS_BALANCE_NS
     bpy.context.scene.frame_set(1)
     return walker
 

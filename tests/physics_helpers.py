@@ -68,3 +68,26 @@ def arm_swing_targets(frames, amplitude_deg=50.0, fps=FPS, mass=70.0):
             joint[index] = quat_multiply(joint[index], quat_exp(np.array([angle, 0.0, 0.0])))
         targets.append(type(rest)(joint, rest.root_pos, rest.root_quat, rest.com_pos))
     return targets
+
+
+def balance_of(simulation):
+    """The physics.balance.weak_balance.WeakBalance of ``simulation``'s balance feature."""
+    from active_ragdoll.physics.balance.feature import BalanceFeature
+
+    return simulation.feature(BalanceFeature).balance
+
+
+def load_of(simulation):
+    """``simulation``'s physics.load.feature.LoadFeature (its hold, posture and pose)."""
+    from active_ragdoll.physics.load.feature import LoadFeature
+
+    return simulation.feature(LoadFeature)
+
+
+def with_features(simulation, features, fps=FPS):
+    """A Simulation of ``simulation``'s layout and config with ``features`` built into its
+    model and attached (physics.features.Feature, in order)."""
+    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, fps, features)
+    result = Simulation(ragdoll, simulation.config)
+    result.attach(features)
+    return result

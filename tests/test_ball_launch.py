@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics import RagdollError, Simulation, build_model
-from active_ragdoll.physics.projectile import PARKED_Z_M, ProjectileSpec
+from active_ragdoll.physics import RagdollError
+from active_ragdoll.physics.ball.feature import BallFeature
+from active_ragdoll.physics.ball.projectile import PARKED_Z_M, ProjectileSpec
 from conftest import REPO
-from physics_helpers import body_index, standing_simulation
+from physics_helpers import body_index, standing_simulation, with_features
 from test_cli import run_cli
 
 BALL_HIT = os.path.join(REPO, "sample_scenes", "ball_hit.blend")
@@ -80,11 +81,9 @@ def test_a_ball_stepped_after_its_launch_frame_stays_parked():
     simulation, target = standing_simulation()
     chest = body_index(simulation, "chest")
     ball = ProjectileSpec("Ball", 0.5, 0.1, 8.0, 24, chest, 2.0)
-    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, 24, projectiles=[ball])
-    simulation = Simulation(ragdoll, simulation.config)
-    simulation.attach_world(None, [ball])
+    simulation = with_features(simulation, [BallFeature(ball)])
     simulation.reset(30, target)
-    (thrower,) = simulation.throwers
+    thrower = simulation.feature(BallFeature).thrower
     heights = []
     for _ in range(24):
         simulation.step_frame(target, target)

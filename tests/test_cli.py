@@ -110,7 +110,7 @@ def test_every_armature_bakes_together_and_plots(tmp_path):
     assert "'Bystander'" in result.stdout and "'Humanoid'" in result.stdout
     report = json.loads(report_path.read_text())
     assert report["armatures"] == ["Bystander", "Humanoid"]
-    assert [r["world"]["shared"] for r in report["characters"]] == [True, True]
+    assert [r["shared_world"]["shared"] for r in report["characters"]] == [True, True]
     named = run_cli("bake", two, "--armature", "Humanoid", "--armature", "Bystander",
                     "--end", "60", "--out", str(tmp_path / "named.blend"))
     assert named.returncode == 0, named.stderr

@@ -7,7 +7,7 @@ import bpy
 import numpy as np
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.addon.world.io import read_collider
+from active_ragdoll.addon.environment.io import read_collider
 
 LOOSE_TIP = (-0.5, -2.5, 0.6)
 

@@ -112,7 +112,7 @@ def test_carry_series_match_the_load_measures(empty_scene):
 
 
 def test_support_distance_for_all_frames_matches_the_per_frame_posture_measure():
-    from active_ragdoll.physics.posture import convex_hull, distance_outside
+    from active_ragdoll.physics.load.posture import convex_hull, distance_outside
     from active_ragdoll.physics.tracking import _distance_outside_hulls
 
     rng = np.random.default_rng(7)

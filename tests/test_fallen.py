@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from active_ragdoll.physics import RagdollConfig
-from active_ragdoll.physics.fallen import fallen_state
-from physics_helpers import body_index, run_frames, standing_simulation
+from active_ragdoll.physics.balance.fallen import fallen_state
+from physics_helpers import balance_of, body_index, run_frames, standing_simulation
 
 FRAMES = 96  # 4 s at 24 fps: long enough to fall and lie still
 
@@ -44,7 +44,7 @@ def test_a_standing_body_has_no_fallen_state():
     assert fallen_state(run.log, run.targets, None) is None
 
 
-def heavy_ball_bake(end=300, **world):
+def heavy_ball_bake(end=300, **balance):
     """ball_hit with a 10 kg ball at 10 m/s, baked to ``end`` onto the physics rig; returns
     (report, physics rig)."""
     import os
@@ -58,8 +58,8 @@ def heavy_ball_bake(end=300, **world):
     source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
     source.active_ragdoll.bake_to = "PHYSICS"
     source.active_ragdoll.ball.ball_mass_kg, source.active_ragdoll.ball.ball_speed_ms = 10.0, 10.0
-    for name, value in world.items():
-        setattr(source.active_ragdoll.world, name, value)
+    for name, value in balance.items():
+        setattr(source.active_ragdoll.balance, name, value)
     report = bake(source, scene, 1, end)
     return report, bpy.data.objects[report["physics_rig"]]
 
@@ -108,13 +108,13 @@ def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path()
     """A standing target hit by a 10 kg ball, with the old recovery (get-up off): the body
     falls back about a third of a metre, and the animation it recovers into is moved there
     (feet where they lie), so the pin does not drag it back to the spot it was hit on."""
-    from active_ragdoll.physics.get_up import GetUpSettings
+    from active_ragdoll.physics.balance.get_up import GetUpSettings
     from test_world import throw
 
     simulation, _, root, _, target = throw(10.0, 10.0, frames=200,
                                            get_up=GetUpSettings(enabled=False))
-    events = simulation.balance.rejoin.events
-    assert len(events) == 1 and simulation.balance.fallen
+    events = balance_of(simulation).rejoin.events
+    assert len(events) == 1 and balance_of(simulation).fallen
     offset = np.array(events[0]["offset_m"])
     assert np.linalg.norm(offset) > 0.2, "it fell away from the spot"
     pelvis = simulation.data.xipos[simulation.ragdoll.body_ids[0]]

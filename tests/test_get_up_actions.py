@@ -1,4 +1,4 @@
-"""The artist's own get-up actions: assigned in the World panel (saved with the .blend) as
+"""The artist's own get-up actions: assigned in the Balance panel (saved with the .blend) as
 Get Up From Back / From Front, sampled without touching the armature or its actions, used by
 the bake; an action for another rig is refused, naming the bones it lacks."""
 
@@ -11,10 +11,10 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.session import RagdollSession
-from active_ragdoll.addon.world.get_up_io import sample_get_up_action
-from active_ragdoll.addon.world.io import balance_settings
+from active_ragdoll.addon.balance.get_up_io import sample_get_up_action
+from active_ragdoll.addon.balance.io import balance_settings
 from active_ragdoll.physics import RagdollError
-from active_ragdoll.physics.get_up_motions import GET_UP_MOTIONS, GetUpPoser
+from active_ragdoll.physics.balance.get_up_motions import GET_UP_MOTIONS, GetUpPoser
 from active_ragdoll.physics.transforms import make_sign_continuous, quat_from_matrix
 from blender_rigs import action_keys
 from conftest import REPO
@@ -147,7 +147,7 @@ def test_an_artists_get_up_from_the_back_is_used_by_the_heavy_ball_bake(ball_hit
     source, scene = ball_hit
     action = built_in_get_up_action(source, scene)
     keys, state = action_keys(action), animation_state(source)
-    source.active_ragdoll.world.get_up_back_action = action
+    source.active_ragdoll.balance.get_up_back_action = action
     source.active_ragdoll.bake_to = "PHYSICS"
     source.active_ragdoll.ball.ball_mass_kg, source.active_ragdoll.ball.ball_speed_ms = 10.0, 10.0
     report = bake(source, scene, 1, 300)
@@ -160,20 +160,20 @@ def test_an_artists_get_up_from_the_back_is_used_by_the_heavy_ball_bake(ball_hit
     after = animation_state(source)
     assert after["action"] is None and after["tracks"] == state["tracks"]
     assert np.array_equal(after["channels"], state["channels"])
-    assert source.active_ragdoll.world.get_up_back_action == action
+    assert source.active_ragdoll.balance.get_up_back_action == action
 
 
 def test_the_get_up_actions_are_saved_with_the_blend(ball_hit, tmp_path):
     source, scene = ball_hit
     back = built_in_get_up_action(source, scene)
     front = built_in_get_up_action(source, scene, "front", "ArtistGetUpFront")
-    world = source.active_ragdoll.world
+    world = source.active_ragdoll.balance
     world.get_up_back_action, world.get_up_front_action = back, front
     path = str(tmp_path / "get_up.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     bpy.ops.wm.open_mainfile(filepath=path)
-    world = bpy.data.objects["Humanoid"].active_ragdoll.world
+    world = bpy.data.objects["Humanoid"].active_ragdoll.balance
     assert world.get_up_back_action.name == "ArtistGetUpBack"
     assert world.get_up_front_action.name == "ArtistGetUpFront"
     assert len(action_keys(world.get_up_front_action)) == 21 * 7
@@ -181,7 +181,7 @@ def test_the_get_up_actions_are_saved_with_the_blend(ball_hit, tmp_path):
 
 def test_an_action_for_another_rig_is_refused_naming_the_missing_bones(ball_hit):
     source, scene = ball_hit
-    world = source.active_ragdoll.world
+    world = source.active_ragdoll.balance
     world.get_up_front_action = other_rig_action()
     with pytest.raises(RagdollError) as refused:
         bake(source, scene, 1, 10)
@@ -204,7 +204,7 @@ def test_live_preview_gets_up_with_the_action_and_rebuilds_when_it_changes(ball_
     from active_ragdoll.addon import live
 
     source, scene = ball_hit
-    world = source.active_ragdoll.world
+    world = source.active_ragdoll.balance
     world.get_up_back_action = built_in_get_up_action(source, scene)
     scene.frame_set(1)
     assert bpy.ops.ragdoll.live(armature=source.name) == {"FINISHED"}
@@ -212,12 +212,12 @@ def test_live_preview_gets_up_with_the_action_and_rebuilds_when_it_changes(ball_
     for frame in range(2, 6):
         scene.frame_set(frame)
     session = live.live_session(source.name)
-    assert session.balance.get_up.back_clip.name == "ArtistGetUpBack"
+    assert session.specs["balance"].get_up.back_clip.name == "ArtistGetUpBack"
     assert data_counts() == counts and scene.frame_current == 5
     world.get_up_back_action = None
     scene.frame_set(6)
     rebuilt = live.live_session(source.name)
-    assert rebuilt is not session and rebuilt.balance.get_up.back_clip is None
+    assert rebuilt is not session and rebuilt.specs["balance"].get_up.back_clip is None
     source.active_ragdoll.live = False
 
 
@@ -243,7 +243,7 @@ def test_the_command_line_assigns_a_get_up_action_for_the_bake(scene_with_action
     (event,) = json.loads(report_path.read_text())["get_up"]
     assert event["source"] == "ArtistGetUpBack"
     bpy.ops.wm.open_mainfile(filepath=str(out))
-    world = bpy.data.objects["Humanoid"].active_ragdoll.world
+    world = bpy.data.objects["Humanoid"].active_ragdoll.balance
     assert world.get_up_back_action.name == "ArtistGetUpBack", "written into the baked file"
     assert world.get_up_front_action is None
 

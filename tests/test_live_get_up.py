@@ -9,6 +9,7 @@ import pytest
 
 from active_ragdoll.addon import live
 from conftest import REPO
+from physics_helpers import balance_of
 
 END = 300
 
@@ -39,7 +40,7 @@ def live_ball_hit():
         assert simulation.frame == END, "it stepped every frame, never reset"
         standing = (source.matrix_world @ source.data.bones[pelvis].head_local).z
         return (np.array(heights), np.array(ball_to_chest), np.array(ball_z),
-                simulation.balance.get_up.report(), standing)
+                balance_of(simulation).get_up.report(), standing)
     finally:
         source.active_ragdoll.live = False
         live.forget()
@@ -93,7 +94,7 @@ def test_live_preview_places_the_feet_where_it_got_up_on_the_stairs():
                     depsgraph, head + mathutils.Vector((0, 0, 0.5)), (0.0, 0.0, -1.0))
                 heights.setdefault(frame, []).append(head.z - location.z if hit else np.inf)
             rig.hide_set(False)
-        (event,) = live.live_session(source.name).simulation.balance.get_up.report()
+        (event,) = balance_of(live.live_session(source.name).simulation).get_up.report()
     finally:
         source.active_ragdoll.live = False
         live.forget()

@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics import RagdollError, Simulation, build_model
-from active_ragdoll.physics.load import LoadSpec
+from active_ragdoll.physics import RagdollError
+from active_ragdoll.physics.load.feature import LoadFeature
+from active_ragdoll.physics.load.hold import LoadSpec
 from active_ragdoll.physics.targets import body_frames, target_from_bodies
 from active_ragdoll.physics.transforms import quat_exp, quat_multiply
 from blender_rigs import key_action, make_armature
-from physics_helpers import standing_simulation
+from physics_helpers import load_of, standing_simulation, with_features
 
 REACH_RAD = 1.2
 BOX_CENTRE = (0.0, -0.56, 1.17)
@@ -33,9 +34,7 @@ def _reaching_with_box(mass_kg, method="whole_body"):
     pose = np.eye(4)
     pose[:3, 3] = BOX_CENTRE
     load = LoadSpec("Box", mass_kg, pose, half_extents_m=np.array(BOX_HALF))
-    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, 24, load=load)
-    simulation = Simulation(ragdoll, simulation.config)
-    simulation.attach_load(load, method)
+    simulation = with_features(simulation, [LoadFeature(load, method)])
     target = _reach_target(simulation, rest)
     simulation.reset(1, target)
     return simulation, target
@@ -47,9 +46,9 @@ def carry(mass_kg, method="whole_body", frames=48, grab=True):
     heights, leans, support = [], [], []
     for _ in range(frames):
         simulation.step_frame(target, target, grab=grab)
-        heights.append(simulation.load_pose()[2, 3])
-        leans.append(simulation.posture.lean_rad)
-        support.append(simulation.posture.support_distance_m())
+        heights.append(load_of(simulation).pose(simulation)[2, 3])
+        leans.append(load_of(simulation).posture.lean_rad)
+        support.append(load_of(simulation).posture.support_distance_m())
     return simulation, np.array(heights), np.array(leans), np.array(support)
 
 
@@ -76,7 +75,7 @@ def test_the_legs_posture_moves_the_pelvis_back_and_down_and_keeps_the_feet():
     shift and down, every leg is solved so its ankle and foot keep their world frames, and
     the knees bend more; forward kinematics of a target gives back the same target."""
     simulation = carry(30.0, method="whole_body_legs", frames=24)[0]
-    posture, layout = simulation.posture, simulation.ragdoll.layout
+    posture, layout = load_of(simulation).posture, simulation.ragdoll.layout
     rest_local = layout.rest_local()
     target = _reach_target(simulation, standing_simulation()[1])
     before = body_frames(layout, rest_local, target)
@@ -244,7 +243,7 @@ def test_convex_hull_load_is_carried(empty_scene):
 
 def _tilt_deg(simulation):
     """Angle (degrees) of the load's up axis from the vertical."""
-    return float(np.degrees(np.arccos(np.clip(simulation.load_pose()[2, 2], -1.0, 1.0))))
+    return float(np.degrees(np.arccos(np.clip(load_of(simulation).pose(simulation)[2, 2], -1.0, 1.0))))
 
 
 def _knocked_tilts(mass_kg):
@@ -267,9 +266,9 @@ def _knocked_tilts(mass_kg):
 
 def test_the_levelling_grip_holds_a_knocked_box_level(monkeypatch):
     """A 20 kg box held at arm's length, twisted about the line between the hands (which
-    only the wrists hold): with the levelling grip (physics.grip) it turns less and settles
+    only the wrists hold): with the levelling grip (physics.load.grip) it turns less and settles
     back; with the grip's spring and damper off it turns further and still rocks."""
-    from active_ragdoll.physics import grip
+    from active_ragdoll.physics.load import grip
 
     levelled = _knocked_tilts(20.0)
     monkeypatch.setattr(grip, "LEVEL_GAIN", 0.0)

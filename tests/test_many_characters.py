@@ -45,7 +45,7 @@ def test_two_characters_bake_together_and_collide():
     # its height) and is held back off its walk: both only after they touch.
     first_touch = min(impact["frame"] for impact in walker_report["impacts"])
     for report, pushed in ((walker_report, 0.2), (bystander_report, 0.2)):
-        assert report["world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
+        assert report["shared_world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
         error = np.array(report["per_frame"]["root_position_error_m"])
         frames = np.arange(report["frame_start"], report["frame_end"] + 1)
         assert error[frames < first_touch].max() < 0.06
@@ -64,7 +64,7 @@ def test_a_hard_bump_knocks_the_bystander_down_at_a_low_balance_threshold():
     scene = bpy.context.scene
     sources = [bpy.data.objects["Humanoid"], bpy.data.objects["Bystander"]]
     for source in sources:
-        source.active_ragdoll.world.balance_threshold_ns = 20.0
+        source.active_ragdoll.balance.balance_threshold_ns = 20.0
     _, bystander = bake_together(sources, scene)
     blows = [impact for impact in bystander["impacts"] if impact["broke_balance"]]
     assert blows and blows[0]["by"].startswith("Humanoid/")

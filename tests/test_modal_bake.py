@@ -230,8 +230,12 @@ def test_the_panel_shows_the_progress_and_disables_the_inputs(walk_scene):
         assert bars[0]["text"].startswith("reading frame ") and " of 200" in bars[0]["text"]
         assert ("operator", {"operator": "ragdoll.cancel_bake", "text": "Cancel",
                              "icon": "CANCEL"}) in main.calls
-        for panel in ("VIEW3D_PT_active_ragdoll_settings", "VIEW3D_PT_active_ragdoll_roles",
-                      "VIEW3D_PT_active_ragdoll_load", "VIEW3D_PT_active_ragdoll_world"):
+        from active_ragdoll.panels.feature_panels import CLASSES as FEATURE_CLASSES
+
+        features = [cls.__name__ for cls in FEATURE_CLASSES if issubclass(cls, bpy.types.Panel)]
+        assert "VIEW3D_PT_active_ragdoll_wind" in features
+        for panel in ["VIEW3D_PT_active_ragdoll_settings", "VIEW3D_PT_active_ragdoll_roles",
+                      *features]:
             assert _draw(panel, context).enabled is False, panel
     finally:
         bake.cancel()

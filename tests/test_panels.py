@@ -321,7 +321,7 @@ def test_every_panel_draws_after_a_bake_with_every_option_on(walk_scene):
     box = bpy.data.objects.new("Box", bpy.data.meshes.new("Box"))
     walk_scene.collection.objects.link(box)
     settings.load.object = box
-    settings.ball.enabled = settings.world.foot_placement = True
+    settings.ball.enabled = settings.feet.foot_placement = True
     settings.live_error, settings.status = "a test error", "a test status"
     source.data.bones.active = source.data.bones[0]
     results = _draw_for_each_object()

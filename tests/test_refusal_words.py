@@ -9,7 +9,7 @@ import pytest
 
 from active_ragdoll.addon.command_base import UsageError, check_outputs
 from active_ragdoll.physics import RagdollError
-from active_ragdoll.physics.load import LoadSpec
+from active_ragdoll.physics.load.hold import LoadSpec
 from conftest import WALK_BLEND
 from test_cli import run_cli
 

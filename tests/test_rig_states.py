@@ -315,6 +315,7 @@ def test_skip_locked_channels_keeps_the_constraint_influence_keys(ball_hit_with_
 def test_a_failed_bake_with_muted_constraints_leaves_every_id_as_it_was(
         ball_hit_with_ik, monkeypatch, state):
     """The ball is keyed last, after the Ragdoll track and the constraints' track."""
+    from active_ragdoll.addon import action_writer
     from active_ragdoll.addon import bake as bake_module
     from active_ragdoll.physics import RagdollError
     from id_snapshot import diff, snapshot
@@ -323,12 +324,12 @@ def test_a_failed_bake_with_muted_constraints_leaves_every_id_as_it_was(
     if state == "rebake":
         strict_bake(source, scene, 1, 30)
     before = snapshot()
-    real = bake_module.write_object_action
+    real = action_writer.write_object_action
 
     def fails(*args, **kwargs):
         real(*args, **kwargs)
         raise RagdollError("failure injected by the test")
-    monkeypatch.setattr(bake_module, "write_object_action", fails)
+    monkeypatch.setattr(action_writer, "write_object_action", fails)
     with pytest.raises(RagdollError, match="injected"):
         bake_module.bake(source, scene, 1, 30)
     assert diff(before, snapshot()) == []

@@ -86,7 +86,7 @@ def test_a_30_kg_carry_loads_the_legs_and_keeps_the_box():
 
 @pytest.mark.slow
 def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
-    """The levelling grip (physics.grip) keeps the box within 8 degrees of level at 15 and
+    """The levelling grip (physics.load.grip) keeps the box within 8 degrees of level at 15 and
     30 kg; without it the box tilted 9.0 and 13.7 degrees as the carrier stood up."""
     for mass in (15.0, 30.0):
         report = bake_sample("lift_carry", load_mass_kg=mass)
@@ -98,7 +98,7 @@ def test_a_carry_bends_the_knees_holds_the_box_level_and_plants_the_feet():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "planted feet are now found from heel strike to toe-off (physics/planted_feet.py), not "
+    "planted feet are now found from heel strike to toe-off (physics/feet/planted_feet.py), not "
     "only where the foot's centre is still: over whole stances a simulated sole point slides "
     "beyond the animation's by 3.6 cm on the stairs, 3.3 and 4.8 cm in the 15 and 30 kg carry "
     "(the check held 3 cm at the ankle over the shorter still runs); issue #24 part 3"))

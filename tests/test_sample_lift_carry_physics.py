@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics.posture import DEFAULT_POSTURE
+from active_ragdoll.physics.load.posture import DEFAULT_POSTURE
 from conftest import REPO
 
 # Slow (make test-all): seven bakes of the whole lift-and-carry sample.

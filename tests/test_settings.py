@@ -8,12 +8,13 @@ import pytest
 
 from conftest import REPO, WALK_BLEND
 from active_ragdoll.addon import commands
-from active_ragdoll.addon.settings_io import (GROUP_OF_FEATURE, read_settings, settings_group,
-                                              write_setting)
+from active_ragdoll.addon.settings_io import read_settings, settings_group, write_setting
 from active_ragdoll.physics import RagdollError
-from active_ragdoll.physics.balance import BalanceSettings
-from active_ragdoll.physics.foot_placement import FootPlacementSettings
-from active_ragdoll.physics.load import LOAD_SETTINGS
+from active_ragdoll.physics.balance.get_up import GetUpSettings
+from active_ragdoll.physics.balance.weak_balance import BalanceSettings
+from active_ragdoll.physics.feet.foot_placement import FootPlacementSettings
+from active_ragdoll.physics.feature_registry import feature_kinds
+from active_ragdoll.physics.load.hold import LOAD_SETTINGS
 from active_ragdoll.physics.setting_tables import (ALL_SETTINGS, FEATURE_OF, FEATURE_SETTINGS,
                                                    settings_markdown)
 
@@ -36,18 +37,25 @@ def test_each_setting_is_a_blender_property_of_its_name_and_default(walk_scene, 
     source = bpy.data.objects["Humanoid"]
     group = settings_group(source, setting.name)
     prop = group.bl_rna.properties[setting.name]
-    assert prop.default == pytest.approx(setting.default)
-    assert getattr(group, setting.name) == pytest.approx(setting.default)
+    if setting.kind == "number":
+        assert prop.default == pytest.approx(setting.default)
+        assert getattr(group, setting.name) == pytest.approx(setting.default)
+    else:
+        assert prop.type == {"switch": "BOOLEAN", "choice": "ENUM"}[setting.kind]
+        assert prop.default == setting.default == getattr(group, setting.name)
     assert prop.name == setting.label
 
 
 def test_physics_defaults_come_from_the_tables():
     tables = dict(FEATURE_SETTINGS)
-    balance, feet = BalanceSettings(), FootPlacementSettings()
-    for setting in tables["balance"]:
-        assert getattr(balance, setting.name) == setting.default
-    for setting in tables["feet"]:
-        assert getattr(feet, setting.name) == setting.default
+    balance, get_up, feet = BalanceSettings(), GetUpSettings(), FootPlacementSettings()
+    switches = {"stay_down": balance.stay_down, "get_up": get_up.enabled,
+                "foot_placement": feet.enabled}
+    for setting in tables["balance"] + tables["feet"]:
+        value = switches[setting.name] if setting.name in switches else next(
+            getattr(held, setting.name) for held in (balance, get_up, feet)
+            if hasattr(held, setting.name))
+        assert value == setting.default, setting.name
 
 
 def test_out_of_range_values_are_refused_by_name(walk_scene):
@@ -61,8 +69,27 @@ def test_out_of_range_values_are_refused_by_name(walk_scene):
         write_setting(source, "ball_speed_ms", 0.0)
 
 
-def test_every_feature_names_the_group_it_lives_in():
-    assert set(FEATURE_OF.values()) == set(GROUP_OF_FEATURE)
+def test_every_registered_feature_has_its_settings_in_a_group_of_its_name(walk_scene):
+    source = bpy.data.objects["Humanoid"]
+    assert set(FEATURE_OF.values()) == {"ragdoll"} | {kind.name for kind in feature_kinds()
+                                                      if kind.settings}
+    for name, feature in FEATURE_OF.items():
+        group = settings_group(source, name)
+        assert group == (source.active_ragdoll if feature == "ragdoll"
+                         else getattr(source.active_ragdoll, feature)), name
+
+
+def test_set_reaches_the_switches_and_choices(tmp_path):
+    out = tmp_path / "out.blend"
+    status = commands.run(["bake", WALK_BLEND, "--start", "1", "--end", "3", "--out", str(out),
+                           "--set", "stay_down=1", "--set", "foot_placement=off",
+                           "--set", "posture=hip_offset"])
+    assert status == 0
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    settings = bpy.data.objects["Humanoid"].active_ragdoll
+    assert settings.balance.stay_down and not settings.feet.foot_placement
+    assert settings.load.posture == "hip_offset"
+    assert commands.run(["bake", WALK_BLEND, "--set", "posture=sideways"]) == 2
 
 
 def test_set_is_written_into_the_baked_file_and_the_report(tmp_path):
@@ -78,11 +105,16 @@ def test_set_is_written_into_the_baked_file_and_the_report(tmp_path):
     settings = bpy.data.objects["Humanoid"].active_ragdoll
     assert settings.kp == 500.0
     assert settings.load.load_mass_kg == 5.0
-    assert settings.world.balance_threshold_ns == 33.0
+    assert settings.balance.balance_threshold_ns == 33.0
 
 
 def _changed(setting):
-    """A value of ``setting`` in its range and unlike its default (a small step from it)."""
+    """A value of ``setting`` in its range and unlike its default (a small step from it; a
+    switch turned over; another choice)."""
+    if setting.kind == "switch":
+        return not setting.default
+    if setting.kind == "choice":
+        return next(name for name, _, _ in setting.choices if name != setting.default)
     if setting.integer:
         up = setting.default + 1
         return up if up <= setting.maximum else setting.default - 1
@@ -96,16 +128,22 @@ def test_set_writes_every_setting_into_the_baked_files_objects(tmp_path):
     values = {setting.name: _changed(setting) for setting in ALL_SETTINGS}
     assert all(values[s.name] != s.default for s in ALL_SETTINGS)
     out, report_path = tmp_path / "out.blend", tmp_path / "report.json"
-    sets = [part for name, value in values.items() for part in ("--set", f"{name}={value!r}")]
+    sets = [part for name, value in values.items()
+            for part in ("--set", f"{name}={value if isinstance(value, str) else repr(value)}")]
     status = commands.run(["bake", WALK_BLEND, "--start", "1", "--end", "4", "--out", str(out),
                            "--report", str(report_path)] + sets)
     assert status == 0
     report = json.loads(report_path.read_text())
-    assert report["settings"] == pytest.approx(values)
+    numbers = {name for name, value in values.items() if not isinstance(value, (bool, str))}
+    assert {name: report["settings"][name] for name in numbers} == pytest.approx(
+        {name: values[name] for name in numbers})
+    assert all(report["settings"][name] == values[name] for name in values
+               if name not in numbers)
     bpy.ops.wm.open_mainfile(filepath=str(out))
     source = bpy.data.objects["Humanoid"]
     saved = {name: getattr(settings_group(source, name), name) for name in values}
-    assert saved == pytest.approx(values)
+    assert all(saved[name] == pytest.approx(values[name]) if name in numbers
+               else saved[name] == values[name] for name in values)
 
 
 def test_set_refuses_an_old_name_and_lists_the_known_ones(capsys):
@@ -125,3 +163,24 @@ def test_a_file_saved_under_the_old_names_keeps_its_values(walk_scene, tmp_path)
     settings = bpy.data.objects["Humanoid"].active_ragdoll
     assert settings.load.load_mass_kg == 7.5 and "mass_kg" not in settings.load.keys()
     assert settings.ball.ball_speed_ms == 11.0 and "speed_ms" not in settings.ball.keys()
+
+
+
+def test_a_file_saved_with_the_old_world_group_keeps_its_values(walk_scene, tmp_path):
+    """Balance, get-up, drag and feet settings were one ``world`` group: a file saved then
+    has them moved into the groups that hold them now."""
+    source = bpy.data.objects["Humanoid"]
+    action = bpy.data.actions.new("OldGetUp")
+    action.use_fake_user = True
+    source.active_ragdoll["world"] = {"balance_threshold_ns": 33.0, "stay_down": 1,
+                                      "drag_coefficient": 2.0, "max_step_m": 0.2,
+                                      "get_up_back_action": action}
+    path = str(tmp_path / "old_world.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    settings = bpy.data.objects["Humanoid"].active_ragdoll
+    assert settings.balance.balance_threshold_ns == 33.0 and settings.balance.stay_down
+    assert settings.drag.drag_coefficient == 2.0
+    assert settings.feet.max_step_m == pytest.approx(0.2)
+    assert settings.balance.get_up_back_action.name == "OldGetUp"
+    assert settings.get("world") is None

@@ -5,8 +5,8 @@ import bpy
 import numpy as np
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.addon.world import heights
-from active_ragdoll.addon.world.io import HEIGHTFIELD_CELL_M, read_collider
+from active_ragdoll.addon.environment import heights
+from active_ragdoll.addon.environment.io import HEIGHTFIELD_CELL_M, read_collider
 
 
 def bumpy_terrain(scene, faces_per_side=60, size_m=6.0, location=(0.0, 0.0, 0.0)):

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
-from active_ragdoll.physics import RagdollError, Simulation, build_model
-from active_ragdoll.physics.balance import BalanceSettings
-from active_ragdoll.physics.projectile import ProjectileSpec
+from active_ragdoll.physics import RagdollError
+from active_ragdoll.physics.balance.feature import BalanceFeature
+from active_ragdoll.physics.balance.weak_balance import BalanceSettings
+from active_ragdoll.physics.ball.feature import BallFeature
+from active_ragdoll.physics.ball.projectile import ProjectileSpec
 from conftest import REPO
-from physics_helpers import body_index, standing_simulation
+from physics_helpers import balance_of, body_index, standing_simulation, with_features
 
 SCENES = os.path.join(REPO, "sample_scenes")
 
@@ -22,9 +24,9 @@ def throw(mass_kg, speed_ms, frames=120, **balance):
     simulation, target = standing_simulation()
     chest = body_index(simulation, "chest")
     ball = ProjectileSpec("Ball", mass_kg, 0.1, speed_ms, 24, chest, 2.0)
-    ragdoll = build_model(simulation.ragdoll.layout, simulation.config, 24, projectiles=[ball])
-    simulation = Simulation(ragdoll, simulation.config)
-    simulation.attach_world(BalanceSettings(**balance), [ball])
+    simulation = with_features(simulation, [BallFeature(ball),
+                                            BalanceFeature(BalanceSettings(**balance))])
+    ragdoll = simulation.ragdoll
     simulation.reset(1, target)
     chest_pos, root, errors = [], [], []
     for _ in range(frames):
@@ -41,7 +43,7 @@ def test_light_ball_staggers_and_recovers():
     simulation, chest, root, _, target = throw(0.5, 8.0)
     rest = chest[20]
     displacement = np.linalg.norm(chest - rest, axis=1)
-    hit = simulation.balance.impacts[0]
+    hit = balance_of(simulation).impacts[0]
     assert hit["body"] == "chest" and not hit["broke_balance"] and hit["impulse_ns"] > 1.0
     assert displacement.max() > 0.03
     assert root.min() > 0.7 * target.root_pos[2], "no fall"
@@ -51,7 +53,7 @@ def test_light_ball_staggers_and_recovers():
 
 def test_heavy_ball_breaks_the_balance_and_it_falls_then_recovers():
     simulation, _, root, errors, target = throw(10.0, 10.0, frames=200)
-    assert simulation.balance.impacts[0]["broke_balance"]
+    assert balance_of(simulation).impacts[0]["broke_balance"]
     assert root.min() < 0.4 * target.root_pos[2]
     assert np.isfinite(root).all()
     assert errors[-1] < 0.1, "strength recovery brings the joints back to the animation"
@@ -163,7 +165,7 @@ def test_strong_drag_unbalances_a_walk():
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SCENES, "walk.blend"))
     source = bpy.data.objects["Humanoid"]
     calm = bake(source, bpy.context.scene)
-    source.active_ragdoll.world.drag_coefficient = 3000.0
+    source.active_ragdoll.drag.drag_coefficient = 3000.0
     windy = bake(source, bpy.context.scene)
     assert (windy["tracking"]["mean_root_position_error_m"]
             > 2 * calm["tracking"]["mean_root_position_error_m"])

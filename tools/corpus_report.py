@@ -175,7 +175,7 @@ baked once with default settings by `make corpus` (`tools/corpus_report.py`), at
   frame: its mean, max, and drift (the mean over the last second minus that over the first).
 - **Joint error**: the mean angle between the baked and the animated joints.
 - **Planted-foot slip**: how far a planted sole point of the baked foot moves per frame, over
-  the frames where the animation's foot is planted (`physics/planted_feet.py`: a sole point
+  the frames where the animation's foot is planted (`physics/feet/planted_feet.py`: a sole point
   within 3 cm of the lowest it gets in a second, moving less than 1 cm per frame, with
   hysteresis); in brackets the animation's own slip over the same frames.
 - **Frames with no foot down**: frames where the animation has a foot planted and no baked

@@ -1,10 +1,13 @@
-"""Read the thrown ball from Blender, and the sphere mesh that shows it."""
+"""Read the thrown ball from Blender, and the sphere mesh that shows it, keyed after a bake
+and moved during live preview."""
 
 import bpy
 import numpy as np
+from mathutils import Matrix
 
 from ...physics import RagdollError
-from ...physics.projectile import BALL_SETTINGS, ProjectileSpec
+from ...physics.ball.feature import BallFeature
+from ...physics.ball.projectile import BALL_SETTINGS, ProjectileSpec
 from ..physics_rig import find_tagged, tag
 from ..settings_io import read_settings
 
@@ -61,3 +64,41 @@ def ball_object(source, radius_m):
             collection.objects.link(obj)
     obj.rotation_mode = "QUATERNION"
     return obj
+
+
+def read_ball_feature(source, session):
+    """The armature's ProjectileSpec, or None, for its session."""
+    return read_ball(source, session.layout)
+
+
+def ball_features(projectile, colliders):
+    """[BallFeature] of a ProjectileSpec, none without one."""
+    return [BallFeature(projectile, 0)] if projectile is not None else []
+
+
+def key_ball(session, source, report, frames):
+    """Key the ball's sphere from the report's raw ``ball`` poses (the section is popped)."""
+    from ..action_writer import write_object_action
+    from ..bake import ACTION_SUFFIX
+
+    ball = report.pop("ball", None)
+    if ball is not None:
+        shown = ball_object(source, session.specs["ball"].radius_m)
+        write_object_action(shown, frames, ball["ball_pose"], f"{shown.name}{ACTION_SUFFIX}")
+
+
+def show_ball(session, source):
+    """Put the ball's sphere (``<armature>_ball``, as a bake keys it) where the simulated ball
+    is: parked below the floor until its launch frame, then in flight and bouncing."""
+    from ..live import detach_baked_action
+
+    feature = session.simulation.feature(BallFeature)
+    if feature is None:
+        return
+    data, body = session.simulation.data, feature.thrower.body
+    shown = ball_object(source, session.specs["ball"].radius_m)
+    detach_baked_action(shown)
+    matrix = np.eye(4)
+    matrix[:3, :3] = data.xmat[body].reshape(3, 3)
+    matrix[:3, 3] = data.xpos[body]
+    shown.matrix_world = Matrix(matrix.tolist())

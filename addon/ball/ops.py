@@ -4,7 +4,7 @@ import bpy
 
 from ..operator_base import RagdollOperatorMixin
 from ...physics import RagdollError
-from ...physics.projectile import BALL_SETTINGS, BALL_SETTINGS_BY_NAME, BALL_TARGET_BONE
+from ...physics.ball.projectile import BALL_SETTINGS, BALL_SETTINGS_BY_NAME, BALL_TARGET_BONE
 from ..settings_io import setting_properties, write_setting
 
 SETTINGS = tuple(s for s in BALL_SETTINGS if s.name != "ball_launch_frame")

@@ -1,16 +1,26 @@
-"""The ball's rows of the World subpanel: the Throw Ball button and the ball's settings."""
+"""The Ball subpanel: the Throw Ball button and the ball's settings."""
 
-from ...physics.projectile import BALL_SETTINGS
-from ..panel_base import draw_settings
+import bpy
+
+from ...physics.ball.projectile import BALL_SETTINGS
+from ..modal_bake import running as running_bake
+from ..operator_base import active_source
+from ..panel_base import RagdollSubpanelMixin, draw_settings
 
 
-def draw_ball(layout, source):
-    """Draw the ball's button and settings of armature ``source`` into ``layout``."""
-    ball = source.active_ragdoll.ball
-    layout.operator("ragdoll.throw", icon="SPHERE").armature = source.name
-    column = layout.column(heading="Ball")
-    column.prop(ball, "enabled")
-    sub = column.column()
-    sub.active = ball.enabled
-    draw_settings(sub, ball, BALL_SETTINGS)
-    sub.prop(ball, "target_bone")
+class VIEW3D_PT_active_ragdoll_ball(RagdollSubpanelMixin, bpy.types.Panel):
+    bl_label = "Ball"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.enabled = running_bake() is None
+        layout.use_property_split = True
+        source = active_source(context)
+        ball = source.active_ragdoll.ball
+        layout.operator("ragdoll.throw", icon="SPHERE").armature = source.name
+        column = layout.column(heading="Ball")
+        column.prop(ball, "enabled")
+        sub = column.column()
+        sub.active = ball.enabled
+        draw_settings(sub, ball, BALL_SETTINGS)
+        sub.prop(ball, "target_bone")

@@ -2,7 +2,7 @@
 
 import bpy
 
-from ...physics.projectile import BALL_SETTINGS, BALL_TARGET_BONE
+from ...physics.ball.projectile import BALL_SETTINGS, BALL_TARGET_BONE
 from ..settings_io import setting_properties
 
 

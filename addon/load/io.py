@@ -1,10 +1,15 @@
-"""Read the carried load from Blender, and key its simulated motion on a copy."""
+"""Read the carried load from Blender, key its simulated motion on a copy, and show it
+during live preview."""
+
+from dataclasses import replace
 
 import bpy
 import numpy as np
+from mathutils import Matrix
 
 from ...physics import RagdollError
-from ...physics.load import LOAD_SETTINGS, LoadSpec
+from ...physics.load.feature import LoadFeature
+from ...physics.load.hold import LOAD_SETTINGS, LoadSpec
 from ..armature_io import orthonormal_frames
 from ..bake_transaction import restore_attributes
 from ..physics_rig import SOURCE_KEY, find_physics_rig, find_tagged, tag
@@ -142,3 +147,61 @@ def key_load_copy(source, load, body_poses, frames):
     if mirrored:
         matrices = matrices @ MIRROR_X
     return write_object_action(copy, frames, matrices, f"{load.name}{LOAD_SUFFIX}")
+
+
+def read_load_feature(source, session):
+    """(LoadSpec or None, posture method) of the armature, for its session."""
+    return read_load(source, session.warnings), source.active_ragdoll.load.posture
+
+
+def load_features(spec, colliders):
+    """[LoadFeature] of a (LoadSpec, posture method), none without a load."""
+    load, posture = spec
+    return [LoadFeature(load, posture)] if load is not None else []
+
+
+def load_signature(source):
+    """What about the load needs a rebuild when it changes (which object, its shape)."""
+    settings = source.active_ragdoll.load
+    obj = settings.object
+    if obj is None or settings.load_mass_kg <= 0:
+        return None
+    return (obj.name, settings.use_box, tuple(obj.dimensions), len(obj.data.vertices))
+
+
+def update_load_settings(session, source):
+    """Apply load mass, break force, reach and posture method changes without a rebuild."""
+    simulation = session.simulation
+    feature = simulation.feature(LoadFeature)
+    if feature is None:
+        return
+    values = read_settings(source, LOAD_SETTINGS)
+    mass = values["load_mass_kg"]
+    if mass > 0 and mass != feature.hold.load.mass_kg:
+        feature.set_mass(simulation, mass)
+    feature.hold.load = replace(feature.hold.load, break_force_n=values["load_break_force_n"],
+                                grab_distance_m=values["load_grab_distance_m"])
+    feature.posture.method = source.active_ragdoll.load.posture
+
+
+def key_load(session, source, report, frames):
+    """Key the baked load's copy from the report's raw ``load_pose`` (popped), and name its
+    action in the report."""
+    carry = report.get("load")
+    if carry is not None:
+        load = session.specs["load"][0]
+        carry["output_action"] = key_load_copy(source, load, carry.pop("load_pose"),
+                                               frames).name
+
+
+def show_load(session, source):
+    """Put the load's copy where the simulated load is (live preview)."""
+    simulation = session.simulation
+    feature = simulation.feature(LoadFeature)
+    if feature is None:
+        return
+    load = session.specs["load"][0]
+    copy = load_copy(source, load)
+    if copy.animation_data and copy.animation_data.action:
+        copy.animation_data.action = None
+    copy.matrix_world = Matrix(load_matrices(load, feature.pose(simulation)).tolist())

@@ -4,7 +4,7 @@ import bpy
 
 from ..operator_base import RagdollOperatorMixin
 from ...physics import RagdollError
-from ...physics.load import LOAD_SETTINGS_BY_NAME
+from ...physics.load.hold import LOAD_SETTINGS_BY_NAME
 
 MASS = LOAD_SETTINGS_BY_NAME["load_mass_kg"]
 RUNNING = {}

@@ -4,7 +4,7 @@ import bpy
 
 from ..modal_bake import running as running_bake
 from ..operator_base import active_source
-from ...physics.load import LOAD_SETTINGS
+from ...physics.load import FEATURE
 from ..panel_base import RagdollSubpanelMixin, draw_settings
 
 
@@ -21,10 +21,8 @@ class VIEW3D_PT_active_ragdoll_load(RagdollSubpanelMixin, bpy.types.Panel):
         layout.prop(settings, "object")
         column = layout.column()
         column.active = settings.object is not None
-        draw_settings(column, settings, LOAD_SETTINGS)
+        draw_settings(column, settings, FEATURE.settings)
         column.prop(settings, "grab")
-        column.prop(settings, "use_box")
-        column.prop(settings, "posture")
         self.draw_variants(layout, source, settings)
 
     def draw_variants(self, layout, source, settings):

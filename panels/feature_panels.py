@@ -1,0 +1,29 @@
+"""Each registered feature's subpanel and operators, in the registry's order: its own
+(addon/<feature>/panel.py, ops.py), or, for a feature without a panel, a generic one that
+draws its settings table."""
+
+import bpy
+
+from ..addon.feature_registry import blender_features
+from ..addon.modal_bake import running as running_bake
+from ..addon.operator_base import active_source
+from ..addon.panel_base import RagdollSubpanelMixin, draw_settings
+
+
+def settings_panel(feature):
+    """A subpanel ``VIEW3D_PT_active_ragdoll_<name>`` drawing ``feature``'s settings."""
+    def draw(self, context):
+        layout = self.layout
+        layout.enabled = running_bake() is None
+        layout.use_property_split = True
+        draw_settings(layout, getattr(active_source(context).active_ragdoll, feature.name),
+                      feature.settings)
+
+    return type(f"VIEW3D_PT_active_ragdoll_{feature.name}",
+                (RagdollSubpanelMixin, bpy.types.Panel),
+                {"bl_label": feature.name.replace("_", " ").title(), "draw": draw,
+                 "__doc__": f"The {feature.name} settings."})
+
+
+CLASSES = tuple(cls for feature in blender_features()
+                for cls in (feature.classes or (settings_panel(feature),)))

@@ -1,0 +1,8 @@
+"""The feet: placed on stairs and terrain (foot_placement, feature), and how physical the
+bake was underfoot, reported for every character (feet_report, planted_feet)."""
+
+from ..features import FeatureKind
+from .feet_report import feet_report
+from .foot_placement import FOOT_PLACEMENT_SETTING, FOOT_SETTINGS
+
+FEATURE = FeatureKind("feet", FOOT_SETTINGS + (FOOT_PLACEMENT_SETTING,), report=feet_report)

@@ -1,0 +1,1 @@
+"""The physics tests: numpy, mujoco and pytest only (tests/physics/conftest.py)."""
