@@ -7,7 +7,7 @@ and the thesis scale muscle strength by segment mass the same way).
 """
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import field, make_dataclass, replace
 
 from .errors import RagdollError
 from .settings import Setting, by_name
@@ -87,26 +87,8 @@ GRAVITY_MS2 = 9.81
 AIR_DENSITY_KG_M3 = 1.2
 
 
-@dataclass(frozen=True)
-class RagdollConfig:
-    """Validated settings for building and controlling one ragdoll.
-
-    ``bone_gain`` maps bone names to a multiplier of kp, kd and max torque for that bone's
-    joint. ``bone_pin`` maps bone names to a pin weight: a force pulling that bone's centre of
-    mass toward the animation, in the same units as the root pin (default: root only).
-    """
-
-    total_mass_kg: float = SETTINGS_BY_NAME["total_mass_kg"].default
-    kp: float = SETTINGS_BY_NAME["kp"].default
-    kd: float = SETTINGS_BY_NAME["kd"].default
-    max_torque_nm: float = SETTINGS_BY_NAME["max_torque_nm"].default
-    pin_strength: float = SETTINGS_BY_NAME["pin_strength"].default
-    assist: float = SETTINGS_BY_NAME["assist"].default
-    turn_assist: float = SETTINGS_BY_NAME["turn_assist"].default
-    leg_pull: float = SETTINGS_BY_NAME["leg_pull"].default
-    physics_hz: float = SETTINGS_BY_NAME["physics_hz"].default
-    bone_gain: dict = field(default_factory=dict)
-    bone_pin: dict = field(default_factory=dict)
+class _ConfigMethods:
+    """RagdollConfig's validation and copies (its fields come from SETTINGS)."""
 
     def __post_init__(self):
         for setting in SETTINGS:
@@ -125,6 +107,24 @@ class RagdollConfig:
         """Settings that change the MuJoCo model itself (a change needs a rebuild)."""
         return (self.total_mass_kg, self.physics_hz,
                 tuple(sorted(name for name, weight in self.bone_pin.items() if weight > 0)))
+
+
+# A frozen dataclass: one float field per row of SETTINGS (its default the row's), so a setting
+# is declared once.
+RagdollConfig = make_dataclass(
+    "RagdollConfig",
+    [(setting.name, float, field(default=setting.default)) for setting in SETTINGS]
+    + [("bone_gain", dict, field(default_factory=dict)),
+       ("bone_pin", dict, field(default_factory=dict))],
+    bases=(_ConfigMethods,), frozen=True,
+    namespace={"__module__": __name__,
+               "__doc__": """Validated settings for building and controlling one ragdoll.
+
+    One field per setting of SETTINGS (``kp``, ``assist``, ...). ``bone_gain`` maps bone names
+    to a multiplier of kp, kd and max torque for that bone's joint. ``bone_pin`` maps bone
+    names to a pin weight: a force pulling that bone's centre of mass toward the animation,
+    in the same units as the root pin (default: root only).
+    """})
 
 
 def _is_number(value):

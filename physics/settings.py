@@ -1,9 +1,8 @@
 """A user-facing setting, declared once beside the feature that uses it.
 
-Each feature holds a table of ``Setting`` (``physics.config.SETTINGS``,
-``physics.load.hold.LOAD_SETTINGS``, ...): numbers, on/off switches (``switch``) and
-choices among names (``choice``); ``physics.setting_tables`` lists them all, through the
-feature registry. From that one declaration come the Blender property, its panel row, the
+The ragdoll (``physics.config.SETTINGS``) and each feature (its ``FeatureKind.settings``)
+hold a table of ``Setting``: numbers, on/off switches (``switch``) and choices among names
+(``choice``); ``physics.setting_tables`` lists them all, through the feature registry. From that one declaration come the Blender property, its panel row, the
 command line's ``--set``, the validation, the report's ``settings`` and docs/SETTINGS.md.
 """
 

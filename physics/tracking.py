@@ -173,8 +173,7 @@ class TrackingLog:
 
         The support is the convex hull of the foot and toe capsules within
         SUPPORT_HEIGHT_M of the ground, grown by their radius; 0 while the centre of
-        mass is over it (a held load's posture measures the same frame by frame; here all
-        frames at once). NaN at frames with no foot on the ground, and for rigs without feet.
+        mass is over it (for all frames at once). NaN at frames with no foot on the ground, and for rigs without feet.
         """
         count = len(self.frames)
         if not len(self._feet):
