@@ -109,7 +109,7 @@ def test_after_a_fall_the_character_gets_up_where_it_fell_not_back_on_its_path()
     falls back about a third of a metre, and the animation it recovers into is moved there
     (feet where they lie), so the pin does not drag it back to the spot it was hit on."""
     from active_ragdoll.physics.balance.get_up import GetUpSettings
-    from test_world import throw
+    from physics.test_ball_hits import throw
 
     simulation, _, root, _, target = throw(10.0, 10.0, frames=200,
                                            get_up=GetUpSettings(enabled=False))
