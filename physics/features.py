@@ -162,9 +162,14 @@ class FeatureKind:
         build: callable({setting name: checked value}) -> list of Feature, for a feature
             made from its settings alone (drag, wind); None where its Blender package makes
             them from more than settings (an object, actions).
+        needs: (capability, ((role, side), ...)) of what only a humanoid with those bodies
+            can do (the load's posture leans the spine; foot IK needs both legs down to the
+            feet): the report's ``features`` and the Bone Roles panel say whether a rig has
+            them (physics.recognition).
     """
 
     name: str
     settings: tuple = ()
     report: object = None
     build: object = None
+    needs: tuple = ()

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import segments
+from .feature_registry import feature_kinds
 
 ARM_ROLES = ("clavicle", "upper_arm", "forearm", "hand")
 LEG_ROLES = ("thigh", "shin", "foot", "toe")
@@ -32,13 +33,6 @@ ARM_MIN_LEG_FRACTION = 0.3      # an arm chain is at least this fraction of a le
 FOOT_HEIGHT_FRACTION = 0.15     # the foot starts below this fraction of the leg's height
 MIDLINE_FRACTION = 0.5          # a clavicle/hip bone starts this close to the body's axis
 
-# What humanoid-only features need: (role, side) pairs that must have a body. The load
-# posture leans the spine (physics/load/posture.py); foot IK needs both legs down to the feet.
-FEATURE_NEEDS = {
-    "load_posture": (("pelvis", ""), ("spine", "")),
-    "foot_ik": (("thigh", "L"), ("shin", "L"), ("foot", "L"), ("thigh", "R"), ("shin", "R"),
-                ("foot", "R")),
-}
 
 
 @dataclass(frozen=True, eq=False)
@@ -498,12 +492,13 @@ def feature_availability(layout):
         layout: physics.layout.BodyLayout.
 
     Returns:
-        {feature: {"available": bool, "reason": str}} for each of ``FEATURE_NEEDS`` (the
-        reason is '' when available), ready for JSON.
+        {feature: {"available": bool, "reason": str}} for each humanoid-only capability a
+        registered feature declares (FeatureKind.needs; the reason is '' when available),
+        ready for JSON.
     """
     present = set(zip(layout.roles, layout.sides))
     out = {}
-    for feature, needs in FEATURE_NEEDS.items():
+    for feature, needs in (need for kind in feature_kinds() for need in kind.needs):
         label = feature.replace("_", " ")
         if not layout.humanoid:
             reason = (f"{label} is not available: the skeleton is not recognised as a "

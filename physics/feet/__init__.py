@@ -5,4 +5,6 @@ from ..features import FeatureKind
 from .feet_report import feet_report
 from .foot_placement import FOOT_PLACEMENT_SETTING, FOOT_SETTINGS
 
-FEATURE = FeatureKind("feet", FOOT_SETTINGS + (FOOT_PLACEMENT_SETTING,), report=feet_report)
+FEATURE = FeatureKind("feet", FOOT_SETTINGS + (FOOT_PLACEMENT_SETTING,), report=feet_report,
+                      needs=(("foot_ik", tuple((role, side) for side in "LR"
+                                               for role in ("thigh", "shin", "foot"))),))

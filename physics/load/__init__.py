@@ -5,4 +5,5 @@ from ..features import FeatureKind
 from .hold import LOAD_SETTINGS, USE_BOX_SETTING
 from .posture import POSTURE_SETTING
 
-FEATURE = FeatureKind("load", LOAD_SETTINGS + (USE_BOX_SETTING, POSTURE_SETTING))
+FEATURE = FeatureKind("load", LOAD_SETTINGS + (USE_BOX_SETTING, POSTURE_SETTING),
+                      needs=(("load_posture", (("pelvis", ""), ("spine", ""))),))
