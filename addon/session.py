@@ -6,7 +6,6 @@ import numpy as np
 
 from ..physics import CharacterSpec, RagdollError, build_world, plan_bodies, simulate_world
 from ..physics.config import SETTINGS
-from ..physics.feet.feature import FootPlacementFeature
 from .armature_io import ArmatureBridge, LiveFrames
 from .bake_steps import PAUSE, Offload, run_inline
 from .environment.io import read_colliders
@@ -80,7 +79,6 @@ class RagdollSession:
         self.warnings = [warning] if warning else []
         # Each registered feature's plain data read from the armature (addon/feature_registry.py).
         self.specs = {feature.name: feature.read(source, self) for feature in blender_features()}
-        self.feet_placed = None
         self.last_target = None
         self.last_grab = False
         self._live_frames = None
@@ -110,8 +108,6 @@ class RagdollSession:
         self.ragdoll, self.simulation = ragdoll, simulation
         self.colliders, self.animated_colliders = colliders, animated_colliders
         simulation.attach(self.features)
-        self.foot_feature = simulation.feature(FootPlacementFeature)
-        self.feet = self.foot_feature.placer if self.foot_feature is not None else None
 
     def matches(self, source, fps, config):
         """Whether this session still fits ``source`` at ``fps`` with ``config``.
@@ -151,14 +147,15 @@ class RagdollSession:
         pose = self.bridge.pose_matrices(evaluated)
         matrix = np.array(evaluated.matrix_world)
         frames = self.live_frames()
-        if self.feet is None:
+        adapters = [feature for feature in self.features if feature.adapts_targets]
+        if not adapters:
             rotation, position = frames.body_frames(matrix, pose)
         else:
             world = self.bridge.world_frames(matrix, pose)
-            self.foot_feature.remember(depsgraph.scene.frame_current, world)
-            continuing = self.simulation.frame == depsgraph.scene.frame_current - 1
-            self.feet_placed = self.feet.place_one(
-                world, self.feet_placed if continuing else None)
+            frame = depsgraph.scene.frame_current
+            continuing = self.simulation.frame == frame - 1
+            for feature in adapters:
+                feature.adapt_frame(self.simulation, frame, world, continuing)
             bodies = world[self.layout.bones]
             rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
         return pose, frames.target(rotation, position), bool(source.active_ragdoll.load.grab)

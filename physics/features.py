@@ -7,8 +7,9 @@ that
 - adds itself to the MjSpec before the model is compiled (``add_to_spec``);
 - finds its parts in the compiled model (``attach``);
 - says whether a bake must step frame by frame for it (``interactive``);
-- changes the whole range's animated targets before the run (``adapt_targets``), and again
-  for a frame whose animation was moved (``moved_targets``);
+- changes the whole range's animated targets before the run (``adapt_targets``), one frame
+  at a time in live preview (``adapt_frame``), and again for a frame whose animation was
+  moved (``moved_targets``);
 - scales the joints' gains when the core writes them (``scale_gains``);
 - names the geoms that may hit the character (``hitters``) and says whether they are
   moving now (``hitting``);
@@ -77,6 +78,11 @@ class Feature:
         """Change the animated bone world frames (F, n, 4, 4) at ``frames`` (F,) of the whole
         range before the run (only when ``adapts_targets``); returns them, changed."""
         return world
+
+    def adapt_frame(self, simulation, frame, world, continuing):
+        """Change frame ``frame``'s animated bone world frames ``world`` (n, 4, 4) in place,
+        one frame at a time for live preview (only when ``adapts_targets``); ``continuing``:
+        the frame follows the one just stepped (else it was jumped to)."""
 
     def moved_targets(self, simulation, move):
         """(target, next target) of the frame about to be stepped when the animation is

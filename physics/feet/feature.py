@@ -23,8 +23,9 @@ class FootPlacementFeature(Feature):
     def __init__(self, settings):
         self.settings = settings
         self.placer = None
-        # Unplaced bone world frames by frame number, and the last moved frame placed again.
-        self._unplaced, self._moved = {}, None
+        # Unplaced bone world frames by frame number, the last moved frame placed again, and
+        # the feet placed in the last live frame.
+        self._unplaced, self._moved, self._live_placed = {}, None, None
 
     def attach(self, simulation):
         self.placer = FootPlacer(simulation.ragdoll, self.settings)
@@ -42,6 +43,12 @@ class FootPlacementFeature(Feature):
             return None
         world = np.stack([self._unplaced[int(frame)] for frame in frames])
         return world[:, simulation.ragdoll.layout.bones]
+
+    def adapt_frame(self, simulation, frame, world, continuing):
+        """Place the feet of one live frame (its unplaced frames kept first, for a rejoin)."""
+        self.remember(frame, world)
+        self._live_placed = self.placer.place_one(
+            world, self._live_placed if continuing else None)
 
     def remember(self, frame, world):
         """Keep frame ``frame``'s unplaced bone world frames (n, 4, 4) (live preview places
