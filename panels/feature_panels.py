@@ -1,6 +1,6 @@
-"""Each registered feature's subpanel and operators, in the registry's order: its own
-(addon/<feature>/panel.py, ops.py), or, for a feature without a panel, a generic one that
-draws its settings table."""
+"""Each registered feature's subpanel, in the registry's order: its own
+(addon/<feature>/panel.py), or, for a feature without one, a generic one that draws its
+settings table. (Its operators register with the others, operators/__init__.py.)"""
 
 import bpy
 
@@ -25,5 +25,7 @@ def settings_panel(feature):
                  "__doc__": f"The {feature.name} settings."})
 
 
-CLASSES = tuple(cls for feature in blender_features()
-                for cls in (feature.classes or (settings_panel(feature),)))
+CLASSES = tuple(
+    cls for feature in blender_features()
+    for cls in ([cls for cls in feature.classes if not issubclass(cls, bpy.types.Operator)]
+                or [settings_panel(feature)]))
