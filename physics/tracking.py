@@ -156,8 +156,8 @@ class TrackingLog:
         return np.arccos(np.clip(up[:, 2], -1.0, 1.0))
 
     def centre_of_mass(self):
-        """(F, 3) world centre of mass of the ragdoll, plus the part of the load the hands
-        carried (physics.load.Hold.carried_mass_kg) at frames it was held."""
+        """(F, 3) world centre of mass of the ragdoll, plus the part of what the hands held
+        that they carried (Simulation.hold: ``carried_mass_kg``) at frames it was held."""
         masses = self.simulation.model.body_mass[self._bodies]
         moment, mass = np.einsum("b,fbi->fi", masses, self.body_com), np.full(
             len(self.frames), masses.sum())

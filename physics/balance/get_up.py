@@ -117,7 +117,8 @@ class GetUp:
 
     Args:
         simulation: physics.simulation.Simulation of a humanoid.
-        balance: its physics.balance.WeakBalance (whose limp phase this takes over).
+        balance: its physics.balance.weak_balance.WeakBalance (whose limp phase this takes
+            over).
         settings: GetUpSettings.
 
     Attributes:

@@ -21,7 +21,7 @@ class Rejoin:
 
     Args:
         simulation: physics.simulation.Simulation.
-        balance: its physics.balance.WeakBalance.
+        balance: its physics.balance.weak_balance.WeakBalance.
 
     Attributes:
         events: [{"frame", "offset_m" [x, y], "heading_rad"}] each time the offset was set:

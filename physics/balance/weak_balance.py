@@ -98,7 +98,7 @@ class WeakBalance:
         self.fallen = False
         self.time_s = 0.0
         # physics.balance.rejoin.Rejoin and physics.balance.get_up.GetUp (or None), set by
-        # physics.features.BalanceFeature.
+        # physics.balance.feature.BalanceFeature.
         self.rejoin = None
         self.get_up = None
 

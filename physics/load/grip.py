@@ -45,7 +45,7 @@ class LevelGrip:
 
     Args:
         simulation: physics.simulation.Simulation whose model has the load.
-        hold: its physics.load.Hold.
+        hold: its physics.load.hold.Hold.
     """
 
     def __init__(self, simulation, hold):

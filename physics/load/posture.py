@@ -54,7 +54,7 @@ FEEDBACK_DECAY = 0.98
 MAX_FEEDBACK_M = 0.2
 # Whole-body-legs method: how fast (m/s) the pelvis's shift for the load may change: the
 # joints' targets follow it, and a shift as fast as the load's weight comes onto the hands
-# (0.25 s, physics.load.CARRY_RATE_PER_S) pushes the feet: on the lift sample the 30 kg
+# (0.25 s, physics.load.hold.CARRY_RATE_PER_S) pushes the feet: on the lift sample the 30 kg
 # carrier's planted feet slipped 0.33 cm per frame on average without the limit, 0.26 with
 # it, and lost contact in 2 frames instead of 1.
 SHIFT_SPEED_MS = 0.2
@@ -123,7 +123,7 @@ class Posture:
 
     Args:
         simulation: physics.simulation.Simulation (with a load in its model).
-        hold: physics.load.Hold of that load.
+        hold: physics.load.hold.Hold of that load.
         method: one of POSTURE_METHODS.
     """
 
