@@ -114,9 +114,9 @@ class RagdollSession:
 
         Gains may differ (Simulation.apply_gains handles them); bones, rest pose, object
         scale, mass, physics rate, pinned bones, the neutral frame setting and the features'
-        signatures (the load's object, the get-up actions, ...) may not, nor the animation's make-up
-        (strips, curves, key counts) where the neutral pose is a frame of it. Cheap enough
-        for every frame.
+        signatures (the load's object, the get-up actions, ...) may not, nor the animation's
+        make-up (strips, curves, key counts) where the neutral pose is a frame of it. Cheap
+        enough for every frame.
         """
         return (self.fps == fps
                 and (config == self.config

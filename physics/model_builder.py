@@ -33,7 +33,7 @@ from .support import find_legs
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
-# The geom group of every ragdoll capsule (contacts with it are the hits physics.balance.weak_balance watches).
+# The geom group of every ragdoll capsule (a contact with one is a hit on a character).
 RAGDOLL_GROUP = 1
 WORLD_SITE = "world_origin"
 FOOT_ROLES = ("foot", "toe")

@@ -2,8 +2,9 @@
 
 The ragdoll (``physics.config.SETTINGS``) and each feature (its ``FeatureKind.settings``)
 hold a table of ``Setting``: numbers, on/off switches (``switch``) and choices among names
-(``choice``); ``physics.setting_tables`` lists them all, through the feature registry. From that one declaration come the Blender property, its panel row, the
-command line's ``--set``, the validation, the report's ``settings`` and docs/SETTINGS.md.
+(``choice``); ``physics.setting_tables`` lists them all, through the feature registry. From
+that one declaration come the Blender property, its panel row, the command line's
+``--set``, the validation, the report's ``settings`` and docs/SETTINGS.md.
 """
 
 import math

@@ -173,7 +173,8 @@ class TrackingLog:
 
         The support is the convex hull of the foot and toe capsules within
         SUPPORT_HEIGHT_M of the ground, grown by their radius; 0 while the centre of
-        mass is over it (for all frames at once). NaN at frames with no foot on the ground, and for rigs without feet.
+        mass is over it (for all frames at once). NaN at frames with no foot on the ground,
+        and for rigs without feet.
         """
         count = len(self.frames)
         if not len(self._feet):
