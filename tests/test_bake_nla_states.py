@@ -8,6 +8,7 @@ import bpy
 import numpy as np
 import pytest
 
+from active_ragdoll.addon import action_writer
 from active_ragdoll.addon import bake as bake_module
 from active_ragdoll.addon.bake import bake, bake_together
 from active_ragdoll.addon.physics_rig import SOURCE_KEY
@@ -160,7 +161,7 @@ def test_a_failed_bake_leaves_every_id_as_it_was(monkeypatch, state):
     if state == "to the physics rig":
         settings.bake_to = "PHYSICS"
     before = snapshot()
-    failing_after(monkeypatch, bake_module, "write_object_action")
+    failing_after(monkeypatch, action_writer, "write_object_action")
     with pytest.raises(RuntimeError, match="injected"):
         bpy.ops.ragdoll.bake(armature="Humanoid", frame_start=1, frame_end=60)
     assert diff(before, snapshot()) == []
