@@ -45,7 +45,7 @@ class FootPlacementFeature(Feature):
         return world[:, simulation.ragdoll.layout.bones]
 
     def adapt_frame(self, simulation, frame, world, continuing):
-        """Place the feet of one live frame (its unplaced frames kept first, for a rejoin)."""
+        """Place the feet of one live frame (its unplaced frames kept first, for moved_targets)."""
         self.remember(frame, world)
         self._live_placed = self.placer.place_one(
             world, self._live_placed if continuing else None)
