@@ -11,10 +11,8 @@ import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.physics import RagdollError
-from active_ragdoll.physics.ball.feature import BallFeature
-from active_ragdoll.physics.ball.projectile import PARKED_Z_M, ProjectileSpec
+from active_ragdoll.physics.ball.projectile import PARKED_Z_M
 from conftest import REPO
-from physics_helpers import body_index, standing_simulation, with_features
 from test_cli import run_cli
 
 BALL_HIT = os.path.join(REPO, "sample_scenes", "ball_hit.blend")
@@ -73,23 +71,6 @@ def test_a_far_ball_is_warned():
     source, scene = ball_hit(ball_distance_m=1000.0)
     report = bake(source, scene, 1, 60)
     assert any("1000 m (ball_distance_m)" in w for w in report["warnings"])
-
-
-def test_a_ball_stepped_after_its_launch_frame_stays_parked():
-    """Stepping that starts after the launch (a preview scrubbed past it) keeps the ball
-    parked instead of leaving it free below the floor, where the ground flung it up."""
-    simulation, target = standing_simulation()
-    chest = body_index(simulation, "chest")
-    ball = ProjectileSpec("Ball", 0.5, 0.1, 8.0, 24, chest, 2.0)
-    simulation = with_features(simulation, [BallFeature(ball)])
-    simulation.reset(30, target)
-    thrower = simulation.feature(BallFeature).thrower
-    heights = []
-    for _ in range(24):
-        simulation.step_frame(target, target)
-        heights.append(simulation.data.xpos[thrower.body][2])
-    assert max(heights) < 0.25 * PARKED_Z_M, "parked far below the floor"
-    assert np.ptp(heights) < 1e-6, "put back every frame"
 
 
 @pytest.mark.slow

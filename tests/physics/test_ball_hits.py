@@ -1,5 +1,5 @@
-"""Hits on a standing ragdoll: a light ball staggers it, a heavy one fells it, then it
-recovers or stays down."""
+"""Balls thrown at a standing ragdoll: a light one staggers it, a heavy one fells it, then it
+recovers or stays down; a ball stepped after its launch frame stays parked."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from active_ragdoll.physics import RagdollError
 from active_ragdoll.physics.balance.feature import BalanceFeature
 from active_ragdoll.physics.balance.weak_balance import BalanceSettings
 from active_ragdoll.physics.ball.feature import BallFeature
-from active_ragdoll.physics.ball.projectile import ProjectileSpec
+from active_ragdoll.physics.ball.projectile import PARKED_Z_M, ProjectileSpec
 from physics_helpers import balance_of, body_index, standing_simulation, with_features
 
 
@@ -60,3 +60,20 @@ def test_stay_down_keeps_it_limp():
 def test_negative_threshold_is_refused():
     with pytest.raises(RagdollError, match="balance_threshold_ns"):
         BalanceSettings(balance_threshold_ns=-1.0)
+
+
+def test_a_ball_stepped_after_its_launch_frame_stays_parked():
+    """Stepping that starts after the launch (a preview scrubbed past it) keeps the ball
+    parked instead of leaving it free below the floor, where the ground flung it up."""
+    simulation, target = standing_simulation()
+    chest = body_index(simulation, "chest")
+    ball = ProjectileSpec("Ball", 0.5, 0.1, 8.0, 24, chest, 2.0)
+    simulation = with_features(simulation, [BallFeature(ball)])
+    simulation.reset(30, target)
+    thrower = simulation.feature(BallFeature).thrower
+    heights = []
+    for _ in range(24):
+        simulation.step_frame(target, target)
+        heights.append(simulation.data.xpos[thrower.body][2])
+    assert max(heights) < 0.25 * PARKED_Z_M, "parked far below the floor"
+    assert np.ptp(heights) < 1e-6, "put back every frame"
