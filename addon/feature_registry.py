@@ -44,6 +44,8 @@ class BlenderFeature:
         key: callable(session, source, report, frames): key what the feature adds after a bake
             (a load's copy, the ball), popping raw arrays from the report; or None.
         show: callable(session, source): show it during live preview, or None.
+        frame_inputs: callable(source) -> {name: value} of the feature's animated inputs at
+            the frame being evaluated (the load's ``grab``), read every frame; or None.
         old_names: (old property name, setting name) pairs of values a file saved before
             each setting had one name (moved when the file loads).
     """
@@ -58,6 +60,7 @@ class BlenderFeature:
     live_update: object = None
     key: object = None
     show: object = None
+    frame_inputs: object = None
     old_names: tuple = ()
 
 
@@ -95,6 +98,15 @@ def blender_features():
         else:
             found.append(_settings_only(kind))
     return tuple(found)
+
+
+def frame_inputs(source):
+    """{name: value} of every feature's animated inputs of ``source`` at the evaluated frame."""
+    values = {}
+    for feature in blender_features():
+        if feature.frame_inputs is not None:
+            values.update(feature.frame_inputs(source))
+    return values
 
 
 def feature_signatures(source):

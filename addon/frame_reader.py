@@ -5,6 +5,7 @@ import numpy as np
 from ..physics import RagdollError, TargetPose, target_from_world
 from ..physics.bake_run import CharacterFrames
 from .armature_io import orthonormal_frames
+from .feature_registry import frame_inputs
 from .source_checks import evaluated_depsgraph, require_finite, require_uniform_scale
 
 
@@ -30,8 +31,8 @@ class FrameReader:
         self.sessions, self.sources, self.scene, self.frames = sessions, sources, scene, frames
         self.poses = [np.empty((count, len(session.bridge.names), 4, 4)) for session in sessions]
         self.object_matrices = np.empty((len(sessions), count, 4, 4))
-        self.grabs = np.zeros((len(sessions), count), dtype=bool)
-        self._load_settings = [source.active_ragdoll.load for source in sources]
+        # Per armature: {name: (F,) values} of the features' animated inputs (a load's grab).
+        self.inputs = [{} for _ in sessions]
         self._animated = sessions[0].animated_colliders
         self._collider_matrices = {obj.name: np.empty((count, 4, 4)) for obj in self._animated}
         self._depsgraph = evaluated_depsgraph(scene)
@@ -61,7 +62,12 @@ class FrameReader:
                 if session.bridge.hidden is not None:
                     self._keep_hidden(character, index, *session.bridge.hidden)
                 self.object_matrices[character, index] = evaluated.matrix_world
-                self.grabs[character, index] = self._load_settings[character].grab
+                for name, value in frame_inputs(source).items():
+                    values = self.inputs[character].get(name)
+                    if values is None:
+                        values = self.inputs[character][name] = np.zeros(
+                            len(self.frames), dtype=type(value))
+                    values[index] = value
             for obj in self._animated:
                 self._collider_matrices[obj.name][index] = np.array(obj.matrix_world)
 
@@ -97,7 +103,7 @@ class FrameReader:
             if not self._done[character].all():
                 self.targets(character, 0, len(self.frames))
             result.append(CharacterFrames(self.poses[character], self._targets[character],
-                                          self._world[character], self.grabs[character]))
+                                          self._world[character], self.inputs[character]))
         return result
 
     def collider_poses(self):

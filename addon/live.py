@@ -172,11 +172,11 @@ def step_together(sources, scene, depsgraph, reset=False):
         session.last_target is not None for session in sessions)
     if continuing:
         world.step_frame([session.last_target for session in sessions], targets,
-                         [session.last_grab for session in sessions])
+                         [session.last_inputs for session in sessions])
     else:
         world.reset(frame, targets)
-    for session, source, rig, (pose, target, grab) in zip(sessions, sources, rigs, reads):
-        session.last_target, session.last_grab = target, grab
+    for session, source, rig, (pose, target, inputs) in zip(sessions, sources, rigs, reads):
+        session.last_target, session.last_inputs = target, inputs
         _show(session, source, rig, pose)
         if source.active_ragdoll.live_on_character:
             _show_on_character(session, source, rig)

@@ -9,7 +9,7 @@ from ..physics.config import SETTINGS
 from .armature_io import ArmatureBridge, LiveFrames
 from .bake_steps import PAUSE, Offload, run_inline
 from .environment.io import read_colliders
-from .feature_registry import blender_features, feature_signatures
+from .feature_registry import blender_features, feature_signatures, frame_inputs
 from .neutral_io import animation_signature, neutral_pose, neutral_warning
 from .settings_io import all_settings, config_from_object, role_overrides
 
@@ -80,7 +80,7 @@ class RagdollSession:
         # Each registered feature's plain data read from the armature (addon/feature_registry.py).
         self.specs = {feature.name: feature.read(source, self) for feature in blender_features()}
         self.last_target = None
-        self.last_grab = False
+        self.last_inputs = {}
         self._live_frames = None
         self.live_rig = None
         # Preview on Character: each pose bone's channels before the preview wrote to them.
@@ -142,7 +142,8 @@ class RagdollSession:
         return frames
 
     def read_target(self, source, depsgraph):
-        """(pose matrices (n, 4, 4), TargetPose, grab switch) of the source at the current frame."""
+        """(pose matrices (n, 4, 4), TargetPose, the features' animated inputs {name: value})
+        of the source at the current frame."""
         evaluated = source.evaluated_get(depsgraph)
         pose = self.bridge.pose_matrices(evaluated)
         matrix = np.array(evaluated.matrix_world)
@@ -158,7 +159,7 @@ class RagdollSession:
                 feature.adapt_frame(self.simulation, frame, world, continuing)
             bodies = world[self.layout.bones]
             rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
-        return pose, frames.target(rotation, position), bool(source.active_ragdoll.load.grab)
+        return pose, frames.target(rotation, position), frame_inputs(source)
 
 
 def character_prefix(source):

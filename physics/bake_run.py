@@ -57,13 +57,13 @@ class CharacterFrames:
         poses: (F, n, 4, 4) pose matrices of every bone (armature space).
         targets: many-frame physics.TargetPose.
         world: (F, n, 4, 4) world frames of every bone.
-        grabs: (F,) the load's grab switch.
+        inputs: {name: (F,) values} of the features' animated inputs (a load's ``grab``).
     """
 
     poses: np.ndarray
     targets: object
     world: np.ndarray
-    grabs: np.ndarray
+    inputs: dict
 
 
 class CharacterRecord:
@@ -90,7 +90,7 @@ class CharacterRecord:
 
     def feature_reports(self):
         """{recorder name: its report part} (raw pose arrays included, for the keys)."""
-        return {recorder.name: recorder.report(self.character.grabs)
+        return {recorder.name: recorder.report(self.character.inputs)
                 for recorder in self.recorders}
 
 
@@ -267,7 +267,8 @@ def _simulate_interactive(simulations, frames, characters, collider_poses, progr
             simulations[0].set_mocap_pose(name, poses[index])
         world.step_frame([character.targets[index - 1] for character in characters],
                          [character.targets[index] for character in characters],
-                         [bool(character.grabs[index - 1]) for character in characters],
+                         [{name: values[index - 1] for name, values in character.inputs.items()}
+                          for character in characters],
                          partial(planned.rows, index - 1))
         for record in records:
             record.record(index)

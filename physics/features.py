@@ -30,17 +30,6 @@ with ``simulation.feature(kind)``. Each built-in feature lives in a folder of it
 from dataclasses import dataclass
 
 
-@dataclass
-class FrameInputs:
-    """What the animation asks of the features at one frame, besides the target pose.
-
-    Attributes:
-        grab: the load's grab switch.
-    """
-
-    grab: bool = False
-
-
 class BuildContext:
     """What the features of every character share while one world is built.
 
@@ -109,7 +98,8 @@ class Feature:
         Args:
             simulation: the character's Simulation (its state is the frame just done).
             target, next_target: one-frame TargetPoses the frame tracks from and to.
-            inputs: this frame's FrameInputs.
+            inputs: this frame's animated inputs, {name: value} (a load's ``grab`` switch;
+                the Blender side reads them, BlenderFeature.frame_inputs).
         """
         return target, next_target
 
@@ -143,11 +133,11 @@ class Recorder:
         """Record the state at frame ``index``; ``world`` is the character's (F, n, 4, 4)
         animated bone world frames, for measures against the animation."""
 
-    def report(self, grabs):
+    def report(self, inputs):
         """The report's part of this feature (JSON-ready, raw arrays allowed for the keys).
 
         Args:
-            grabs: (F,) the animation's grab switch at each frame.
+            inputs: {name: (F,) the animation's value at each frame} of the animated inputs.
         """
         return {}
 

@@ -4,7 +4,6 @@ import numpy as np
 
 from . import config as cfg
 from . import segments
-from .features import FrameInputs
 from .support import (ASSIST_SETTLE_PER_S, LEG_JOINT_DAMPING, LEG_JOINT_STIFFNESS,
                       LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST, LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
@@ -231,26 +230,25 @@ class Simulation:
         self.world.impulses.append((int(self.ragdoll.body_ids[body]),
                                     np.asarray(impulse_ns, dtype=float)))
 
-    def step_frame(self, target, next_target, grab=False):
+    def step_frame(self, target, next_target, inputs=None):
         """Advance one animation frame, tracking from ``target`` (now) to ``next_target``.
 
-        The features' hooks run first (a load's grab switch ``grab`` of this frame attaches,
-        keeps or releases its hold). The ragdoll must be alone in its world (else step the
-        World).
+        The features' hooks run first, given this frame's animated ``inputs`` ({name: value},
+        e.g. a load's ``grab``, which attaches, keeps or releases its hold). The ragdoll must
+        be alone in its world (else step the World).
 
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
         """
-        self.world.step_frame([target], [next_target], [grab])
+        self.world.step_frame([target], [next_target], [inputs or {}])
 
-    def before_frame(self, target, next_target, grab):
+    def before_frame(self, target, next_target, inputs):
         """Run the features' hooks before a frame; World.step_frame's part.
 
         Returns:
             (target, next target) as the features changed them, and what to call after every
             physics step of the frame (None when no feature watches the steps).
         """
-        inputs = FrameInputs(grab=bool(grab))
         for feature in self.features:
             target, next_target = feature.before_frame(self, target, next_target, inputs)
         watchers = [watcher for watcher in (feature.substep_watcher(self)

@@ -132,12 +132,13 @@ class World:
             simulation.control_rows(target, next_target, out=rows)
         return rows
 
-    def step_frame(self, targets, next_targets, grabs=None, planned=None):
+    def step_frame(self, targets, next_targets, inputs=None, planned=None):
         """Advance one animation frame; each character tracks from its target to the next.
 
         Args:
             targets, next_targets: one TargetPose per character.
-            grabs: each character's grab switch this frame (default: all off).
+            inputs: each character's animated inputs this frame, {name: value} (a load's
+                ``grab``; default: none).
             planned: optional callable giving the (substeps, nu) controls of these very
                 targets (control_rows, planned ahead for many frames at once with the gains
                 as they are when it is called), used when no feature changes the targets.
@@ -145,13 +146,13 @@ class World:
         Raises:
             RagdollError: when MuJoCo reports an unstable state or the state is not finite.
         """
-        grabs = [False] * len(self.simulations) if grabs is None else grabs
+        inputs = [{}] * len(self.simulations) if inputs is None else inputs
         rows = self._frame_rows
         watchers, stepped, changed = [], [], planned is None
-        for simulation, target, next_target, grab in zip(self.simulations, targets,
-                                                         next_targets, grabs, strict=True):
+        for simulation, target, next_target, values in zip(self.simulations, targets,
+                                                           next_targets, inputs, strict=True):
             adjusted, adjusted_next, watcher = simulation.before_frame(target, next_target,
-                                                                       grab)
+                                                                       values)
             changed = changed or adjusted is not target or adjusted_next is not next_target
             stepped.append((adjusted, adjusted_next))
             if watcher is not None:

@@ -9,7 +9,7 @@ from mathutils import Matrix
 
 from ...physics import RagdollError
 from ...physics.load.feature import LoadFeature
-from ...physics.load.hold import LOAD_SETTINGS, LoadSpec
+from ...physics.load.hold import GRAB_INPUT, LOAD_SETTINGS, LoadSpec
 from ..armature_io import orthonormal_frames
 from ..bake_transaction import restore_attributes
 from ..physics_rig import SOURCE_KEY, find_physics_rig, find_tagged, tag
@@ -147,6 +147,11 @@ def key_load_copy(source, load, body_poses, frames):
     if mirrored:
         matrices = matrices @ MIRROR_X
     return write_object_action(copy, frames, matrices, f"{load.name}{LOAD_SUFFIX}")
+
+
+def grab_input(source):
+    """The load's animated input at the evaluated frame: {"grab": the grab switch}."""
+    return {GRAB_INPUT: bool(source.active_ragdoll.load.grab)}
 
 
 def read_load_feature(source, session):

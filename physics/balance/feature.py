@@ -80,5 +80,5 @@ class GetUpRecorder(Recorder):
     def __init__(self, get_up):
         self.get_up = get_up
 
-    def report(self, grabs):
+    def report(self, inputs):
         return self.get_up.report()

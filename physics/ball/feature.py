@@ -70,5 +70,5 @@ class BallRecorder(Recorder):
         data, body = self.simulation.data, self.feature.thrower.body
         self.ball_pose[index] = rigid(data.xmat[body].reshape(3, 3), data.xpos[body])
 
-    def report(self, grabs):
+    def report(self, inputs):
         return {"ball_pose": self.ball_pose}

@@ -8,7 +8,7 @@ from ..features import Feature, Recorder
 from ..support import find_legs
 from ..transforms import rigid
 from .grip import LevelGrip
-from .hold import HELD_HAND_DAMPING, HELD_HAND_GAIN, LOAD_BODY, Hold, add_load
+from .hold import GRAB_INPUT, HELD_HAND_DAMPING, HELD_HAND_GAIN, LOAD_BODY, Hold, add_load
 from .posture import DEFAULT_POSTURE, Posture
 
 
@@ -61,7 +61,7 @@ class LoadFeature(Feature):
 
     def before_frame(self, simulation, target, next_target, inputs):
         was_held = self.hold.held
-        self.hold.update(simulation.frame, inputs.grab)
+        self.hold.update(simulation.frame, bool(inputs.get(GRAB_INPUT, False)))
         if self.hold.held != was_held:
             simulation.apply_gains(simulation.config, keep_base=True)
         self.posture.update()
@@ -145,7 +145,9 @@ class LoadRecorder(Recorder):
         reach = 4.0 * hold.load.grab_distance_m  # hand_distance_m's farthest measure
         self.hand_gap[index] = min(max(hold.hand_distance_m(), 0.0), reach)
 
-    def report(self, grabs):
+    def report(self, inputs):
+        grabs = np.asarray(inputs.get(GRAB_INPUT, np.zeros(len(self.frames), dtype=bool)),
+                           dtype=bool)
         hold, posture, held = self.feature.hold, self.feature.posture, self.held
         drops = [event for event in hold.events if event[0] == "dropped"]
         grab_frames = self.frames[grabs]

@@ -81,6 +81,8 @@ LOAD_SETTINGS = (
 LOAD_SETTINGS_BY_NAME = by_name(LOAD_SETTINGS)
 # Defaults of the load's switches: grab off until keyed on; simulated as a box.
 GRAB = False
+# The name of the grab switch among a frame's animated inputs (Feature.before_frame).
+GRAB_INPUT = "grab"
 USE_BOX = True
 USE_BOX_SETTING = switch("use_box", USE_BOX, "Box Shape",
                          "Simulate the load as a box of its dimensions (off: its convex hull)",

@@ -40,7 +40,7 @@ class ListSource:
         return [CharacterFrames(poses=np.zeros((count, 0, 4, 4)),
                                 targets=TargetPose.stack(self.targets_list),
                                 world=np.zeros((count, 0, 4, 4)),
-                                grabs=np.zeros(count, dtype=bool))]
+                                inputs={})]
 
     def collider_poses(self):
         return {}

@@ -42,7 +42,7 @@ def carry(mass_kg, method="whole_body", frames=48, grab=True):
     simulation, target = _reaching_with_box(mass_kg, method)
     heights, leans, support = [], [], []
     for _ in range(frames):
-        simulation.step_frame(target, target, grab=grab)
+        simulation.step_frame(target, target, {"grab": grab})
         heights.append(load_of(simulation).pose(simulation)[2, 3])
         leans.append(load_of(simulation).posture.lean_rad)
         support.append(load_of(simulation).posture.support_distance_m())
@@ -130,14 +130,14 @@ def _knocked_tilts(mass_kg):
     twist about the line between the hands for 0.2 s (once its weight is on the hands)."""
     simulation, target = _reaching_with_box(mass_kg)
     while simulation.hold.carried_share < 1.0 or simulation.frame < 24:
-        simulation.step_frame(target, target, grab=True)
+        simulation.step_frame(target, target, {"grab": True})
     hold, data = simulation.hold, simulation.data
     hands = data.xpos[simulation.ragdoll.body_ids[hold.hand_indices]]
     line = (hands[1] - hands[0]) / np.linalg.norm(hands[1] - hands[0])
     tilts = []
     for frame in range(36):
         data.xfrc_applied[hold.body, 3:] = 40.0 * line if frame < 5 else 0.0
-        simulation.step_frame(target, target, grab=True)
+        simulation.step_frame(target, target, {"grab": True})
         tilts.append(_tilt_deg(simulation))
     assert [event for event, *_ in hold.events] == ["grabbed"]
     return np.array(tilts)
