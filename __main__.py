@@ -1,7 +1,7 @@
-"""``python -m active_ragdoll``: the command line (see addon/cli.py)."""
+"""``python -m active_ragdoll``: the command line (see addon/cli/)."""
 
 import sys
 
-from .addon.cli import main
+from .addon.cli.main import main
 
 sys.exit(main())

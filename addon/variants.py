@@ -21,7 +21,7 @@ from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 MAX_VARIANTS_UNASKED = 1000
 FOLDER_PREFIX = "ragdoll-variant-"
 TOP_PACKAGE = __package__.rpartition(".")[0]
-CLI_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cli.py")
+CLI_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cli", "main.py")
 _running = set()
 _stopping = threading.Event()
 
@@ -94,7 +94,7 @@ def set_arguments(values):
 
 def bake_command():
     """The command line of a ``bake`` process: this Python with the bpy module, or inside a
-    real Blender that Blender in the background running addon/cli.py."""
+    real Blender that Blender in the background running addon/cli/main.py."""
     app = getattr(sys.modules.get("bpy"), "app", None)
     if app is not None and app.binary_path:
         return [app.binary_path, "-b", "--factory-startup", "--python", CLI_SCRIPT, "--",

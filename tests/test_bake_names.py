@@ -144,7 +144,7 @@ def test_rebakes_reuse_the_same_data_blocks(bake_to):
 def test_a_sweeps_merge_takes_only_the_baked_actions(tmp_path):
     """The sweep's one-file merge picks the actions the bake tagged, not every action named
     ``*_physics``: the Camera's stays its own."""
-    from active_ragdoll.addon.sweep_merge import merge_variants
+    from active_ragdoll.addon.cli.sweep_merge import merge_variants
 
     scene, source = open_sample("walk")
     camera = bpy.data.objects["Camera"]

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import REPO, WALK_BLEND
 
-from active_ragdoll.addon.batch import plan_job, read_jobs
+from active_ragdoll.addon.cli.batch import plan_job, read_jobs
 
 JOBS = """
 [[job]]

@@ -18,11 +18,12 @@ import pytest
 
 from conftest import REPO, WALK_BLEND
 
-from active_ragdoll.addon import batch
-from active_ragdoll.addon.batch import (MANIFEST, bake_jobs, job_outputs, keep_blend_in_file,
-                                        output_list, plan_job, read_jobs, run_batch)
-from active_ragdoll.addon.command_base import UsageError
-from active_ragdoll.addon.commands import build_parser
+from active_ragdoll.addon.cli import batch
+from active_ragdoll.addon.cli.batch import (MANIFEST, bake_jobs, job_outputs,
+                                            keep_blend_in_file, output_list, plan_job,
+                                            read_jobs, run_batch)
+from active_ragdoll.addon.cli.command_base import UsageError
+from active_ragdoll.addon.cli.commands import build_parser
 from active_ragdoll.addon.variants import FOLDER_PREFIX, SweepUsageError
 
 TEMPORARY = re.compile(r"\.[^/]+\.[a-z0-9_]{8}\.tmp(\.\w+)?@?")

@@ -12,8 +12,8 @@ from conftest import REPO, WALK_BLEND
 
 
 def run_cli(*args, script=False):
-    """Run ``python -m active_ragdoll ARGS`` (or addon/cli.py as a Blender --python script)."""
-    entry = ([os.path.join(REPO, "addon", "cli.py"), "--"] if script else ["-m", "active_ragdoll"])
+    """Run ``python -m active_ragdoll ARGS`` (or addon/cli/main.py as a Blender --python script)."""
+    entry = ([os.path.join(REPO, "addon", "cli", "main.py"), "--"] if script else ["-m", "active_ragdoll"])
     return subprocess.run([sys.executable, *entry, *args], capture_output=True, text=True,
                           cwd=REPO, timeout=300)
 

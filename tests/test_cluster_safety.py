@@ -14,8 +14,8 @@ import time
 
 import pytest
 
-from active_ragdoll.addon import cluster
-from active_ragdoll.addon.commands import run
+from active_ragdoll.addon.cli import cluster
+from active_ragdoll.addon.cli.commands import run
 from active_ragdoll.physics import RagdollError
 from conftest import REPO, WALK_BLEND
 from test_cluster import DASK, LOCAL_HTTP, ProgressReader, free_port, stop

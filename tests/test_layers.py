@@ -66,7 +66,7 @@ def test_no_import_circle_between_modules():
 
 
 def test_the_command_line_imports_no_operator():
-    assert not {m for m in _graph()["addon.commands"] if m.startswith("operators")}
+    assert not {m for m in _graph()["addon.cli.commands"] if m.startswith("operators")}
 
 
 def test_imports_point_down_from_operators_and_panels_to_addon_to_physics():

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from active_ragdoll.addon.command_base import UsageError, check_outputs
+from active_ragdoll.addon.cli.command_base import UsageError, check_outputs
 from active_ragdoll.physics import RagdollError
 from active_ragdoll.physics.load import LoadSpec
 from conftest import WALK_BLEND

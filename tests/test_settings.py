@@ -7,7 +7,7 @@ import bpy
 import pytest
 
 from conftest import REPO, WALK_BLEND
-from active_ragdoll.addon import commands
+from active_ragdoll.addon.cli import commands
 from active_ragdoll.addon.settings_io import (GROUP_OF_FEATURE, read_settings, settings_group,
                                               write_setting)
 from active_ragdoll.physics import RagdollError

@@ -23,19 +23,19 @@ import tempfile
 import time
 import tomllib
 
-from ..physics import RagdollError
-from ..physics.setting_tables import ALL_SETTINGS_BY_NAME
-from .bake import REPORT_VERSION
+from ...physics import RagdollError
+from ...physics.setting_tables import ALL_SETTINGS_BY_NAME
+from ..bake import REPORT_VERSION
 from .command_base import UsageError, end_progress_line
-from .report_json import strict_json
-from .safe_output import OutputFiles, file_name_problem, find_clash, inside_folder
+from ..report_json import strict_json
+from ..safe_output import OutputFiles, file_name_problem, find_clash, inside_folder
 from .sweep import Progress, output_paths, print_table, write_sweep
-from .variants import (FOLDER_PREFIX, check_count, default_jobs, expand, label, run_local,
+from ..variants import (FOLDER_PREFIX, check_count, default_jobs, expand, label, run_local,
                        set_arguments, variant_count)
 
 MANIFEST = "manifest.json"
 JOB_KEYS = {"name", "scene", "armatures", "start", "end", "set", "sweep"}
-PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def extension_version():

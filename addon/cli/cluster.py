@@ -15,8 +15,8 @@ import threading
 import uuid
 from dataclasses import dataclass
 
-from ..physics import RagdollError
-from .variants import bake_variant
+from ...physics import RagdollError
+from ..variants import bake_variant
 
 CONNECT_TIMEOUT_S = 20
 # How long a peer that accepted the connection may take to answer, past CONNECT_TIMEOUT_S

@@ -7,8 +7,8 @@ import sys
 
 import bpy
 
-from ..physics import RagdollError
-from .safe_output import cannot_write, find_clash
+from ...physics import RagdollError
+from ..safe_output import cannot_write, find_clash
 
 
 class UsageError(RagdollError):
@@ -25,8 +25,8 @@ def open_scene(path):
         detail = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
         raise RagdollError(f"Cannot open '{path}' as a .blend file: {detail}") from None
     if not hasattr(bpy.types.Object, "active_ragdoll"):
-        from .. import register, unregister
-        from .compat import unregister_at_exit
+        from ... import register, unregister
+        from ..compat import unregister_at_exit
 
         register()
         unregister_at_exit(unregister)

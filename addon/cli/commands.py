@@ -8,19 +8,19 @@ import traceback
 
 import bpy
 
-from ..physics import RagdollError
-from ..physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
-from .bake import REPORT_VERSION, bake_together
+from ...physics import RagdollError
+from ...physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
+from ..bake import REPORT_VERSION, bake_together
 from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
                            progress_printer, save_blend, sha256)
-from .contact_sheet import VIEWS
-from .export import export_mjcf
-from .physics_rig import find_physics_rig, ragdoll_sources
-from .report_json import strict_json
-from .safe_output import OutputFiles
-from .settings_io import write_setting
-from .summary import summary_line
-from .variants import MAX_VARIANTS_UNASKED, SweepUsageError
+from ..contact_sheet import VIEWS
+from ..export import export_mjcf
+from ..physics_rig import find_physics_rig, ragdoll_sources
+from ..report_json import strict_json
+from ..safe_output import OutputFiles
+from ..settings_io import write_setting
+from ..summary import summary_line
+from ..variants import MAX_VARIANTS_UNASKED, SweepUsageError
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
 
@@ -323,7 +323,7 @@ def _export(args):
 
 
 def _render(args):
-    from .contact_sheet import default_frames, render_contact_sheet
+    from ..contact_sheet import default_frames, render_contact_sheet
 
     check_outputs([("the scene", args.scene)], [("--out", args.out)])
     scene = open_scene(args.scene)

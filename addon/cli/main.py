@@ -3,7 +3,7 @@
 Two ways in, one implementation (``commands.run``):
 
 - ``python -m active_ragdoll bake SCENE.blend ...`` with the bpy module installed;
-- ``blender -b SCENE.blend --python <extension>/addon/cli.py -- bake SCENE.blend ...`` in a
+- ``blender -b SCENE.blend --python <extension>/addon/cli/main.py -- bake SCENE.blend ...`` in a
   real Blender, where this file runs as a script and first imports its own package.
 """
 
@@ -39,7 +39,7 @@ def _import_own_package():
     """Import the extension folder this file lives in as the package ``active_ragdoll``."""
     if PACKAGE in sys.modules:
         return sys.modules[PACKAGE]
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     spec = importlib.util.spec_from_file_location(
         PACKAGE, os.path.join(root, "__init__.py"), submodule_search_locations=[root])
     package = importlib.util.module_from_spec(spec)
@@ -50,7 +50,7 @@ def _import_own_package():
 
 if __name__ == "__main__":
     _import_own_package()
-    from active_ragdoll.addon.commands import run
+    from active_ragdoll.addon.cli.commands import run
 
     script_args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
     sys.exit(run(script_args))

@@ -9,8 +9,8 @@ import os
 
 import numpy as np
 
-from ..physics import RagdollError
-from .bake import REPORT_VERSION
+from ...physics import RagdollError
+from ..bake import REPORT_VERSION
 
 # (report section, key, axis label, dashed reference key or None) of each panel, top down.
 PANELS = (

@@ -7,14 +7,14 @@ import sys
 import tempfile
 import time
 
-from ..physics import RagdollError
-from .bake import REPORT_VERSION
+from ...physics import RagdollError
+from ..bake import REPORT_VERSION
 from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
                            save_blend, sha256)
-from .report_json import strict_json
-from .safe_output import OutputFiles
+from ..report_json import strict_json
+from ..safe_output import OutputFiles
 from .sweep_merge import merge_variants
-from .variants import (check_count, default_jobs, expand, label, parse_sweeps, run_local,
+from ..variants import (check_count, default_jobs, expand, label, parse_sweeps, run_local,
                        set_arguments, variant_count)
 
 SUMMARY_KIND = "sweep"

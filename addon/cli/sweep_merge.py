@@ -2,9 +2,9 @@
 
 import bpy
 
-from .action_writer import BAKED_ROLE
-from .bake import ACTION_SUFFIX
-from .physics_rig import ROLE_KEY
+from ..action_writer import BAKED_ROLE
+from ..bake import ACTION_SUFFIX
+from ..physics_rig import ROLE_KEY
 
 # Custom property on a sweep's variant actions: the variant's label.
 VARIANT_KEY = "active_ragdoll_variant"
