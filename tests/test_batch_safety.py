@@ -1,7 +1,6 @@
 """batch never writes outside --out, keeps what finished when it is stopped, refuses a sweep
 that explodes before it takes memory, and fails a job with a field of the wrong type alone."""
 
-import argparse
 import json
 import os
 import random
@@ -24,6 +23,7 @@ from active_ragdoll.addon.cli.batch import (MANIFEST, bake_jobs, job_outputs,
                                             read_jobs, run_batch)
 from active_ragdoll.addon.cli.command_base import UsageError
 from active_ragdoll.addon.cli.commands import build_parser
+from active_ragdoll.addon.cli.options import BatchOptions
 from active_ragdoll.addon.variants import FOLDER_PREFIX, SweepUsageError
 
 TEMPORARY = re.compile(r"\.[^/]+\.[a-z0-9_]{8}\.tmp(\.\w+)?@?")
@@ -82,8 +82,7 @@ def tree(folder):
 
 
 def batch_args(jobs_file, out, **more):
-    return argparse.Namespace(jobs_file=str(jobs_file), out=str(out), jobs=1, scheduler=None,
-                              yes=False, **more)
+    return BatchOptions(jobs_file=str(jobs_file), out=str(out), jobs=1, **more)
 
 
 @pytest.fixture

@@ -26,12 +26,12 @@ import tomllib
 from ...physics import RagdollError
 from ...physics.setting_tables import ALL_SETTINGS_BY_NAME
 from ..bake import REPORT_VERSION
-from .command_base import UsageError, end_progress_line
 from ..report_json import strict_json
 from ..safe_output import OutputFiles, file_name_problem, find_clash, inside_folder
-from .sweep import Progress, output_paths, print_table, write_sweep
 from ..variants import (FOLDER_PREFIX, check_count, default_jobs, expand, label, run_local,
                        set_arguments, variant_count)
+from .command_base import UsageError, end_progress_line
+from .sweep import Progress, output_paths, print_table, write_sweep
 
 MANIFEST = "manifest.json"
 JOB_KEYS = {"name", "scene", "armatures", "start", "end", "set", "sweep"}
@@ -242,15 +242,15 @@ class PlannedJob:
                 for values in self.variants]
 
 
-def run_batch(args):
-    """Run ``batch`` (``args.jobs_file``, ``args.out``, ``args.jobs``, ``args.scheduler``,
-    ``args.yes``); returns the exit status: 0 when every job succeeded or was skipped, else 1.
-    SIGINT and SIGTERM (KeyboardInterrupt or the CLI's Terminated) stop the bakes and go on
-    up, the jobs finished so far kept in ``args.out`` and its manifest."""
-    jobs = read_jobs(args.jobs_file)
-    if args.jobs is not None and args.jobs < 1:
-        raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
-    folder = args.out
+def run_batch(options):
+    """Run ``batch`` (``options``: a BatchOptions); returns the exit status: 0 when every job
+    succeeded or was skipped, else 1. SIGINT and SIGTERM (KeyboardInterrupt or the CLI's
+    Terminated) stop the bakes and go on up, the jobs finished so far kept in
+    ``options.out`` and its manifest."""
+    jobs = read_jobs(options.jobs_file)
+    if options.jobs is not None and options.jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {options.jobs}")
+    folder = options.out
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise UsageError(f"--out '{folder}' is a file: give a folder")
     version = extension_version()
@@ -259,7 +259,7 @@ def run_batch(args):
     written = [("the manifest", os.path.join(folder, MANIFEST))]
     for index, job in enumerate(jobs):
         try:
-            variants, swept, common = plan_job(job, args.yes)
+            variants, swept, common = plan_job(job, options.yes)
             digest = inputs_hash(job, version)
         except RagdollError as error:
             outcome[index] = {"status": "failed", "error": str(error)}
@@ -273,7 +273,7 @@ def run_batch(args):
             continue
         planned.append(PlannedJob(index, job, variants, swept, common, outputs, digest))
 
-    refuse_inputs_as_outputs(args.jobs_file, jobs, written)
+    refuse_inputs_as_outputs(options.jobs_file, jobs, written)
     refuse_outputs_outside(folder, written)
     os.makedirs(folder, exist_ok=True)
     for job, entry in zip(jobs, outcome):
@@ -285,7 +285,7 @@ def run_batch(args):
         print(f"batch: resuming from {os.path.join(folder, MANIFEST)}: {skipped} job(s) "
               "finished earlier with the same inputs, their files present, are skipped")
     try:
-        bake_jobs(planned, folder, manifest, outcome, args)
+        bake_jobs(planned, folder, manifest, outcome, options)
     except BaseException:
         report_stopped(folder, outcome)
         raise
@@ -319,7 +319,7 @@ def outside_message(label, path, folder):
             f"'{folder}' (through a symbolic link): remove the link or choose another --out")
 
 
-def bake_jobs(planned, folder, manifest, outcome, args):
+def bake_jobs(planned, folder, manifest, outcome, options):
     """Bake every variant of the ``planned`` jobs on one pool; each job is written into
     ``folder``, its entry put in ``outcome`` and the manifest rewritten as soon as its last
     variant is in."""
@@ -336,7 +336,7 @@ def bake_jobs(planned, folder, manifest, outcome, args):
                 outcome[job.index] = finish_job(job, folder)
                 manifest[job.job["name"]] = outcome[job.index]
                 write_manifest(folder, manifest)
-        run_tasks(tasks, args, done)
+        run_tasks(tasks, options, done)
 
 
 def keep_blend_in_file(result, path):
@@ -372,21 +372,21 @@ def finish_job(job, folder):
             "variants": rows, "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
 
 
-def run_tasks(tasks, args, on_done):
+def run_tasks(tasks, options, on_done):
     """Run every task on the local pool or the cluster, ``on_done(index, result or error)``
     as each ends."""
     if not tasks:
         return
-    jobs = args.jobs or default_jobs()
-    progress = Progress(len(tasks), None if args.scheduler else jobs)
+    jobs = options.jobs or default_jobs()
+    progress = Progress(len(tasks), None if options.scheduler else jobs)
 
     def done(index, result):
         progress.done(index, result)
         on_done(index, result)
-    if args.scheduler:
+    if options.scheduler:
         from .cluster import run_on_cluster
 
-        run_on_cluster(args.scheduler, tasks, done, progress.running)
+        run_on_cluster(options.scheduler, tasks, done, progress.running)
     else:
         run_local(tasks, jobs, done)
     progress.finish()

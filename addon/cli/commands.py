@@ -11,8 +11,6 @@ import bpy
 from ...physics import RagdollError
 from ...physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from ..bake import REPORT_VERSION, bake_together
-from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
-                           progress_printer, save_blend, sha256)
 from ..contact_sheet import VIEWS
 from ..export import export_mjcf
 from ..physics_rig import find_physics_rig, ragdoll_sources
@@ -21,6 +19,9 @@ from ..safe_output import OutputFiles
 from ..settings_io import write_setting
 from ..summary import summary_line
 from ..variants import MAX_VARIANTS_UNASKED, SweepUsageError
+from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
+                           progress_printer, save_blend, sha256)
+from .options import BakeOptions, BatchOptions
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
 
@@ -222,12 +223,11 @@ def pick_armature(scene, name):
     return armatures[0]
 
 
-def pick_get_up_actions(args):
+def pick_get_up_actions(options):
     """{world property: action} of the bake's --get-up-back/--get-up-front (in the open file);
     an unknown action name is a UsageError listing the file's actions."""
     picked = {}
-    for side in ("back", "front"):
-        name = getattr(args, f"get_up_{side}")
+    for side, name in (("back", options.get_up_back), ("front", options.get_up_front)):
         if name is None:
             continue
         action = bpy.data.actions.get(name)
@@ -257,38 +257,56 @@ def _parse_sets(pairs):
     return values
 
 
+def bake_options(args):
+    """The BakeOptions of the bake parser's ``args`` (--load-mass as one more sweep)."""
+    sweeps = list(args.sweep)
+    if args.load_mass is not None:
+        sweeps.append(f"load_mass_kg={args.load_mass}")
+    return BakeOptions(
+        scene=args.scene, armatures=tuple(args.armature), start=args.start, end=args.end,
+        out=args.out, report=args.report, bake_to=args.bake_to, get_up_back=args.get_up_back,
+        get_up_front=args.get_up_front, sweeps=tuple(sweeps), jobs=args.jobs, yes=args.yes,
+        scheduler=pick_scheduler(args))
+
+
 def _bake(args):
     overrides = _parse_sets(args.set)
-    args.scheduler = pick_scheduler(args)
-    if args.sweep or args.load_mass is not None:
+    options = bake_options(args)
+    if options.sweeps:
         from .sweep import sweep_bake
 
-        return sweep_bake(args, overrides)
-    if args.scheduler:
+        return sweep_bake(options, overrides)
+    return bake_once(options, overrides)
+
+
+def bake_once(options, overrides):
+    """One bake of ``options`` (a BakeOptions without sweeps) with the --set ``overrides``;
+    returns the exit status."""
+    if options.scheduler:
         raise UsageError("--scheduler bakes the variants of a sweep: add --sweep KEY=V1,V2,...")
-    out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
-    outputs = [("--out", out)] + ([("--report", args.report)] if args.report else [])
-    check_outputs([("the scene", args.scene)], outputs)
-    if args.start is not None and args.end is not None and args.end <= args.start:
-        raise UsageError(f"--end {args.end} must be after --start {args.start}")
+    out = options.out or f"{os.path.splitext(options.scene)[0]}_baked.blend"
+    outputs = [("--out", out)] + ([("--report", options.report)] if options.report else [])
+    check_outputs([("the scene", options.scene)], outputs)
+    if options.start is not None and options.end is not None and options.end <= options.start:
+        raise UsageError(f"--end {options.end} must be after --start {options.start}")
     with OutputFiles([path for _, path in outputs], "bake") as files:
-        scene = open_scene(args.scene)
-        sources = pick_armatures(scene, args.armature)
-        get_up_actions = pick_get_up_actions(args)
+        scene = open_scene(options.scene)
+        sources = pick_armatures(scene, list(options.armatures))
+        get_up_actions = pick_get_up_actions(options)
         # --set writes into the armatures, so the saved file says what was baked.
         for source in sources:
             for name, value in overrides.items():
                 write_setting(source, name, value)
-            if args.bake_to:
-                source.active_ragdoll.bake_to = args.bake_to.upper()
+            if options.bake_to:
+                source.active_ragdoll.bake_to = options.bake_to.upper()
             for prop, action in get_up_actions.items():
                 setattr(source.active_ragdoll.world, prop, action)
-        reports = bake_together(sources, scene, args.start, args.end,
+        reports = bake_together(sources, scene, options.start, options.end,
                                 progress=progress_printer("bake"))
         saved = files.write(out, lambda path: save_blend(path, out))
         for report in reports:
             report["output_blend"] = os.path.abspath(out)
-        if args.report:
+        if options.report:
             checksum = sha256(saved)
             for report in reports:
                 report["output_blend_sha256"] = checksum
@@ -299,19 +317,19 @@ def _bake(args):
             def write_report(path):
                 with open(path, "w", encoding="utf-8") as stream:
                     stream.write(strict_json(content, indent=1))
-            files.write(args.report, write_report)
+            files.write(options.report, write_report)
         files.commit()
     for report in reports:
         print(summary_line(report))
-    print(f"wrote {out}" + (f" and {args.report}" if args.report else ""))
+    print(f"wrote {out}" + (f" and {options.report}" if options.report else ""))
     return 0
 
 
 def _batch(args):
     from .batch import run_batch
 
-    args.scheduler = pick_scheduler(args)
-    return run_batch(args)
+    return run_batch(BatchOptions(jobs_file=args.jobs_file, out=args.out, jobs=args.jobs,
+                                  yes=args.yes, scheduler=pick_scheduler(args)))
 
 
 def _export(args):

@@ -9,23 +9,15 @@ import time
 
 from ...physics import RagdollError
 from ..bake import REPORT_VERSION
-from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
-                           save_blend, sha256)
 from ..report_json import strict_json
 from ..safe_output import OutputFiles
-from .sweep_merge import merge_variants
 from ..variants import (check_count, default_jobs, expand, label, parse_sweeps, run_local,
                        set_arguments, variant_count)
+from .command_base import (UsageError, check_outputs, end_progress_line, open_scene,
+                           save_blend, sha256)
+from .sweep_merge import merge_variants
 
 SUMMARY_KIND = "sweep"
-
-
-def sweep_pairs(args):
-    """The --sweep strings of ``args``, --load-mass included."""
-    pairs = list(args.sweep)
-    if args.load_mass is not None:
-        pairs.append(f"load_mass_kg={args.load_mass}")
-    return pairs
 
 
 def output_paths(out, summary, count):
@@ -35,50 +27,51 @@ def output_paths(out, summary, count):
     return summary, [f"{stem}_v{index + 1}.json" for index in range(count)]
 
 
-def common_arguments(args, overrides):
+def common_arguments(options, overrides):
     """Bake arguments every variant shares: armatures, range, get-up actions and the --set
-    values."""
+    values (``options``: a BakeOptions)."""
     arguments = []
-    for name in args.armature:
+    for name in options.armatures:
         arguments += ["--armature", name]
-    if args.start is not None:
-        arguments += ["--start", str(args.start)]
-    if args.end is not None:
-        arguments += ["--end", str(args.end)]
-    for side in ("back", "front"):
-        if getattr(args, f"get_up_{side}", None) is not None:
-            arguments += [f"--get-up-{side}", getattr(args, f"get_up_{side}")]
+    if options.start is not None:
+        arguments += ["--start", str(options.start)]
+    if options.end is not None:
+        arguments += ["--end", str(options.end)]
+    for side, action in (("back", options.get_up_back), ("front", options.get_up_front)):
+        if action is not None:
+            arguments += [f"--get-up-{side}", action]
     return arguments + set_arguments(overrides)
 
 
-def sweep_bake(args, overrides):
-    """Run ``bake --sweep`` (``args`` from the bake parser); returns the exit status."""
-    sweeps = parse_sweeps(sweep_pairs(args))
+def sweep_bake(options, overrides):
+    """Run ``bake --sweep`` (``options``: a BakeOptions, ``overrides``: the --set values);
+    returns the exit status."""
+    sweeps = parse_sweeps(options.sweeps)
     both = sorted(set(overrides) & {key for key, _ in sweeps})
     if both:
         raise UsageError(f"{', '.join(both)} is given to both --set and --sweep: use one")
     count = variant_count(sweeps)
-    check_count(count, args.yes)
-    jobs = default_jobs() if args.jobs is None else args.jobs
+    check_count(count, options.yes)
+    jobs = default_jobs() if options.jobs is None else options.jobs
     if jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {jobs}")
-    if args.start is not None and args.end is not None and args.end <= args.start:
-        raise UsageError(f"--end {args.end} must be after --start {args.start}")
+    if options.start is not None and options.end is not None and options.end <= options.start:
+        raise UsageError(f"--end {options.end} must be after --start {options.start}")
     variants = expand(sweeps)
     labels = [label(values) for values in variants]
-    out = args.out or f"{os.path.splitext(args.scene)[0]}_baked.blend"
-    summary, reports = output_paths(out, args.report, count)
+    out = options.out or f"{os.path.splitext(options.scene)[0]}_baked.blend"
+    summary, reports = output_paths(out, options.report, count)
     outputs = [("--out", out), ("the sweep summary", summary)] + [
         (f"the report of {text}", path) for text, path in zip(labels, reports)]
-    check_outputs([("the scene", args.scene)], outputs)
-    if not os.path.isfile(args.scene):
-        raise RagdollError(f"Scene file '{args.scene}' does not exist")
+    check_outputs([("the scene", options.scene)], outputs)
+    if not os.path.isfile(options.scene):
+        raise RagdollError(f"Scene file '{options.scene}' does not exist")
 
-    common = common_arguments(args, overrides)
-    tasks = [(args.scene, common + set_arguments(values)) for values in variants]
+    common = common_arguments(options, overrides)
+    tasks = [(options.scene, common + set_arguments(values)) for values in variants]
     with OutputFiles([path for _, path in outputs], "bake --sweep") as files:
-        results = run_variants(tasks, labels, jobs, args.scheduler)
-        rows = write_sweep(args.scene, files, out, summary, reports, variants, labels, results)
+        results = run_variants(tasks, labels, jobs, options.scheduler)
+        rows = write_sweep(options.scene, files, out, summary, reports, variants, labels, results)
         files.commit()
     print_table(rows)
     print(f"wrote {out}, {summary} and {count} variant report{'s' if count > 1 else ''}")
