@@ -2,6 +2,7 @@
 
 import sys
 
+from . import register, unregister
 from .addon.cli.main import main
 
-sys.exit(main())
+sys.exit(main(register=register, unregister=unregister))

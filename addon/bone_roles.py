@@ -1,10 +1,15 @@
 """Detected bone roles of an armature for the panel (in its neutral pose), cached per rest
 pose, overrides and neutral-frame setting, and per animation where the neutral pose is a
-frame of it."""
+frame of it.
+
+The cache and the pending timers hold armature names of the open file: a file load and
+``unregister`` drop them (``forget``).
+"""
 
 from dataclasses import dataclass, replace
 
 import bpy
+from bpy.app.handlers import persistent
 
 from ..physics import RagdollError, plan_bodies
 from ..physics.recognition import feature_availability
@@ -14,6 +19,7 @@ from .neutral_io import EvaluationRefused, animation_signature, neutral_pose, ne
 from .settings_io import role_overrides
 from .session import rest_signature
 
+# {armature name: (cache key, RoleSummary, animation signature or None)}
 _cache = {}
 # {armature name: the timer function registered to work out its RoleSummary}
 _pending = {}
@@ -105,3 +111,29 @@ def _summarise(names, layout):
     hidden = frozenset(name for name, source in zip(names, roles.sources) if source == "rig")
     return RoleSummary(labels, layout.humanoid, len(layout.bones),
                        feature_availability(layout), hidden)
+
+
+def forget():
+    """Drop every cached RoleSummary and unregister the timers still pending."""
+    _cache.clear()
+    for run in _pending.values():
+        if bpy.app.timers.is_registered(run):
+            bpy.app.timers.unregister(run)
+    _pending.clear()
+
+
+@persistent
+def on_load(*_args):
+    """load_post handler: the cache names armatures of the file that was left."""
+    forget()
+
+
+def register():
+    if on_load not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(on_load)
+
+
+def unregister():
+    forget()
+    while on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(on_load)

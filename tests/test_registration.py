@@ -9,6 +9,7 @@ import numpy as np
 import active_ragdoll
 from active_ragdoll.addon import live
 from blender_rigs import live_humanoid
+from conftest import WALK_BLEND
 
 
 def _handler_names():
@@ -98,3 +99,30 @@ def test_bake_is_not_disturbed_by_live_preview(empty_scene):
     obj, rig = _live_humanoid(empty_scene)
     assert bpy.ops.ragdoll.bake(armature=obj.name) == {"FINISHED"}
     assert rig.animation_data.action.name == "Humanoid_physics"
+
+
+def test_a_file_load_and_unregister_forget_the_bone_roles_panels_cache(walk_scene):
+    """The Bone Roles panel's cache and its pending timers name armatures of the open file:
+    opening a file drops them, and so does unregister, the timers unregistered with Blender."""
+    from active_ragdoll.addon import bone_roles
+
+    def fill():
+        bone_roles.role_summary(bpy.data.objects["Humanoid"])
+        bone_roles._summarise_later("Humanoid")
+        timer = bone_roles._pending["Humanoid"]
+        assert "Humanoid" in bone_roles._cache and bpy.app.timers.is_registered(timer)
+        return timer
+
+    timer = fill()
+    bpy.ops.wm.open_mainfile(filepath=WALK_BLEND)
+    assert not bone_roles._cache and not bone_roles._pending
+    assert not bpy.app.timers.is_registered(timer)
+
+    timer = fill()
+    active_ragdoll.unregister()
+    try:
+        assert not bone_roles._cache and not bone_roles._pending
+        assert not bpy.app.timers.is_registered(timer)
+        assert bone_roles.on_load not in bpy.app.handlers.load_post
+    finally:
+        active_ragdoll.register()

@@ -524,7 +524,6 @@ def test_the_roles_panel_works_out_a_neutral_pose_refused_while_drawing_from_a_t
             drawing[0] = False
 
     monkeypatch.setattr(neutral_io, "pose_at_frames", pose_at_frames)
-    bone_roles._cache.pop(obj.name, None)  # an earlier test drew the same rig
     assert draw() == ["Neutral pose: evaluating the animation..."]
     run = bone_roles._pending[obj.name]
     assert bpy.app.timers.is_registered(run)

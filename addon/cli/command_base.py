@@ -16,7 +16,7 @@ class UsageError(RagdollError):
 
 
 def open_scene(path):
-    """Open a .blend file and make sure the extension is registered."""
+    """Open a .blend file (the extension is registered by then: see commands.run)."""
     if not os.path.isfile(path):
         raise RagdollError(f"Scene file '{path}' does not exist")
     try:
@@ -24,12 +24,6 @@ def open_scene(path):
     except RuntimeError as error:
         detail = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
         raise RagdollError(f"Cannot open '{path}' as a .blend file: {detail}") from None
-    if not hasattr(bpy.types.Object, "active_ragdoll"):
-        from ... import register, unregister
-        from ..compat import unregister_at_exit
-
-        register()
-        unregister_at_exit(unregister)
     return bpy.context.scene
 
 

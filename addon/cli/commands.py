@@ -24,6 +24,8 @@ from .command_base import (UsageError, check_outputs, end_progress_line, open_sc
 from .options import BakeOptions, BatchOptions
 
 SET_KEYS = [setting.name for setting in ALL_SETTINGS]
+# The commands that open .blend files, and so need the extension registered.
+SCENE_COMMANDS = ("bake", "batch", "export-mjcf", "render")
 
 
 class Terminated(BaseException):
@@ -148,14 +150,22 @@ def pick_scheduler(args):
         raise UsageError(str(error)) from None
 
 
-def run(argv):
+def run(argv, register=None):
     """Run one command; returns the process exit status: 0 ok, 1 failed, 2 bad usage,
-    130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM)."""
+    130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM).
+
+    ``register`` registers the extension in this process (the entry point hands over the
+    root package's: nothing in ``addon`` imports above itself); it is called before a
+    command that opens a scene, unless the extension is registered already.
+    """
     debug = "--debug" in argv
     previous = _raise_on_sigterm()
     try:
         args = build_parser().parse_args(argv)
         debug = args.debug
+        if (register is not None and args.command in SCENE_COMMANDS
+                and not hasattr(bpy.types.Object, "active_ragdoll")):
+            register()
         return {"bake": _bake, "batch": _batch, "export-mjcf": _export, "render": _render,
                 "plot": _plot}[args.command](args)
     except (UsageError, SweepUsageError) as error:

@@ -2,9 +2,10 @@
 
 Two ways in, one implementation (``commands.run``):
 
-- ``python -m active_ragdoll bake SCENE.blend ...`` with the bpy module installed;
-- ``blender -b SCENE.blend --python <extension>/addon/cli/main.py -- bake SCENE.blend ...`` in a
-  real Blender, where this file runs as a script and first imports its own package.
+- ``python -m active_ragdoll bake SCENE.blend ...`` with the bpy module installed (the root
+  package's ``__main__.py`` calls ``main`` with its ``register`` and ``unregister``);
+- ``blender -b SCENE.blend --python <extension>/addon/cli/main.py -- bake SCENE.blend ...``
+  in a real Blender, where this file runs as a script and first imports its own package.
 """
 
 import importlib.util
@@ -15,8 +16,12 @@ import sys
 PACKAGE = "active_ragdoll"
 
 
-def main(argv=None):
-    """Run the command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+def main(argv=None, register=None, unregister=None):
+    """Run the command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    ``register`` and ``unregister`` are the extension's (the root package's): a command that
+    opens a scene registers it for the rest of the process.
+    """
     # A KeyboardInterrupt inside numpy's or bpy's import can surface as a SystemError: while
     # they load, SIGINT and SIGTERM are only noted.
     arrived = []
@@ -32,7 +37,21 @@ def main(argv=None):
         print(f"error: {'interrupted' if interrupted else 'terminated'}", file=sys.stderr)
         return 130 if interrupted else 143
 
-    return run(sys.argv[1:] if argv is None else argv)
+    return run(sys.argv[1:] if argv is None else argv, registration(register, unregister))
+
+
+def registration(register, unregister):
+    """A callable that registers the extension for the rest of the process (undone at exit
+    where Blender needs it), or None without ``register``."""
+    if register is None:
+        return None
+
+    def register_for_process():
+        from ..compat import unregister_at_exit
+
+        register()
+        unregister_at_exit(unregister)
+    return register_for_process
 
 
 def _import_own_package():
@@ -49,8 +68,8 @@ def _import_own_package():
 
 
 if __name__ == "__main__":
-    _import_own_package()
-    from active_ragdoll.addon.cli.commands import run
+    own = _import_own_package()
+    from active_ragdoll.addon.cli.main import main as run_main
 
     script_args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-    sys.exit(run(script_args))
+    sys.exit(run_main(script_args, own.register, own.unregister))
