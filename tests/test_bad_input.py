@@ -284,11 +284,21 @@ def _walk_bake(**values):
     return bake(source, bpy.context.scene, 1, 48, config)
 
 
+def _end_params(ends, slow):
+    """pytest params of (setting name, value) ends, those ``slow(name, value)`` says take a
+    whole sample's time marked slow."""
+    return [pytest.param(name, value, id=f"{name}={value:g}",
+                         marks=[pytest.mark.slow] if slow(name, value) else [])
+            for name, value in ends]
+
+
 ENDS = [(setting.name, value) for setting in SETTINGS
         for value in (setting.minimum, setting.maximum)]
 
 
-@pytest.mark.parametrize("name, value", ENDS, ids=[f"{n}={v:g}" for n, v in ENDS])
+# 10000 Hz steps the 48 frames six times as often as the default (about 2 s).
+@pytest.mark.parametrize("name, value", _end_params(
+    ENDS, lambda name, value: (name, value) == ("physics_hz", 10000)))
 def test_every_range_end_stays_with_the_animation(name, value):
     report = _walk_bake(**{name: value})
     assert not report["diverged"], summary_line(report)
@@ -303,7 +313,9 @@ OTHER_ENDS = [(setting.name, value) for setting in ALL_SETTINGS if setting not i
               for value in (setting.minimum, setting.maximum)]
 
 
-@pytest.mark.parametrize("name, value", OTHER_ENDS, ids=[f"{n}={v:g}" for n, v in OTHER_ENDS])
+# The load's settings bake the whole lift_carry sample (1-2 s each).
+@pytest.mark.parametrize("name, value", _end_params(
+    OTHER_ENDS, lambda name, value: name.startswith("load")))
 def test_every_other_range_end_bakes_sanely_says_why_or_is_refused(name, value):
     """The load, balance, world and ball settings at the ends of their ranges, each on the
     sample that uses it: refused with a message, or baked without diverging or launching,

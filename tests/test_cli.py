@@ -9,11 +9,14 @@ import mujoco
 import pytest
 
 from conftest import REPO, WALK_BLEND
+from slow_cases import all_but_first_slow
 
 
 def run_cli(*args, script=False):
-    """Run ``python -m active_ragdoll ARGS`` (or addon/cli/main.py as a Blender --python script)."""
-    entry = ([os.path.join(REPO, "addon", "cli", "main.py"), "--"] if script else ["-m", "active_ragdoll"])
+    """Run ``python -m active_ragdoll ARGS`` (or addon/cli/main.py as a Blender --python
+    script)."""
+    entry = ([os.path.join(REPO, "addon", "cli", "main.py"), "--"] if script
+             else ["-m", "active_ragdoll"])
     return subprocess.run([sys.executable, *entry, *args], capture_output=True, text=True,
                           cwd=REPO, timeout=300)
 
@@ -52,7 +55,8 @@ def test_export_mjcf_loads_in_mujoco(tmp_path):
     assert model.nbody == 22 and model.njnt == 21
 
 
-@pytest.mark.parametrize("args, message", [
+# Each case is a CLI process (about 1 s): make test runs the first two.
+@pytest.mark.parametrize("args, message", all_but_first_slow([
     (("bake", "missing.blend"), "does not exist"),
     (("bake", WALK_BLEND, "--armature", "Nobody"), "No armature named 'Nobody'"),
     (("bake", WALK_BLEND, "--set", "stiffness=3"), "Unknown setting 'stiffness'"),
@@ -61,7 +65,7 @@ def test_export_mjcf_loads_in_mujoco(tmp_path):
     (("bake", WALK_BLEND, "--set", "kp"), "KEY=VALUE"),
     (("bake", WALK_BLEND, "--start", "20", "--end", "10"), "must be after"),
     (("bake", os.path.join(REPO, "pyproject.toml")), "Cannot open"),
-])
+]))
 def test_bad_input_fails_clearly_and_writes_nothing(tmp_path, args, message):
     out = tmp_path / "baked.blend"
     result = run_cli(*args, "--out", str(out))

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from conftest import REPO, WALK_BLEND
+from slow_cases import all_but_first_slow
 
 from active_ragdoll.physics.setting_tables import ALL_SETTINGS
 
@@ -271,7 +272,8 @@ def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk,
     assert not blend.exists(), "no blend without its report"
 
 
-@pytest.mark.parametrize("setting, message", [
+# Each case is a CLI process (about 1 s): make test runs the first two.
+@pytest.mark.parametrize("setting, message", all_but_first_slow([
     ("ball_speed_ms=0", "Setting 'ball_speed_ms' is 0 m/s: it must be above 0"),
     ("ball_radius_m=-1", "it must be above 0"),
     ("load_mass_kg=-1", "Setting 'load_mass_kg' is -1 kg: it must be between 0 and 10000"),
@@ -279,7 +281,7 @@ def test_disk_full_gives_one_error_line_and_leaves_nothing(tmp_path, small_disk,
     ("balance_threshold_ns=x", "it must be a number"),
     ("kp=-4", "between"),
     ("kd=inf", "finite"),
-])
+]))
 def test_every_bad_set_value_is_a_usage_error(tmp_path, setting, message):
     out = tmp_path / "out.blend"
     result = cli("bake", WALK_BLEND, *BAKE_RANGE, "--out", str(out), "--set", setting)
