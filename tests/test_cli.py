@@ -170,6 +170,7 @@ def test_ball_settings_from_the_command_line(tmp_path):
     assert not (tmp_path / "no.blend").exists()
 
 
+@pytest.mark.slow
 def test_bake_to_chooses_the_source_rigs_ragdoll_track_or_the_physics_rig_only(tmp_path):
     import bpy
 

@@ -20,6 +20,10 @@ import tomllib
 
 import pytest
 
+# Two builds of the zip, a served folder and a Blender process that installs and upgrades: a
+# long scenario (about 10 s); test_install.py builds and installs a zip in make test.
+pytestmark = pytest.mark.slow
+
 TESTS = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(TESTS)
 PKG_ID = "active_ragdoll"
