@@ -67,9 +67,10 @@ test-all: setup
 	$(PY) -m pytest
 
 # The whole suite, slow tests included, on Blender 4.5 LTS, 5.0 and the newest 5.x, each in its
-# own venv under .venvs/.
+# own venv under .venvs/; a subset with e.g. `make test-matrix MATRIX="4.5 5.3"`.
+MATRIX ?=
 test-matrix: setup
-	$(PYTHON) tools/test_matrix.py
+	$(PYTHON) tools/test_matrix.py $(addprefix --only ,$(MATRIX))
 
 # One validated zip per platform in dist/, with MuJoCo's PyPI wheels (cached in .cache/wheels/),
 # and dist/index.json + index.html: dist/ is an extension repository Blender can update from.
