@@ -3,6 +3,7 @@ needs no bpy, the bake and sessions use the scene they are given, and one helper
 files."""
 
 import ast
+import functools
 import os
 
 from conftest import REPO
@@ -58,7 +59,9 @@ def _imports(module, path, modules):
     return {target for target in targets if target in modules and target != module}
 
 
+@functools.lru_cache(maxsize=None)
 def _graph(repo=REPO):
+    """{module: the extension's modules it imports} (read once per folder)."""
     modules = _modules(repo)
     return {module: _imports(module, path, modules) for module, path in modules.items()}
 
