@@ -91,16 +91,13 @@ def upward_imports(graph):
 
 
 def import_circles(graph):
-    """Import circles of ``graph`` ([a, b, ..., a] each), a package's own ``__init__``
-    importing its modules left out (Python allows that one)."""
+    """Import circles of ``graph`` ([a, b, ..., a] each), a package's ``__init__`` included."""
     circles = []
 
     def visit(module, trail):
         for target in graph[module]:
             if target in trail:
-                circle = trail[trail.index(target):] + [target]
-                if not _through_own_init(circle):
-                    circles.append(circle)
+                circles.append(trail[trail.index(target):] + [target])
             elif target not in done:
                 visit(target, trail + [target])
         done.add(module)
@@ -110,13 +107,6 @@ def import_circles(graph):
         if module not in done:
             visit(module, [module])
     return circles
-
-
-def _through_own_init(circle):
-    """Whether a circle only closes through a package and a module inside it (a module's
-    ``from .. import X`` of a name its package's ``__init__`` re-exports)."""
-    return any(b.startswith(a + ".") or a.startswith(b + ".")
-               for a, b in zip(circle, circle[1:]))
 
 
 def test_no_import_circle_between_modules():
@@ -152,10 +142,6 @@ def test_the_checks_catch_an_upward_import_and_a_circle(tmp_path):
     assert upward_imports({"addon.cli.commands": {"operators.bake"}})
     assert upward_imports({"physics.simulation": {"addon.bake"}})
     assert not upward_imports({ROOT: {"operators", "panels", "addon.live"}})
-
-
-def test_the_command_line_imports_no_operator():
-    assert not {m for m in _graph()["addon.cli.commands"] if m.startswith("operators")}
 
 
 def test_physics_never_imports_blender():
