@@ -1,7 +1,8 @@
-"""``python -m active_ragdoll``: the command line (see addon/cli.py)."""
+"""``python -m active_ragdoll``: the command line (see addon/cli/)."""
 
 import sys
 
-from .addon.cli import main
+from . import register, unregister
+from .addon.cli.main import main
 
-sys.exit(main())
+sys.exit(main(register=register, unregister=unregister))

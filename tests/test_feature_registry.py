@@ -14,7 +14,7 @@ import bpy
 import pytest
 
 from conftest import REPO, WALK_BLEND
-from active_ragdoll.addon import commands
+from active_ragdoll.addon.cli import commands
 from active_ragdoll.physics.wind import WIND_SETTINGS
 
 SKIPPED = {".git", ".venv", ".venvs", "out", "dist", "build", "__pycache__", ".pytest_cache",
