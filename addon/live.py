@@ -176,7 +176,7 @@ def step_together(sources, scene, depsgraph, reset=False):
         world.step_frame([session.last_target for session in sessions], targets,
                          [session.last_grab for session in sessions])
     else:
-        world.reset(frame, targets)
+        world.reset(frame, targets, _targets_one_frame_on(sessions, sources, scene, frame))
     for session, source, rig, (pose, target, grab) in zip(sessions, sources, rigs, reads):
         session.last_target, session.last_grab = target, grab
         _show(session, source, rig, pose)
@@ -184,6 +184,18 @@ def step_together(sources, scene, depsgraph, reset=False):
             _show_on_character(session, source, rig)
         else:
             release_character(session, source)
+
+
+def _targets_one_frame_on(sessions, sources, scene, frame):
+    """Each source's TargetPose at ``frame`` + 1, read ahead and the scene put back on
+    ``frame``: a reset starts moving as the animation does, as a bake starts."""
+    with suspended():
+        scene.frame_set(frame + 1)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        following = [session.read_target(source, depsgraph, keep=False)[1]
+                     for session, source in zip(sessions, sources)]
+        scene.frame_set(frame)
+    return following
 
 
 def _rig_of(session, source):

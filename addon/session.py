@@ -184,8 +184,13 @@ class RagdollSession:
             frames = self._live_frames = LiveFrames(self.bridge, self.ragdoll)
         return frames
 
-    def read_target(self, source, depsgraph):
-        """(pose matrices (n, 4, 4), TargetPose, grab switch) of the source at the current frame."""
+    def read_target(self, source, depsgraph, keep=True):
+        """(pose matrices (n, 4, 4), TargetPose, grab switch) of the source at the current frame.
+
+        With ``keep`` False the frame is read ahead (the frame after the one just read, for a
+        moving start): its placed feet follow on from that frame's, and nothing of it is kept
+        for the next step.
+        """
         evaluated = source.evaluated_get(depsgraph)
         pose = self.bridge.pose_matrices(evaluated)
         matrix = np.array(evaluated.matrix_world)
@@ -194,10 +199,12 @@ class RagdollSession:
             rotation, position = frames.body_frames(matrix, pose)
         else:
             world = self.bridge.world_frames(matrix, pose)
-            self.foot_feature.remember(depsgraph.scene.frame_current, world)
             continuing = self.simulation.frame == depsgraph.scene.frame_current - 1
-            self.feet_placed = self.feet.place_one(
-                world, self.feet_placed if continuing else None)
+            placed = self.feet.place_one(
+                world, self.feet_placed if continuing or not keep else None)
+            if keep:
+                self.foot_feature.remember(depsgraph.scene.frame_current, world)
+                self.feet_placed = placed
             bodies = world[self.layout.bones]
             rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
         return pose, frames.target(rotation, position), bool(source.active_ragdoll.load.grab)

@@ -45,13 +45,13 @@ SETTINGS = (
             "applies from outside (at least the assist); the stance legs make the rest",
             source="the lift sample: with the legs turning the pelvis (0.1) a 30 kg box "
                    "tipped the trunk forward and the carrier fell (docs/DESIGN.md)"),
-    Setting("leg_pull", 0.0, 0.0, 1.0, "fraction", "Leg Pull",
+    Setting("leg_pull", 1.0, 0.0, 1.0, "fraction", "Leg Pull",
             "Share of the pull toward the animated path that the stance feet make through "
-            "friction (joint torques, no outside force); helps motion capture that drifts "
-            "behind its animation, at the cost of more foot slip",
+            "friction (joint torques, no outside force) once the body falls more than 2 cm "
+            "behind its animation; keeps motion capture on its path",
             source="the motion-capture corpus (docs/CORPUS.md): at 1 the walks' pelvis error "
-                   "falls from 15-41 cm to 2-9 cm, the stairs sample's slip doubles, so it is "
-                   "off by default"),
+                   "falls from 12-25 cm to 4-17 cm; gated by the lag, the samples, which keep "
+                   "up, keep their figures (physics.support)"),
     Setting("physics_hz", 600.0, 60.0, 10000.0, "Hz", "Physics Rate",
             "Requested physics steps per second; rounded so whole steps fill each frame",
             source=WALK_TUNED),

@@ -229,6 +229,8 @@ class Simulation:
         qpos[root:root + 3] = target.root_pos
         qpos[root + 3:root + 7] = target.root_quat
         qpos[self.ragdoll.joint_qpos_adr[:, None] + np.arange(4)] = target.joint_quat
+        if self.support is not None:
+            self.support.reset()
 
     def apply_impulse(self, body, impulse_ns):
         """Give a body a linear impulse (N*s, world frame) at its centre of mass.

@@ -15,15 +15,16 @@ touch the ground:
   servo, mapped onto the stance legs' joints by the transposed rotational Jacobian of the
   sole (virtual model control: Pratt et al., "Virtual model control: an intuitive approach
   for bipedal locomotion", IJRR 2001; Coros, Beaudoin and van de Panne, "Generalized Biped
-  Walking Control", SIGGRAPH 2010), set once per animation frame.
+  Walking Control", SIGGRAPH 2010), set once per animation frame;
+- **the path**, for the share ``leg_pull`` (physics.config): once the body has fallen more
+  than PULL_GATE_START_M behind its animation (its centre of mass's lag, low-passed over a
+  stride), the stance feet push the centre of mass toward the animation's, through the legs'
+  joints by the transposed positional Jacobian of the sole, each foot within a share of the
+  friction its measured contact force allows. A body that keeps up is left to its joint
+  servos and the pin's share (docs/DESIGN.md, "Motion capture").
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
-centre of mass carries more. The pelvis's horizontal position is left to the joint servos
-and the pin's share by default; ``leg_pull`` (physics.config) has the stance feet push the
-body's centre of mass toward the animation's as well, through the legs' joints by the
-transposed positional Jacobian of the sole, each foot within a share of the friction its
-measured contact force allows (docs/DESIGN.md: it keeps motion capture on its path and
-doubles the stairs sample's slip). While nothing of the body touches the ground or a
+centre of mass carries more. While nothing of the body touches the ground or a
 collider the pin takes over (LOST_CONTACT_ASSIST); hands, knees or a back on the ground
 count as touching, as the crawl and the get-ups need.
 """
@@ -63,9 +64,22 @@ LEG_ROLES = ("thigh", "shin", "foot", "toe")
 # body's mass, from its centre of mass to the animation's, horizontal only; each stance
 # foot pushes at most this share of its contact's normal force (the friction coefficient
 # is 1). Set once per frame. Chosen on the corpus's walks: 1-2 Hz left them 11-31 cm behind,
-# 0.8 of the normal force slid the feet 1.5 cm per frame (docs/DESIGN.md).
+# 0.8 of the normal force slid the feet 1.5 cm per frame (docs/DESIGN.md). The goal is the
+# animation's centre of mass at the frame's end, so the spring leads by a frame: aimed at the
+# frame's start, the forward walk stayed 31 cm behind.
 PULL_HZ = 3.0
 PULL_FRICTION_SHARE = 0.6
+# The pull is gated by how far the body has fallen behind: its centre of mass's horizontal
+# offset from the animation's, low-passed over PULL_GATE_TIME_S (a stride's worth, so the
+# sway within a stride does not count), opens the pull from nothing at PULL_GATE_START_M to
+# all of it PULL_GATE_WIDTH_M further. A body that keeps up (the samples, 1-2 cm) is left to
+# its joint servos; one that drifts (motion capture, 10-50 cm in 5 s) is pushed back. An
+# ungated pull, always on, made the stairs sample's planted feet slip 0.47 cm per frame
+# (0.25 without it): it fought the sway within each stride through the feet. Measured on the
+# corpus and the samples (docs/DESIGN.md, "Motion capture").
+PULL_GATE_START_M = 0.02
+PULL_GATE_WIDTH_M = 0.03
+PULL_GATE_TIME_S = 0.5
 # Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
 # carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
 # at assist 1, where the pin carries the body and the joints hold the legs under it. At full
@@ -130,6 +144,13 @@ class LegSupport:
         self.share = self.turn_share = self.pull_share = 0.0
         self.stance = np.zeros(len(legs), dtype=bool)
         self.touching = False
+        self.lag_m = np.zeros(3)
+        self.pull_gate = 0.0
+
+    def reset(self):
+        """Forget the low-passed lag behind the animation (a new run starts)."""
+        self.lag_m[:] = 0.0
+        self.pull_gate = 0.0
 
     def set_share(self, share, turn_share, pull_share=0.0):
         """Set the fractions (0..) of the root's balance the legs make: of its weight and
@@ -210,13 +231,22 @@ class LegSupport:
         model, data = self.simulation.model, self.simulation.data
         frame_dt = self.simulation.ragdoll.frame_dt_s
         goal = self._body_fraction @ next_target.com_pos
-        goal_velocity = (goal - self._body_fraction @ target.com_pos) / frame_dt
+        now = self._body_fraction @ target.com_pos
+        goal_velocity = (goal - now) / frame_dt
+        com = data.subtree_com[self._root_body]
+        lag = now - com
+        lag[2] = 0.0
+        self.lag_m += frame_dt / (PULL_GATE_TIME_S + frame_dt) * (lag - self.lag_m)
+        self.pull_gate = float(np.clip((np.linalg.norm(self.lag_m) - PULL_GATE_START_M)
+                                       / PULL_GATE_WIDTH_M, 0.0, 1.0))
+        if self.pull_gate <= 0.0:
+            return
         mujoco.mj_subtreeVel(model, data)
-        offset = goal - data.subtree_com[self._root_body]
+        offset = goal - com
         velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
         omega = 2.0 * np.pi * PULL_HZ
-        pull = self.pull_share * self.mass_kg * (omega**2 * offset
-                                                  + 2.0 * omega * velocity_error)
+        pull = self.pull_gate * self.pull_share * self.mass_kg * (
+            omega**2 * offset + 2.0 * omega * velocity_error)
         pull[2] = 0.0
         for leg, leg_share in enumerate(shares):
             if leg_share <= 0.0:

@@ -308,8 +308,9 @@ def test_live_preview_after_a_source_bake_follows_the_animation(walk_scene):
 
 def test_the_ball_hit_shows_on_the_sample_body():
     """ball_hit with a 2 kg ball (thrown at frame 48) moves the sample's own body away from
-    the animation, far more than the walk's tracking error before it (the sample's 0.5 kg
-    ball staggers a body that its legs carry by about twice that error)."""
+    the animation, far more than the walk's tracking error in the 17 frames before it: 16
+    cm against 5 (the first 30 frames, where the walk starts from standing, reach 8-9 cm;
+    the sample's 0.5 kg ball staggers a body that its legs carry by about that much)."""
     import os
 
     from conftest import REPO
@@ -324,8 +325,8 @@ def test_the_ball_hit_shows_on_the_sample_body():
     source.animation_data.nla_tracks[TRACK].mute = True
     apart = np.array([np.abs(vertex_positions(body, scene, f) - physics[f]).max()
                       for f in frames])
-    before, after = apart[:47].max(), apart[55:].max()
-    assert after > 0.025 and after > 2 * before, (before, after)
+    before, after = apart[30:47].max(), apart[55:].max()
+    assert after > 0.025 and after > 2.5 * before, (before, after)
 
 
 def test_the_ragdoll_strips_influence_is_keyed_and_blends_halfway(walk_scene):

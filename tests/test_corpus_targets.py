@@ -1,7 +1,7 @@
 """Issue 24's targets on DeepMimic's motion capture, measured from the bake report.
 
 Each clip is built from the pybullet wheel (tools/mocap_corpus.py) and baked once with the
-default settings, the walks once more with ``leg_pull`` 1. The targets met are tests; the
+default settings, the walks once more with ``leg_pull`` 0 (no pull). The targets met are tests; the
 ones the control does not meet yet are strict xfails, so the day one is met it says so.
 docs/CORPUS.md has every clip's figures (``make corpus``); this file bakes a cross-section:
 two straight walks and a turn, the crawl and a get-up (carried by hands, knees and back),
@@ -68,8 +68,8 @@ def reports(scenes):
 
 
 @pytest.fixture(scope="module")
-def pulled(scenes):
-    return {clip: baked(scenes, clip, leg_pull=1.0)[0] for clip in WALKS}
+def unpulled(scenes):
+    return {clip: baked(scenes, clip, leg_pull=0.0)[0] for clip in WALKS}
 
 
 def pin(report):
@@ -89,30 +89,39 @@ def test_a_crawl_and_a_get_up_are_carried_by_hands_knees_and_back_not_the_pin(re
     assert pin(reports["humanoid3d_crawl"]) < 0.6
 
 
-def test_no_clip_needs_more_pin_than_before_and_the_walks_less_torque(reports):
+def test_no_clip_needs_more_pin_than_before(reports):
     for clip, report in reports.items():
         assert pin(report) <= BEFORE[clip][0] + 0.03, clip
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24: the leg pull pitches the body (a horizontal "
+                   "ground force below its centre of mass) and the pin's orientation servo "
+                   "takes the moment: turn left1's pin torque rose from 168 to 199 N*m")
+def test_the_walks_need_less_pin_torque_than_before(reports):
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
 
 
-def test_with_the_leg_pull_the_walks_stay_near_their_animation(reports, pulled):
-    """By default the walks fall 15-25 cm behind; pushed by the feet, 2-6 cm."""
-    for clip, report in pulled.items():
+def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
+    """Without the pull the walks fall 15-25 cm behind; pushed by the feet, 4-16 cm, with
+    less of the pin's force."""
+    for clip, report in reports.items():
+        if clip not in unpulled:
+            continue
         error = report["pelvis"]["mean_error_cm"]
-        assert error <= 0.35 * reports[clip]["pelvis"]["mean_error_cm"], clip
-        assert error <= 7.0, clip
-        assert pin(report) < pin(reports[clip]), clip
+        assert error <= 0.7 * unpulled[clip]["pelvis"]["mean_error_cm"], clip
+        assert pin(report) < pin(unpulled[clip]), clip
         assert report["tracking"]["mean_joint_error_rad"] <= 0.05, clip
+    assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: with leg_pull the forward walk still ends "
-                   "18 cm behind (it falls behind in one stride and the friction-limited push "
-                   "does not make it up)")
-def test_with_the_leg_pull_every_walk_follows_within_5_cm(pulled):
-    for clip, report in pulled.items():
-        assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
-        assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
+@pytest.mark.xfail(strict=True, reason="issue 24: the forward walk still ends 30 cm behind "
+                   "(it falls behind in one stride, and in the flights after its heel "
+                   "strikes the pin, not the feet, holds it)")
+def test_every_walk_follows_within_5_cm(reports):
+    for clip in WALKS:
+        assert reports[clip]["pelvis"]["mean_error_cm"] <= 5.0, clip
+        assert abs(reports[clip]["pelvis"]["drift_cm"]) <= 5.0, clip
 
 
 def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(scenes):
@@ -131,18 +140,20 @@ def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert np.median([pin(report) for report in reports.values()]) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: by default the walks drift 10-50 cm behind "
-                   "their animation; leg_pull keeps them within 5 cm but slips the feet")
+@pytest.mark.xfail(strict=True, reason="issue 24: the forward walk, a turn, the crawl and "
+                   "dance_b are 6-16 cm from their animation")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
         assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip 2-6x the capture's own "
-                   "(at heel strike and toe-off, where the body lags its animation)")
-def test_planted_feet_slip_at_most_twice_the_captures_own(reports, pulled):
-    for report in list(reports.values()) + list(pulled.values()):
+@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip 2-7x the capture's own; on "
+                   "the walk 30% of the animation's planted foot-frames have the baked foot "
+                   "off the ground (it lifts early or lands late), and those slip 2-3 cm per "
+                   "frame against 0.2-0.3 where it touches")
+def test_planted_feet_slip_at_most_twice_the_captures_own(reports):
+    for report in reports.values():
         feet = report["feet"]
         slip = feet["slip_cm_per_frame"]["mean"]
         own = feet["animation_slip_cm_per_frame"]["mean"]

@@ -86,25 +86,14 @@ def generated_rigify_rig():
     return rig
 
 
-RIGIFY_RISES_TOO_FAST = (
-    "Measured: the generated Rigify rig falls on its back and gets up (rest 53, start 72, "
-    "standing 146), but its pelvis (DEF-spine's head) rises at 1.53 m/s for a few frames "
-    "(1.64 before the per-axis joint ranges) "
-    "(target 1.5) at the middle of the turn from sitting onto hands and knees: rendered, "
-    "the hips come off the floor onto the knees with the trunk still upright (a tall kneel) "
-    "before it tips forward onto its hands. The test humanoid's peak there is 1.34 m/s. "
-    "Each key's supports and the trunk pitched for the hands to reach the ground took the "
-    "peak from 1.97 to 1.71 m/s, slowing that segment from 0.65 s to 1.1 s to 1.64; keeping "
-    "every blended pose on the ground and limiting the legs' springs to lengthen at 1 m/s "
-    "changed nothing, so the limbs, not the pin or the springs, throw the hips up.")
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=RIGIFY_RISES_TOO_FAST)
 def test_a_generated_rigify_rig_knocked_down_gets_up_and_stands(rigify):
     """Measured: the ball thrown at frame 25 breaks its balance at frame 29; at rest on its
     back from frame 53, it gets up from frame 72 and stands at frame 146 (3.9 s from rest);
-    the pelvis rises at most 1.53 m/s (see the xfail), no body faster than 4.6 m/s."""
+    the pelvis rises at most 1.41 m/s, no body faster than 4.6 m/s. Without the leg pull its
+    pelvis rose at 1.53 m/s in the turn from sitting onto hands and knees (the hips came off
+    the floor onto the knees with the trunk still upright before it tipped onto its hands);
+    the test humanoid's peak there is 1.34 m/s."""
     rig = generated_rigify_rig()
     report, _, heads = knocked_down(rig, rigify, "DEF-spine.003", 24.0)
     assert report["simulated_bones"][0] == "DEF-spine"
