@@ -94,7 +94,7 @@ corpus-scenes: setup
 # a side-view contact sheet per clip in docs/corpus/; the everyday clips again with the leg
 # pull on, for a second table (about 8 minutes on 2 cores).
 corpus: setup
-	$(PY) tools/corpus_report.py --compare leg_pull=1
+	$(PY) tools/corpus_report.py --compare leg_pull=0
 
 # docs/SETTINGS.md from the settings tables in physics/ (tests/test_settings.py checks it).
 docs: setup

@@ -2,7 +2,7 @@
 
     python tools/corpus_report.py                   # all 20 clips, 2 at a time
     python tools/corpus_report.py --only humanoid3d_walk --jobs 1   # that row again
-    python tools/corpus_report.py --compare leg_pull=1   # plus the everyday clips with it
+    python tools/corpus_report.py --compare leg_pull=0   # plus the everyday clips with it
 
 Builds the scenes first where .cache/corpus/ lacks them (tools/mocap_corpus.py), then bakes
 each in its own process with the command line (``bake`` and ``render --view side``), and
