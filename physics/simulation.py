@@ -347,7 +347,7 @@ class Simulation:
                 self.write_root_pin(self.help_limit)
                 return
             wanted = self.config.assist if self.support.touching else max(
-                self.config.assist, LOST_CONTACT_ASSIST)
+                self.config.assist, self.support.lost_contact_assist())
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))
 

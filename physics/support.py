@@ -27,8 +27,9 @@ touch the ground:
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more. While nothing of the body touches the ground or a
-collider the pin takes over (LOST_CONTACT_ASSIST); hands, knees or a back on the ground
-count as touching, as the crawl and the get-ups need.
+collider the pin takes over (LOST_CONTACT_ASSIST) for as long as a flight lasts
+(LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
+the get-ups need.
 """
 
 import mujoco
@@ -42,6 +43,14 @@ from .segments import bone_side
 # its step): the legs cannot hold the body then. Half of the old pin: the full pin (1)
 # jerked the lift sample's 30 kg box out of the hands when a heel left the floor.
 LOST_CONTACT_ASSIST = 0.5
+# How long the pin keeps that share while nothing touches: a running stride's flight lasts
+# 0.1-0.15 s; a body in the air longer is being held there by the pin (the corpus crawl hung
+# on it for a second with no hand or knee down, the pin carrying its weight, 0.52 of it over
+# the clip), so after LONGEST_FLIGHT_S the share fades to the assist over FLIGHT_FADE_S and
+# the body comes down onto its limbs. The crawl's pin fell to 0.38, the run's from 0.88 to
+# 0.52, the dances' by a fifth (docs/DESIGN.md, "Motion capture").
+LONGEST_FLIGHT_S = 0.15
+FLIGHT_FADE_S = 0.1
 # How fast the pin's share falls back to the assist once a sole touches again (per second):
 # at once, it would drop the body the moment a toe grazes the ground.
 ASSIST_SETTLE_PER_S = 10.0
@@ -149,11 +158,13 @@ class LegSupport:
         self.lag_m = np.zeros(3)
         self.pull_gate = 0.0
         self.spring_length_offset_m = np.zeros(len(legs))
+        self.airborne_s = 0.0
 
     def reset(self):
         """Forget the low-passed lag behind the animation (a new run starts)."""
         self.lag_m[:] = 0.0
         self.pull_gate = 0.0
+        self.airborne_s = 0.0
 
     def set_share(self, share, turn_share, pull_share=0.0):
         """Set the fractions (0..) of the root's balance the legs make: of its weight and
@@ -191,6 +202,8 @@ class LegSupport:
         self.torque[:] = 0.0
         self.spring_length_offset_m[:] = 0.0
         legs, ranks, positions, contacts = self._ground_contacts()
+        self.airborne_s = 0.0 if self.touching else (
+            self.airborne_s + self.simulation.ragdoll.frame_dt_s)
         stance = np.zeros(len(self.legs), dtype=bool)
         stance[legs] = True
         self.stance = stance
@@ -219,6 +232,13 @@ class LegSupport:
             tau = -self._jacr[:, self._leg_dofs[leg]].T @ (leg_share * turn)
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
+
+    def lost_contact_assist(self):
+        """The root pin's share (0..1) while nothing of the body touches the ground or a
+        collider: LOST_CONTACT_ASSIST for LONGEST_FLIGHT_S in the air, then fading to none
+        over FLIGHT_FADE_S (the caller keeps at least the assist)."""
+        fading = (self.airborne_s - LONGEST_FLIGHT_S) / FLIGHT_FADE_S
+        return LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
 
     def _level_springs(self, target, stance):
         """Set ``spring_length_offset_m`` (legs,), m: what each stance leg's spring adds to

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from active_ragdoll.physics import RagdollConfig, Simulation, build_model, plan_bodies
-from active_ragdoll.physics import target_from_world
+from active_ragdoll.physics import TargetPose, target_from_world
 from active_ragdoll.physics.config import GRAVITY_MS2
+from active_ragdoll.physics.support import FLIGHT_FADE_S, LONGEST_FLIGHT_S, LOST_CONTACT_ASSIST
 from active_ragdoll.physics.tracking import TrackingLog
 from humanoid_data import make_skeleton
-from physics_helpers import FPS
+from physics_helpers import FPS, standing_simulation
 
 FRAMES = 72
 
@@ -82,3 +83,29 @@ def test_a_body_lying_on_the_floor_is_touching_so_the_pin_keeps_only_the_assist(
     assert not simulation.support.stance.any(), "no sole touches"
     assert simulation.support.touching
     assert simulation._root_assist == pytest.approx(config.assist)
+
+
+def test_a_body_held_in_the_air_by_the_pin_is_let_down_after_a_flights_length():
+    """An animation that floats 30 cm above the floor: the pin takes over while nothing
+    touches, for as long as a flight lasts (LONGEST_FLIGHT_S), then lets go, and the body
+    comes down and stands on the floor with the pin back at the assist. Measured: down at
+    0.42 s; held at LOST_CONTACT_ASSIST it sank 1 cm per frame and touched at 1.04 s."""
+    config = RagdollConfig()
+    simulation, rest = standing_simulation(config)
+    lift = np.array([0.0, 0.0, 0.3])
+    floating = TargetPose(rest.joint_quat.copy(), rest.root_pos + lift, rest.root_quat.copy(),
+                          rest.com_pos + lift)
+    simulation.reset(1, floating)
+    held, touched = [], []
+    for _ in range(2 * FPS):
+        simulation.step_frame(floating, floating)
+        held.append(simulation._root_assist)
+        touched.append(simulation.support.touching)
+    frames = np.arange(1, len(held) + 1) / FPS
+    assert max(held) == pytest.approx(LOST_CONTACT_ASSIST), "the pin takes over at first"
+    assert not any(touched[:int(LONGEST_FLIGHT_S * FPS)]), "in the air"
+    assert any(touched), "it comes down"
+    first_touch = frames[touched.index(True)]
+    assert first_touch < LONGEST_FLIGHT_S + FLIGHT_FADE_S + 0.25
+    assert all(touched[-FPS // 2:]), "and stays down"
+    assert held[-1] == pytest.approx(config.assist)
