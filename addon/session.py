@@ -141,9 +141,14 @@ class RagdollSession:
             frames = self._live_frames = LiveFrames(self.bridge, self.ragdoll)
         return frames
 
-    def read_target(self, source, depsgraph):
+    def read_target(self, source, depsgraph, keep=True):
         """(pose matrices (n, 4, 4), TargetPose, the features' animated inputs {name: value})
-        of the source at the current frame."""
+        of the source at the current frame.
+
+        With ``keep`` False the frame is read ahead (the frame after the one just read, for a
+        moving start): the features adapt it following on from that frame, and keep nothing
+        of it for the next step.
+        """
         evaluated = source.evaluated_get(depsgraph)
         pose = self.bridge.pose_matrices(evaluated)
         matrix = np.array(evaluated.matrix_world)
@@ -156,7 +161,7 @@ class RagdollSession:
             frame = depsgraph.scene.frame_current
             continuing = self.simulation.frame == frame - 1
             for feature in adapters:
-                feature.adapt_frame(self.simulation, frame, world, continuing)
+                feature.adapt_frame(self.simulation, frame, world, continuing, keep=keep)
             bodies = world[self.layout.bones]
             rotation, position = bodies[:, :3, :3], bodies[:, :3, 3]
         return pose, frames.target(rotation, position), frame_inputs(source)

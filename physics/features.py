@@ -68,10 +68,12 @@ class Feature:
         range before the run (only when ``adapts_targets``); returns them, changed."""
         return world
 
-    def adapt_frame(self, simulation, frame, world, continuing):
+    def adapt_frame(self, simulation, frame, world, continuing, keep=True):
         """Change frame ``frame``'s animated bone world frames ``world`` (n, 4, 4) in place,
         one frame at a time for live preview (only when ``adapts_targets``); ``continuing``:
-        the frame follows the one just stepped (else it was jumped to)."""
+        the frame follows the one just stepped (else it was jumped to). With ``keep`` False
+        the frame is read ahead of the one just adapted (a moving start): it follows on from
+        that one, and nothing of it is kept."""
 
     def moved_targets(self, simulation, move):
         """(target, next target) of the frame about to be stepped when the animation is

@@ -5,7 +5,7 @@ import numpy as np
 from . import config as cfg
 from . import segments
 from .support import (ASSIST_SETTLE_PER_S, LEG_JOINT_DAMPING, LEG_JOINT_STIFFNESS,
-                      LEG_SPRING_LEAD_S, LOST_CONTACT_ASSIST, LegSupport, find_legs)
+                      LEG_SPRING_LEAD_S, LegSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
                          quat_log, quat_multiply, quat_nlerp, rigid)
 from .targets import TargetPose, target_from_bodies, target_from_world
@@ -221,6 +221,8 @@ class Simulation:
         qpos[root:root + 3] = target.root_pos
         qpos[root + 3:root + 7] = target.root_quat
         qpos[self.ragdoll.joint_qpos_adr[:, None] + np.arange(4)] = target.joint_quat
+        if self.support is not None:
+            self.support.reset()
 
     def apply_impulse(self, body, impulse_ns):
         """Give a body a linear impulse (N*s, world frame) at its centre of mass.
@@ -313,11 +315,12 @@ class Simulation:
         the balance; see physics.support."""
         if self.legs_carry:
             rows[:, self._motor_ctrl] += self.support.update(target, next_target)
+            rows[:, self._leg_ctrl] += self.support.spring_length_offset_m
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return
             wanted = self.config.assist if self.support.touching else max(
-                self.config.assist, LOST_CONTACT_ASSIST)
+                self.config.assist, self.support.lost_contact_assist())
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))
 

@@ -9,23 +9,27 @@ touch the ground:
   to the pelvis's (a MuJoCo tendon servo, run at every physics step, as stiff and damped as
   the root pin) that pushes with its share of the weight, the load the hands carry
   included. Its force acts along the line between its ends, so it is internal: the ground
-  carries it, or the foot lifts;
+  carries it, or the foot lifts. Its length is the one that puts the pelvis as high above
+  the foot as the animation has it, at the horizontal distance the two are apart now (the
+  animation's own length would hold a pelvis that is farther from its foot lower);
 - **trunk orientation**, for the share ``1 - turn_assist`` (none by default: the pin keeps
   it, as the legs could not hold up a 30 kg carrier's trunk): the root pin's orientation
   servo, mapped onto the stance legs' joints by the transposed rotational Jacobian of the
   sole (virtual model control: Pratt et al., "Virtual model control: an intuitive approach
   for bipedal locomotion", IJRR 2001; Coros, Beaudoin and van de Panne, "Generalized Biped
-  Walking Control", SIGGRAPH 2010), set once per animation frame.
+  Walking Control", SIGGRAPH 2010), set once per animation frame;
+- **the path**, for the share ``leg_pull`` (physics.config): once the body has fallen more
+  than PULL_GATE_START_M behind its animation (its centre of mass's lag, low-passed over a
+  stride), the stance feet push the centre of mass toward the animation's, through the legs'
+  joints by the transposed positional Jacobian of the sole, each foot within a share of the
+  friction its measured contact force allows. A body that keeps up is left to its joint
+  servos and the pin's share (docs/DESIGN.md, "Motion capture").
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
-centre of mass carries more. The pelvis's horizontal position is left to the joint servos
-and the pin's share by default; ``leg_pull`` (physics.config) has the stance feet push the
-body's centre of mass toward the animation's as well, through the legs' joints by the
-transposed positional Jacobian of the sole, each foot within a share of the friction its
-measured contact force allows (docs/DESIGN.md: it keeps motion capture on its path and
-doubles the stairs sample's slip). While nothing of the body touches the ground or a
-collider the pin takes over (LOST_CONTACT_ASSIST); hands, knees or a back on the ground
-count as touching, as the crawl and the get-ups need.
+centre of mass carries more. While nothing of the body touches the ground or a
+collider the pin takes over (LOST_CONTACT_ASSIST) for as long as a flight lasts
+(LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
+the get-ups need.
 """
 
 import mujoco
@@ -39,6 +43,14 @@ from .segments import bone_side
 # its step): the legs cannot hold the body then. Half of the old pin: the full pin (1)
 # jerked the lift sample's 30 kg box out of the hands when a heel left the floor.
 LOST_CONTACT_ASSIST = 0.5
+# How long the pin keeps that share while nothing touches: a running stride's flight lasts
+# 0.1-0.15 s; a body in the air longer is being held there by the pin (the corpus crawl hung
+# on it for a second with no hand or knee down, the pin carrying its weight, 0.52 of it over
+# the clip), so after LONGEST_FLIGHT_S the share fades to the assist over FLIGHT_FADE_S and
+# the body comes down onto its limbs. The crawl's pin fell to 0.38, the run's from 0.88 to
+# 0.52, the dances' by a fifth (docs/DESIGN.md, "Motion capture").
+LONGEST_FLIGHT_S = 0.15
+FLIGHT_FADE_S = 0.1
 # How fast the pin's share falls back to the assist once a sole touches again (per second):
 # at once, it would drop the body the moment a toe grazes the ground.
 ASSIST_SETTLE_PER_S = 10.0
@@ -63,9 +75,22 @@ LEG_ROLES = ("thigh", "shin", "foot", "toe")
 # body's mass, from its centre of mass to the animation's, horizontal only; each stance
 # foot pushes at most this share of its contact's normal force (the friction coefficient
 # is 1). Set once per frame. Chosen on the corpus's walks: 1-2 Hz left them 11-31 cm behind,
-# 0.8 of the normal force slid the feet 1.5 cm per frame (docs/DESIGN.md).
+# 0.8 of the normal force slid the feet 1.5 cm per frame (docs/DESIGN.md). The goal is the
+# animation's centre of mass at the frame's end, so the spring leads by a frame: aimed at the
+# frame's start, the forward walk stayed 31 cm behind.
 PULL_HZ = 3.0
 PULL_FRICTION_SHARE = 0.6
+# The pull is gated by how far the body has fallen behind: its centre of mass's horizontal
+# offset from the animation's, low-passed over PULL_GATE_TIME_S (a stride's worth, so the
+# sway within a stride does not count), opens the pull from nothing at PULL_GATE_START_M to
+# all of it PULL_GATE_WIDTH_M further. A body that keeps up (the samples, 1-2 cm) is left to
+# its joint servos; one that drifts (motion capture, 10-50 cm in 5 s) is pushed back. An
+# ungated pull, always on, made the stairs sample's planted feet slip 0.47 cm per frame
+# (0.25 without it): it fought the sway within each stride through the feet. Measured on the
+# corpus and the samples (docs/DESIGN.md, "Motion capture").
+PULL_GATE_START_M = 0.02
+PULL_GATE_WIDTH_M = 0.03
+PULL_GATE_TIME_S = 0.5
 # Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
 # carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
 # at assist 1, where the pin carries the body and the joints hold the legs under it. At full
@@ -130,6 +155,16 @@ class LegSupport:
         self.share = self.turn_share = self.pull_share = 0.0
         self.stance = np.zeros(len(legs), dtype=bool)
         self.touching = False
+        self.lag_m = np.zeros(3)
+        self.pull_gate = 0.0
+        self.spring_length_offset_m = np.zeros(len(legs))
+        self.airborne_s = 0.0
+
+    def reset(self):
+        """Forget the low-passed lag behind the animation (a new run starts)."""
+        self.lag_m[:] = 0.0
+        self.pull_gate = 0.0
+        self.airborne_s = 0.0
 
     def set_share(self, share, turn_share, pull_share=0.0):
         """Set the fractions (0..) of the root's balance the legs make: of its weight and
@@ -165,7 +200,10 @@ class LegSupport:
             target, next_target: one-frame TargetPoses the frame tracks from and to.
         """
         self.torque[:] = 0.0
+        self.spring_length_offset_m[:] = 0.0
         legs, ranks, positions, contacts = self._ground_contacts()
+        self.airborne_s = 0.0 if self.touching else (
+            self.airborne_s + self.simulation.ragdoll.frame_dt_s)
         stance = np.zeros(len(self.legs), dtype=bool)
         stance[legs] = True
         self.stance = stance
@@ -178,6 +216,8 @@ class LegSupport:
         soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
         shares = self._leg_shares(soles, com, stance)
         self._write_springs(shares * self.share, mass)
+        if self.simulation.help_limit is None:
+            self._level_springs(target, stance)
         if self.pull_share > 0.0:
             self._add_pull(target, next_target, shares, soles,
                            self._leg_normal_forces(legs, contacts))
@@ -192,6 +232,31 @@ class LegSupport:
             tau = -self._jacr[:, self._leg_dofs[leg]].T @ (leg_share * turn)
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
+
+    def lost_contact_assist(self):
+        """The root pin's share (0..1) while nothing of the body touches the ground or a
+        collider: LOST_CONTACT_ASSIST for LONGEST_FLIGHT_S in the air, then fading to none
+        over FLIGHT_FADE_S (the caller keeps at least the assist)."""
+        fading = (self.airborne_s - LONGEST_FLIGHT_S) / FLIGHT_FADE_S
+        return LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
+
+    def _level_springs(self, target, stance):
+        """Set ``spring_length_offset_m`` (legs,), m: what each stance leg's spring adds to
+        the animation's foot-to-pelvis length for the pelvis to stand as high above the foot
+        as the animation's at the horizontal distance the two are apart now. A foot planted
+        farther from the pelvis than the animation's (the body lagging, a stride short) would
+        otherwise hold the pelvis lower: late in the corpus walk's stances it sank 2-3 cm, and
+        the next heel strike's spring bounced it up and off the trailing toe. Not during a
+        get-up, whose springs follow its own motion."""
+        data = self.simulation.data
+        pelvis, animated_pelvis = data.site_xpos[self._root_site], target.com_pos[0]
+        for leg in np.flatnonzero(stance):
+            foot, animated_foot = (data.site_xpos[self._foot_sites[leg]],
+                                   target.com_pos[self.feet[leg]])
+            apart = np.linalg.norm(pelvis[:2] - foot[:2])
+            length = np.hypot(apart, animated_pelvis[2] - animated_foot[2])
+            self.spring_length_offset_m[leg] = length - np.linalg.norm(animated_pelvis
+                                                                       - animated_foot)
 
     def _leg_normal_forces(self, legs, contacts):
         """(legs,) normal force, N, of each leg's sole contacts now."""
@@ -210,13 +275,22 @@ class LegSupport:
         model, data = self.simulation.model, self.simulation.data
         frame_dt = self.simulation.ragdoll.frame_dt_s
         goal = self._body_fraction @ next_target.com_pos
-        goal_velocity = (goal - self._body_fraction @ target.com_pos) / frame_dt
+        now = self._body_fraction @ target.com_pos
+        goal_velocity = (goal - now) / frame_dt
+        com = data.subtree_com[self._root_body]
+        lag = now - com
+        lag[2] = 0.0
+        self.lag_m += frame_dt / (PULL_GATE_TIME_S + frame_dt) * (lag - self.lag_m)
+        self.pull_gate = float(np.clip((np.linalg.norm(self.lag_m) - PULL_GATE_START_M)
+                                       / PULL_GATE_WIDTH_M, 0.0, 1.0))
+        if self.pull_gate <= 0.0:
+            return
         mujoco.mj_subtreeVel(model, data)
-        offset = goal - data.subtree_com[self._root_body]
+        offset = goal - com
         velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
         omega = 2.0 * np.pi * PULL_HZ
-        pull = self.pull_share * self.mass_kg * (omega**2 * offset
-                                                  + 2.0 * omega * velocity_error)
+        pull = self.pull_gate * self.pull_share * self.mass_kg * (
+            omega**2 * offset + 2.0 * omega * velocity_error)
         pull[2] = 0.0
         for leg, leg_share in enumerate(shares):
             if leg_share <= 0.0:

@@ -44,8 +44,12 @@ class FootPlacementFeature(Feature):
         world = np.stack([self._unplaced[int(frame)] for frame in frames])
         return world[:, simulation.ragdoll.layout.bones]
 
-    def adapt_frame(self, simulation, frame, world, continuing):
-        """Place the feet of one live frame (its unplaced frames kept first, for moved_targets)."""
+    def adapt_frame(self, simulation, frame, world, continuing, keep=True):
+        """Place the feet of one live frame (its unplaced frames kept first, for moved_targets);
+        a frame read ahead (``keep`` False) is placed on from the last one and not kept."""
+        if not keep:
+            self.placer.place_one(world, self._live_placed)
+            return
         self.remember(frame, world)
         self._live_placed = self.placer.place_one(
             world, self._live_placed if continuing else None)
