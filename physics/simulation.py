@@ -315,7 +315,6 @@ class Simulation:
         the balance; see physics.support."""
         if self.legs_carry:
             rows[:, self._motor_ctrl] += self.support.update(target, next_target)
-            rows[:, self._leg_ctrl] += self.support.spring_length_offset_m
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return

@@ -9,9 +9,7 @@ touch the ground:
   to the pelvis's (a MuJoCo tendon servo, run at every physics step, as stiff and damped as
   the root pin) that pushes with its share of the weight, the load the hands carry
   included. Its force acts along the line between its ends, so it is internal: the ground
-  carries it, or the foot lifts. Its length is the one that puts the pelvis as high above
-  the foot as the animation has it, at the horizontal distance the two are apart now (the
-  animation's own length would hold a pelvis that is farther from its foot lower);
+  carries it, or the foot lifts;
 - **trunk orientation**, for the share ``1 - turn_assist`` (none by default: the pin keeps
   it, as the legs could not hold up a 30 kg carrier's trunk): the root pin's orientation
   servo, mapped onto the stance legs' joints by the transposed rotational Jacobian of the
@@ -157,7 +155,6 @@ class LegSupport:
         self.touching = False
         self.lag_m = np.zeros(3)
         self.pull_gate = 0.0
-        self.spring_length_offset_m = np.zeros(len(legs))
         self.airborne_s = 0.0
 
     def reset(self):
@@ -200,7 +197,6 @@ class LegSupport:
             target, next_target: one-frame TargetPoses the frame tracks from and to.
         """
         self.torque[:] = 0.0
-        self.spring_length_offset_m[:] = 0.0
         legs, ranks, positions, contacts = self._ground_contacts()
         self.airborne_s = 0.0 if self.touching else (
             self.airborne_s + self.simulation.ragdoll.frame_dt_s)
@@ -216,8 +212,6 @@ class LegSupport:
         soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
         shares = self._leg_shares(soles, com, stance)
         self._write_springs(shares * self.share, mass)
-        if self.simulation.help_limit is None:
-            self._level_springs(target, stance)
         if self.pull_share > 0.0:
             self._add_pull(target, next_target, shares, soles,
                            self._leg_normal_forces(legs, contacts))
@@ -239,24 +233,6 @@ class LegSupport:
         over FLIGHT_FADE_S (the caller keeps at least the assist)."""
         fading = (self.airborne_s - LONGEST_FLIGHT_S) / FLIGHT_FADE_S
         return LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
-
-    def _level_springs(self, target, stance):
-        """Set ``spring_length_offset_m`` (legs,), m: what each stance leg's spring adds to
-        the animation's foot-to-pelvis length for the pelvis to stand as high above the foot
-        as the animation's at the horizontal distance the two are apart now. A foot planted
-        farther from the pelvis than the animation's (the body lagging, a stride short) would
-        otherwise hold the pelvis lower: late in the corpus walk's stances it sank 2-3 cm, and
-        the next heel strike's spring bounced it up and off the trailing toe. Not during a
-        get-up, whose springs follow its own motion."""
-        data = self.simulation.data
-        pelvis, animated_pelvis = data.site_xpos[self._root_site], target.com_pos[0]
-        for leg in np.flatnonzero(stance):
-            foot, animated_foot = (data.site_xpos[self._foot_sites[leg]],
-                                   target.com_pos[self.feet[leg]])
-            apart = np.linalg.norm(pelvis[:2] - foot[:2])
-            length = np.hypot(apart, animated_pelvis[2] - animated_foot[2])
-            self.spring_length_offset_m[leg] = length - np.linalg.norm(animated_pelvis
-                                                                       - animated_foot)
 
     def _leg_normal_forces(self, legs, contacts):
         """(legs,) normal force, N, of each leg's sole contacts now."""

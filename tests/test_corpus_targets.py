@@ -96,14 +96,14 @@ def test_no_clip_needs_more_pin_than_before(reports):
 
 @pytest.mark.xfail(strict=True, reason="issue 24: the leg pull pitches the body (a horizontal "
                    "ground force below its centre of mass) and the pin's orientation servo "
-                   "takes the moment: turn left1's pin torque rose from 168 to 170 N*m")
+                   "takes the moment: turn left1's pin torque rose from 168 to 199 N*m")
 def test_the_walks_need_less_pin_torque_than_before(reports):
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
 
 
 def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
-    """Without the pull the walks fall 17-36 cm behind; pushed by the feet, 4-10 cm, with
+    """Without the pull the walks fall 15-25 cm behind; pushed by the feet, 4-16 cm, with
     less of the pin's force."""
     for clip, report in reports.items():
         if clip not in unpulled:
@@ -115,8 +115,8 @@ def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
     assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the forward walk and turn left1 are 10 cm "
-                   "behind their animation on average (the forward walk falls behind in one "
+@pytest.mark.xfail(strict=True, reason="issue 24: the forward walk is 16 cm and turn left1 "
+                   "10 cm behind their animation on average (the forward walk falls behind in one "
                    "stride and the friction-limited push does not make all of it up)")
 def test_every_walk_follows_within_5_cm(reports):
     for clip in WALKS:
@@ -141,7 +141,7 @@ def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 24: the forward walk, a turn, the crawl and "
-                   "dance_b are 6-10 cm from their animation")
+                   "dance_b are 6-16 cm from their animation")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip

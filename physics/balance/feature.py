@@ -73,7 +73,7 @@ class BalanceFeature(Feature):
 
 
 class GetUpRecorder(Recorder):
-    """The get-ups for the report (physics.get_up records them as they happen)."""
+    """The get-ups for the report (physics.balance.get_up records them as they happen)."""
 
     name = "get_up"
 
