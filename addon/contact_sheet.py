@@ -4,9 +4,9 @@ The scene's own meshes deformed by the armature show the character: the animatio
 (the Ragdoll track muted for it), the physics below when the bake went onto the source rig.
 Otherwise armatures do not render, so the rigs get temporary capsule meshes parented to their
 simulated bones, drawn by Workbench (headless, no GPU needed), and a camera that follows the
-character from the side. The top row also shows the load where it stands in the scene (the
-object itself, tinted); the bottom row shows its simulated copy and any projectile (a mesh
-with the custom property ``active_ragdoll_projectile``). Everything added for the render is
+character from the side. Each feature adds its own objects to the rows (BlenderFeature's
+``sheet_colours``: the load where it stands in the scene on top, its simulated copy and a
+thrown ball below). Everything added for the render is
 removed again afterwards, and every object's colour and visibility restored.
 """
 
@@ -17,16 +17,12 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
-from .physics_rig import SOURCE_KEY
+from .feature_registry import blender_features
 from .session import RagdollSession
 from .source_bake import ragdoll_track
 
 TARGET_COLOR = (0.35, 0.55, 0.95, 1.0)
 RAGDOLL_COLOR = (0.95, 0.55, 0.2, 1.0)
-TARGET_LOAD_COLOR = (0.6, 0.75, 1.0, 1.0)
-LOAD_COLOR = (0.3, 0.8, 0.35, 1.0)
-PROJECTILE_COLOR = (0.9, 0.15, 0.15, 1.0)
-PROJECTILE_KEY = "active_ragdoll_projectile"
 # Camera offset from the character's root (m): beside it, a little in front and above.
 CAMERA_OFFSET = Vector((3.6, -1.6, 0.2))
 # The "side" view: this far to the character's left of the way its root travels over the
@@ -87,22 +83,18 @@ def character_meshes(scene, armature):
 
 
 def row_objects(scene, source):
-    """Scene meshes that belong to one row only, with the colour they get there.
+    """Scene meshes that belong to one row only, with the colour they get there: every
+    feature's own (BlenderFeature.sheet_colours).
 
     Returns:
-        ({object: colour} of the top row: the load object itself,
-         {object: colour} of the bottom row: the load's simulated copies, projectiles).
+        ({object: colour} of the top row, {object: colour} of the bottom row).
     """
-    load = source.active_ragdoll.load.object
-    target = {load: TARGET_LOAD_COLOR} if load is not None and load.type == "MESH" else {}
-    ragdoll = {}
-    for obj in scene.objects:
-        if obj.type != "MESH" or obj in target:
-            continue
-        if obj.get(PROJECTILE_KEY):
-            ragdoll[obj] = PROJECTILE_COLOR
-        elif obj.get(SOURCE_KEY) == source.name:
-            ragdoll[obj] = LOAD_COLOR
+    target, ragdoll = {}, {}
+    for feature in blender_features():
+        if feature.sheet_colours is not None:
+            top, bottom = feature.sheet_colours(scene, source)
+            target.update(top)
+            ragdoll.update(bottom)
     return target, ragdoll
 
 

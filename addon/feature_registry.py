@@ -48,6 +48,11 @@ class BlenderFeature:
             the frame being evaluated (the load's ``grab``), read every frame; or None.
         old_names: (old property name, setting name) pairs of values a file saved before
             each setting had one name (moved when the file loads).
+        sweep_shorthands: (command-line flag, setting name) pairs: ``bake FLAG V1,V2,...``
+            is ``--sweep SETTING=V1,V2,...`` (the load's ``--load-mass``).
+        sheet_colours: callable(scene, source) -> ({object: RGBA} of the contact sheet's
+            animation row, {object: RGBA} of its physics row): the feature's own objects (the
+            load, its simulated copy, a thrown ball); or None.
     """
 
     name: str
@@ -62,6 +67,8 @@ class BlenderFeature:
     show: object = None
     frame_inputs: object = None
     old_names: tuple = ()
+    sweep_shorthands: tuple = ()
+    sheet_colours: object = None
 
 
 def settings_signature(table):

@@ -80,7 +80,7 @@ def check_count(count, confirmed):
 
 
 def label(values):
-    """A variant's name: ``load_mass_kg=15 kp=400``."""
+    """A variant's name: its settings as ``name=value`` pairs, e.g. ``kp=400 assist=0.2``."""
     return " ".join(f"{key}={value:g}" for key, value in values.items())
 
 

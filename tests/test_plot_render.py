@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from active_ragdoll.addon.contact_sheet import PROJECTILE_KEY
+from active_ragdoll.addon.ball.io import PROJECTILE_KEY
 from conftest import REPO
 from test_load import _carry_scene
 

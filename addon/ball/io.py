@@ -14,6 +14,8 @@ from ..settings_io import read_settings
 BALL_SUFFIX = "_ball"
 BALL_ROLE = "ball"
 PROJECTILE_KEY = "active_ragdoll_projectile"
+# The contact sheet's colour of a thrown ball (addon/contact_sheet.py), in its physics row.
+PROJECTILE_COLOR = (0.9, 0.15, 0.15, 1.0)
 
 
 def read_ball(source, layout):
@@ -102,3 +104,10 @@ def show_ball(session, source):
     matrix[:3, :3] = data.xmat[body].reshape(3, 3)
     matrix[:3, 3] = data.xpos[body]
     shown.matrix_world = Matrix(matrix.tolist())
+
+
+def sheet_colours(scene, source):
+    """The contact sheet's balls (none on top, {every projectile mesh: colour} below);
+    BlenderFeature.sheet_colours."""
+    return {}, {obj: PROJECTILE_COLOR for obj in scene.objects
+                if obj.type == "MESH" and obj.get(PROJECTILE_KEY)}

@@ -13,6 +13,7 @@ from ...physics.setting_tables import ALL_SETTINGS, ALL_SETTINGS_BY_NAME
 from ..bake import REPORT_VERSION, bake_together
 from ..contact_sheet import VIEWS
 from ..export import export_mjcf
+from ..feature_registry import blender_features
 from ..physics_rig import find_physics_rig, ragdoll_sources
 from ..report_json import strict_json
 from ..safe_output import OutputFiles
@@ -72,8 +73,9 @@ def build_parser():
     bake_cmd.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
                           help="bake one variant per combination of the sweeps' values, in "
                                "parallel processes, into one .blend (NLA strips per variant)")
-    bake_cmd.add_argument("--load-mass", metavar="KG1,KG2,...",
-                          help="shorthand for --sweep load_mass_kg=KG1,KG2,...")
+    for flag, setting in sweep_shorthands():
+        bake_cmd.add_argument(flag, metavar="V1,V2,...", dest=_shorthand_dest(flag),
+                              help=f"shorthand for --sweep {setting}=V1,V2,...")
     bake_cmd.add_argument("--jobs", type=int, default=None,
                           help="variants baked at once (default: one per core)")
     bake_cmd.add_argument("--yes", action="store_true",
@@ -267,11 +269,23 @@ def _parse_sets(pairs):
     return values
 
 
+def sweep_shorthands():
+    """(flag, setting name) of every feature's sweep shorthand (BlenderFeature)."""
+    return [pair for feature in blender_features() for pair in feature.sweep_shorthands]
+
+
+def _shorthand_dest(flag):
+    return "shorthand_" + flag.lstrip("-").replace("-", "_")
+
+
 def bake_options(args):
-    """The BakeOptions of the bake parser's ``args`` (--load-mass as one more sweep)."""
+    """The BakeOptions of the bake parser's ``args`` (each feature's shorthand, such as the
+    load's mass, as one more sweep)."""
     sweeps = list(args.sweep)
-    if args.load_mass is not None:
-        sweeps.append(f"load_mass_kg={args.load_mass}")
+    for flag, setting in sweep_shorthands():
+        values = getattr(args, _shorthand_dest(flag))
+        if values is not None:
+            sweeps.append(f"{setting}={values}")
     return BakeOptions(
         scene=args.scene, armatures=tuple(args.armature), start=args.start, end=args.end,
         out=args.out, report=args.report, bake_to=args.bake_to, get_up_back=args.get_up_back,

@@ -20,7 +20,7 @@ class BakeOptions:
             OUT_sweep.json for a sweep.
         bake_to: "source" or "physics" (--bake-to); None: each armature's setting.
         get_up_back, get_up_front: action names (--get-up-back/--get-up-front), or None.
-        sweeps: KEY=V1,V2,... strings (--sweep, and --load-mass as load_mass_kg=...).
+        sweeps: KEY=V1,V2,... strings (--sweep, and the features' shorthands as theirs).
         jobs: variants baked at once (--jobs); None: one per core.
         yes: bake a sweep of more than MAX_VARIANTS_UNASKED variants (--yes).
         scheduler: the cluster.Scheduler to bake the variants on, or None (a local pool).

@@ -21,6 +21,10 @@ LOAD_ROLE = "load_copy"
 LOAD_KEY = "active_ragdoll_load"
 # A mirrored load's copy keys the mirror-free part of its matrix; its delta scale mirrors it.
 MIRROR_X = np.diag([-1.0, 1.0, 1.0, 1.0])
+# The contact sheet's colours (addon/contact_sheet.py): the load where it stands, on top; its
+# simulated copy, below.
+TARGET_LOAD_COLOR = (0.6, 0.75, 1.0, 1.0)
+LOAD_COLOR = (0.3, 0.8, 0.35, 1.0)
 
 
 def grab_is_keyed(source):
@@ -210,3 +214,13 @@ def show_load(session, source):
     if copy.animation_data and copy.animation_data.action:
         copy.animation_data.action = None
     copy.matrix_world = Matrix(load_matrices(load, feature.pose(simulation)).tolist())
+
+
+def sheet_colours(scene, source):
+    """The contact sheet's load ({the load object: colour} on top, {each mesh the bake made
+    for ``source``: colour} below); BlenderFeature.sheet_colours."""
+    load = source.active_ragdoll.load.object
+    top = {load: TARGET_LOAD_COLOR} if load is not None and load.type == "MESH" else {}
+    bottom = {obj: LOAD_COLOR for obj in scene.objects
+              if obj.type == "MESH" and obj not in top and obj.get(SOURCE_KEY) == source.name}
+    return top, bottom
