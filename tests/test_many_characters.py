@@ -41,8 +41,11 @@ def test_two_characters_bake_together_and_collide():
 
     walker_report, bystander_report = bake_together([walker, bystander], scene)
     # The walker runs into the bystander, which is pushed well off the spot it holds; the
-    # walker's toe catches the bystander's shin, and it stumbles (its pelvis down to 60% of
-    # its height) and is held back off its walk: both only after they touch.
+    # walker's toe catches the bystander's shin, and it stumbles and is held back off its
+    # walk: both only after they touch. Held back, the walker is pushed on by its own feet
+    # (the leg pull) and falls over the bystander (frame 83), which goes down under it (frame
+    # 92); without the pull the walker only stumbled, to 60% of its height, and the
+    # bystander stood. The bystander never falls before the walker does.
     first_touch = min(impact["frame"] for impact in walker_report["impacts"])
     for report, pushed in ((walker_report, 0.2), (bystander_report, 0.2)):
         assert report["shared_world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
@@ -50,7 +53,9 @@ def test_two_characters_bake_together_and_collide():
         frames = np.arange(report["frame_start"], report["frame_end"] + 1)
         assert error[frames < first_touch].max() < 0.06
         assert error[frames >= first_touch].max() > pushed
-    assert not bystander_report["fell"]
+    if bystander_report["fell"]:
+        assert walker_report["fell"]
+        assert bystander_report["fall_frame"] > walker_report["fall_frame"]
     heights = np.array(walker_report["per_frame"]["root_height_m"])
     assert heights.min() < 0.7 * heights[0], "the walker stumbles"
     rig = bpy.data.objects["Bystander_ragdoll"]
