@@ -27,8 +27,9 @@ MATRIX = (
     ("5.0", "bpy==5.0.1", "3.11"),
     ("5.3", "bpy==5.3.0", "3.13"),
 )
-# A hung Blender process must fail the run, not use up CI's time.
-SUITE_TIMEOUT_S = 900
+# A hung Blender process must fail the run, not use up CI's time. The whole suite took 765 s
+# on 4.5 and 884 s on 5.3 here (2 cores, 758 tests).
+SUITE_TIMEOUT_S = 1500
 # pytest, then Python's exit handlers (bpy's own clean-up among them), then exit without the
 # C++ static destructors: in Blender 4.5's bpy module they deadlock when a Python operator or
 # handler (a test's, or a bundled add-on's) is still registered at exit.
