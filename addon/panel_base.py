@@ -1,6 +1,7 @@
 """What every sidebar panel shares (3D Viewport > Sidebar > Ragdoll), and drawing a settings
 table's rows."""
 
+from .modal_bake import running as running_bake
 from .operator_base import active_source
 
 
@@ -8,6 +9,14 @@ class RagdollPanelMixin:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Ragdoll"
+
+    def settings_layout(self):
+        """The panel's layout for settings: greyed out while a bake runs (its settings must
+        not change under it), labels beside the fields."""
+        layout = self.layout
+        layout.enabled = running_bake() is None
+        layout.use_property_split = True
+        return layout
 
 
 class RagdollSubpanelMixin(RagdollPanelMixin):

@@ -5,7 +5,6 @@ settings table. (Its operators register with the others, operators/__init__.py.)
 import bpy
 
 from ..addon.feature_registry import blender_features
-from ..addon.modal_bake import running as running_bake
 from ..addon.operator_base import active_source
 from ..addon.panel_base import RagdollSubpanelMixin, draw_settings
 
@@ -13,9 +12,7 @@ from ..addon.panel_base import RagdollSubpanelMixin, draw_settings
 def settings_panel(feature):
     """A subpanel ``VIEW3D_PT_active_ragdoll_<name>`` drawing ``feature``'s settings."""
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         draw_settings(layout, getattr(active_source(context).active_ragdoll, feature.name),
                       feature.settings)
 

@@ -59,9 +59,7 @@ class VIEW3D_PT_active_ragdoll_settings(RagdollSubpanelMixin, bpy.types.Panel):
     bl_options = set()
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         settings = active_source(context).active_ragdoll
         draw_settings(layout, settings, SETTINGS)
         layout.prop(settings, "use_frame_range")
@@ -82,9 +80,7 @@ class VIEW3D_PT_active_ragdoll_bone(RagdollPanelMixin, bpy.types.Panel):
         return source is not None and source.data.bones.active is not None
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         source = active_source(context)
         pose_bone = source.pose.bones[source.data.bones.active.name]
         layout.label(text=pose_bone.name, icon="BONE_DATA")

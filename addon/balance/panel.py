@@ -4,7 +4,6 @@ import bpy
 
 from ...physics.balance.get_up import GET_UP_SETTINGS
 from ...physics.balance.weak_balance import BALANCE_SETTINGS
-from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ..panel_base import RagdollSubpanelMixin, draw_settings
 
@@ -13,9 +12,7 @@ class VIEW3D_PT_active_ragdoll_balance(RagdollSubpanelMixin, bpy.types.Panel):
     bl_label = "Balance"
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         balance = active_source(context).active_ragdoll.balance
         column = layout.column(heading="Balance")
         draw_settings(column, balance, BALANCE_SETTINGS)

@@ -3,7 +3,6 @@
 import bpy
 
 from ...physics.ball.projectile import BALL_SETTINGS
-from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ..panel_base import RagdollSubpanelMixin, draw_settings
 
@@ -12,9 +11,7 @@ class VIEW3D_PT_active_ragdoll_ball(RagdollSubpanelMixin, bpy.types.Panel):
     bl_label = "Ball"
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         source = active_source(context)
         ball = source.active_ragdoll.ball
         layout.operator("ragdoll.throw", icon="SPHERE").armature = source.name

@@ -3,7 +3,6 @@
 import bpy
 
 from ...physics.feet.foot_placement import FOOT_SETTINGS
-from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ..panel_base import RagdollSubpanelMixin, draw_settings
 
@@ -12,9 +11,7 @@ class VIEW3D_PT_active_ragdoll_feet(RagdollSubpanelMixin, bpy.types.Panel):
     bl_label = "Feet"
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         feet = active_source(context).active_ragdoll.feet
         column = layout.column(heading="Feet")
         column.prop(feet, "foot_placement")

@@ -2,7 +2,6 @@
 
 import bpy
 
-from ..modal_bake import running as running_bake
 from ..operator_base import active_source
 from ...physics.load import FEATURE
 from ..panel_base import RagdollSubpanelMixin, draw_settings
@@ -12,9 +11,7 @@ class VIEW3D_PT_active_ragdoll_load(RagdollSubpanelMixin, bpy.types.Panel):
     bl_label = "Load"
 
     def draw(self, context):
-        layout = self.layout
-        layout.enabled = running_bake() is None
-        layout.use_property_split = True
+        layout = self.settings_layout()
         source = active_source(context)
         settings = source.active_ragdoll.load
         layout.operator("ragdoll.add_load", icon="ADD").armature = source.name
