@@ -158,7 +158,8 @@ class LegSupport:
         self.airborne_s = 0.0
 
     def reset(self):
-        """Forget the low-passed lag behind the animation (a new run starts)."""
+        """Forget the low-passed lag behind the animation and the time in the air (a new run
+        starts)."""
         self.lag_m[:] = 0.0
         self.pull_gate = 0.0
         self.airborne_s = 0.0
@@ -213,8 +214,7 @@ class LegSupport:
         shares = self._leg_shares(soles, com, stance)
         self._write_springs(shares * self.share, mass)
         if self.pull_share > 0.0:
-            self._add_pull(target, next_target, shares, soles,
-                           self._leg_normal_forces(legs, contacts))
+            self._add_pull(target, next_target, shares, soles, legs, contacts)
         if self.turn_share <= 0.0:
             return self.torque
         turn = self.turn_share * self._pelvis_torque(target, next_target)
@@ -243,11 +243,12 @@ class LegSupport:
             normals[leg] += self._contact_force[0]
         return normals
 
-    def _add_pull(self, target, next_target, shares, soles, normals):
+    def _add_pull(self, target, next_target, shares, soles, legs, contacts):
         """Add to ``torque`` the stance legs' joint torques that push the body's centre of
         mass horizontally toward the animation's (a PULL_HZ spring and damper on the body's
-        mass, times ``pull_share``): each leg its share of it, within PULL_FRICTION_SHARE of
-        its sole's normal force ``normals`` (legs,), N."""
+        mass, times ``pull_share`` and the lag's gate): each leg its share of it, within
+        PULL_FRICTION_SHARE of its sole's normal force (measured only while the gate is
+        open), from the sole contacts ``legs`` (k,) and ``contacts`` (k,) of _ground_contacts."""
         model, data = self.simulation.model, self.simulation.data
         frame_dt = self.simulation.ragdoll.frame_dt_s
         goal = self._body_fraction @ next_target.com_pos
@@ -261,6 +262,7 @@ class LegSupport:
                                        / PULL_GATE_WIDTH_M, 0.0, 1.0))
         if self.pull_gate <= 0.0:
             return
+        normals = self._leg_normal_forces(legs, contacts)
         mujoco.mj_subtreeVel(model, data)
         offset = goal - com
         velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
