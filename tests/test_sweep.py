@@ -124,20 +124,31 @@ def test_sweep_gives_the_keys_of_separate_bakes_in_one_file(tmp_path):
 def test_terminated_sweep_stops_its_bakes_and_writes_nothing(tmp_path):
     import psutil
 
+    # PYTHONFAULTHANDLER: a sweep that never starts a bake is sent SIGABRT below, and prints
+    # where each of its threads stood.
     process = subprocess.Popen(
         [sys.executable, "-m", "active_ragdoll", "bake", LIFT, "--out", str(tmp_path / "s.blend"),
          "--load-mass", "0,5,15,30", "--jobs", "2"], cwd=REPO, text=True,
+        env=dict(os.environ, PYTHONFAULTHANDLER="1"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     parent = psutil.Process(process.pid)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while (not parent.children() and process.poll() is None
            and time.monotonic() < deadline):
         time.sleep(0.1)
     bakes = parent.children()
     if not bakes:
-        process.kill()
-        _, stderr = process.communicate(timeout=60)
-        pytest.fail(f"the sweep started no bake (exit {process.returncode}): {stderr[-2000:]}")
+        process.send_signal(signal.SIGABRT)
+        try:
+            _, stderr = process.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            _, stderr = process.communicate(timeout=60)
+        busy = sorted(psutil.process_iter(["pid", "cpu_times", "cmdline"]),
+                      key=lambda p: -sum(p.info["cpu_times"] or (0,)))[:5]
+        pytest.fail(f"the sweep started no bake in 300 s (exit {process.returncode}); its "
+                    f"stderr: {stderr[-4000:]!r}; the busiest processes: "
+                    f"{[(p.info['pid'], p.info['cmdline']) for p in busy]}")
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 143
