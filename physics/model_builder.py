@@ -29,7 +29,7 @@ from .config import GRAVITY_MS2
 from .environment import ENVIRONMENT_GROUP, add_colliders
 from .features import BuildContext
 from .joint_ranges import AXIS_NAMES, joint_ranges
-from .support import find_legs
+from .support import find_legs, limb_support_bodies
 from .transforms import quat_from_matrix
 
 GROUND_NAME = "ground"
@@ -81,6 +81,8 @@ class RagdollModel:
         heel_geoms: {foot body index: geom id of its heel sphere}.
         leg_springs: (legs,) actuator id of each leg's axial spring (physics.support.find_legs
             order; empty unless the ragdoll has two legs).
+        limb_supports: (k,) actuator id of the vertical support of each body of
+            ``limb_support_bodies(layout)`` (physics.support; empty for non-humanoids).
         mocap_bodies: {collider name: mocap id} of animated colliders.
         prefix: name prefix of this character's bodies, joints, actuators, load and balls
             ('' when it is alone in its model).
@@ -112,6 +114,7 @@ class RagdollModel:
     foot_geoms: np.ndarray
     heel_geoms: dict
     leg_springs: np.ndarray
+    limb_supports: np.ndarray
     mocap_bodies: dict
     prefix: str
     root_qpos_adr: int
@@ -229,6 +232,7 @@ def build_world(characters, fps, colliders=()):
         ranges.append(joint_ranges(character.layout))
         _add_range_springs(spec, character.layout, ranges[-1], character.prefix)
         _add_leg_springs(spec, character.layout, character.prefix)
+        _add_limb_supports(spec, character.layout, character.prefix)
     mocap = add_colliders(spec, colliders)
     _exclude_rest_contacts(spec, characters)
     context = BuildContext()
@@ -258,6 +262,8 @@ def _locate_character(spec, model, inertia, character, pinned, ranges, substeps,
     legs = find_legs(layout) if layout.humanoid else []
     leg_springs = np.array([model.actuator(f"{names[leg['foot']]}_leg_spring").id
                             for leg in legs], dtype=int)
+    limb_supports = np.array([model.actuator(f"{names[body]}_support").id
+                              for body in limb_support_bodies(layout)], dtype=int)
     heels = {body: model.geom(f"{name}_heel").id for body, (name, role)
              in enumerate(zip(names, layout.roles)) if role == "foot" and layout.humanoid}
     feet += list(heels.values())
@@ -292,6 +298,7 @@ def _locate_character(spec, model, inertia, character, pinned, ranges, substeps,
         foot_geoms=np.array(feet, dtype=int),
         heel_geoms=heels,
         leg_springs=leg_springs,
+        limb_supports=limb_supports,
         mocap_bodies=mocap,
         prefix=prefix,
         root_qpos_adr=int(root.qposadr[0]),
@@ -498,6 +505,21 @@ def _add_leg_springs(spec, layout, prefix):
         spring = spec.add_actuator(name=f"{foot}_leg_spring", target=f"{foot}_leg",
                                    trntype=mujoco.mjtTrn.mjTRN_TENDON)
         spring.set_to_position(kp=0.0, kv=0.0)
+
+
+def _add_limb_supports(spec, layout, prefix):
+    """Per body of ``limb_support_bodies``, a vertical servo between the pelvis's site and
+    the body's centre of mass: a site actuator with the pelvis site as its reference, its
+    length the pelvis's height above the body (physics.support turns its gear to the world's
+    vertical and sets its gains each frame; zero while the body does not carry). Like the leg
+    springs it is internal: the ground carries its push, or the body lifts."""
+    root = f"{prefix}{layout.names[0]}_legs"
+    for body in limb_support_bodies(layout):
+        name = f"{prefix}{layout.names[body]}"
+        support = spec.add_actuator(name=f"{name}_support", target=f"{name}_com",
+                                    trntype=mujoco.mjtTrn.mjTRN_SITE, refsite=root)
+        support.gear = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
+        support.set_to_position(kp=0.0, kv=0.0)
 
 
 def _exclude_rest_contacts(spec, characters):

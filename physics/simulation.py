@@ -52,6 +52,7 @@ class Simulation:
         self._root_pos_ctrl = self.model.actuator_ctrladr[ragdoll.root_position_actuators]
         self._pin_ctrl = self.model.actuator_ctrladr[ragdoll.pin_actuators]
         self._leg_ctrl = self.model.actuator_ctrladr[ragdoll.leg_springs]
+        self._limb_ctrl = self.model.actuator_ctrladr[ragdoll.limb_supports]
         self.joint_force_index = self.model.actuator_outadr[ragdoll.joint_actuators][:, None] + np.arange(3)
         self.motor_force_index = self.model.actuator_outadr[ragdoll.joint_motors]
         self.features = []
@@ -406,6 +407,12 @@ class Simulation:
                                     - next_target.com_pos[..., :1, :], axis=-1) - np.linalg.norm(
                 target.com_pos[..., feet, :] - target.com_pos[..., :1, :], axis=-1)
             rows[..., self._leg_ctrl] = length + (LEG_SPRING_LEAD_S / frame_dt) * change[
+                ..., None, :]
+            limbs = self.support.limbs
+            height = com[..., :1, 2] - com[..., limbs, 2]
+            change = ((next_target.com_pos[..., :1, 2] - next_target.com_pos[..., limbs, 2])
+                      - (target.com_pos[..., :1, 2] - target.com_pos[..., limbs, 2]))
+            rows[..., self._limb_ctrl] = height + (LEG_SPRING_LEAD_S / frame_dt) * change[
                 ..., None, :]
         return rows
 

@@ -1,4 +1,4 @@
-"""Legs carry the body: the root's balance made by the stance legs instead of an outside pin.
+"""The ground carries the body through its legs and the limbs on it, instead of an outside pin.
 
 What the root pin applies from outside (physics.simulation: the body's weight, the spring and
 damper that pull the pelvis toward the animation, the servo that keeps the trunk's
@@ -23,8 +23,17 @@ touch the ground:
   friction its measured contact force allows. A body that keeps up is left to its joint
   servos and the pin's share (docs/DESIGN.md, "Motion capture").
 
+- **the other bodies on the ground**: a hand, an elbow, a knee, a thigh or a back
+  (LIMB_SUPPORT_ROLES) that touches the ground where the animation has it, or a body below it
+  on its limb, on the ground too carries a share of the weight, by a vertical servo between
+  the pelvis and the body (a site actuator, run at every physics step, as stiff as the leg
+  springs), and pushes its share of the pull. Not during a get-up: its joints at full gains
+  and the pin's held share lift the body there, and the limbs' push on top of them popped a
+  generated Rigify rig's pelvis up at 1.58 m/s (1.41 without).
+
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
-centre of mass carries more. While nothing of the body touches the ground or a
+centre of mass carries more; with a limb down, the shares put the supports' mean under the
+centre of mass. While nothing of the body touches the ground or a
 collider the pin takes over (LOST_CONTACT_ASSIST) for as long as a flight lasts
 (LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
 the get-ups need.
@@ -69,6 +78,20 @@ LEG_SPRING_LEAD_S = 2.0 * LEG_SPRING_DAMPING_RATIO / (2.0 * np.pi * LEG_SPRING_H
 # degrees counted as 60 (a leg that far over would throw the body sideways).
 MIN_LEG_UPRIGHT = 0.5
 LEG_ROLES = ("thigh", "shin", "foot", "toe")
+# Roles of the bodies that carry weight on the ground besides the soles: hands and elbows
+# (a crawl, a push-up from the ground), knees (kneeling, a crawl), thighs and a back (sitting,
+# lying, the get-ups). A neck, a head or a clavicle is not leaned on.
+LIMB_SUPPORT_ROLES = ("hand", "forearm", "upper_arm", "shin", "thigh", "spine", "chest")
+# A body besides the soles carries weight only where the animation, too, has it or a body
+# below it on the ground: that body's lowest point in the animation (its capsule turned as the
+# ragdoll's is, at the animated centre of mass) within this of the contact's height. A hand
+# that meets the ground in a stumble is not pushed on.
+LIMB_GROUND_MARGIN_M = 0.05
+# Among several supports (soles, hands, knees), the shares of the weight are those that put
+# the supports' mean under the centre of mass, kept near shares in inverse proportion to each
+# one's horizontal distance from it (a distance under this counted as this; it also weighs
+# that prior, as a length squared).
+NEAREST_SUPPORT_M = 0.05
 # The leg pull (``leg_pull``): a critically damped spring of this natural frequency on the
 # body's mass, from its centre of mass to the animation's, horizontal only; each stance
 # foot pushes at most this share of its contact's normal force (the friction coefficient
@@ -140,6 +163,20 @@ class LegSupport:
                 self._sole_rank[geoms] = rank
         self.feet = np.array([leg["foot"] for leg in legs], dtype=int)
         self._springs = ragdoll.leg_springs
+        # The other bodies that carry on the ground (physics.model_builder.limb_support_bodies):
+        # their vertical servos, capsule geoms, chains of joints up to the pelvis.
+        self.limbs = np.array(limb_support_bodies(ragdoll.layout), dtype=int)
+        self._limb_actuators = ragdoll.limb_supports
+        self._limb_gear = model.actuator_outadr[ragdoll.limb_supports]
+        self._limb_of_geom = np.full(model.ngeom, -1)
+        self._limb_of_geom[ragdoll.geoms[self.limbs]] = np.arange(len(self.limbs))
+        self._half_length = 0.5 * ragdoll.layout.lengths_m
+        self._radius = ragdoll.layout.radii_m
+        self._limb_subtrees = [subtree(ragdoll.layout, body) for body in self.limbs]
+        self._limb_joints = [chain_joints(ragdoll.layout, body) for body in self.limbs]
+        self._limb_dofs = [np.concatenate([ragdoll.joint_dof_adr[j] + np.arange(3)
+                                           for j in joints]) for joints in self._limb_joints]
+        self.limb_stance = np.zeros(len(self.limbs), dtype=bool)
         self._jacr = np.zeros((3, model.nv))
         self._jacp = np.zeros((3, model.nv))
         self._body_fraction = model.body_mass[ragdoll.body_ids] / self.mass_kg
@@ -173,52 +210,76 @@ class LegSupport:
         self.pull_share = float(pull_share)
 
     def _ground_contacts(self):
-        """(leg (k,), sole rank (k,), position (k, 3), contact index (k,)) of the contacts
-        between a sole geom and a ground or collider geom now; rank 0 is the foot (capsule or
-        heel), 1 the toe. Also sets ``touching``: whether any of the body's geoms touches the
-        ground or a collider."""
+        """Contacts of the body with the ground or a collider now.
+
+        Returns (leg (k,), sole rank (k,), position (k, 3), contact index (k,)) of those of a
+        sole geom (rank 0 is the foot's capsule or heel, 1 the toe), and (limb (j,), position
+        (j, 3), contact index (j,)) of those of a limb support body's capsule (an index into
+        ``limbs``). Also sets ``touching``: whether any of the body's geoms touches."""
         data = self.simulation.data
         count = data.ncon
         pairs = data.contact.geom[:count]
-        first_is_sole = self._sole_owner[pairs[:, 0]] >= 0
-        sole = np.where(first_is_sole, pairs[:, 0], pairs[:, 1])
-        other = np.where(first_is_sole, pairs[:, 1], pairs[:, 0])
-        keep = (self._sole_owner[sole] >= 0) & self._ground[other]
+        ground = self._ground[pairs]
         own = self._own_geom[pairs]
-        self.touching = bool((own[:, 0] & self._ground[pairs[:, 1]]).any()
-                             or (own[:, 1] & self._ground[pairs[:, 0]]).any())
-        return (self._sole_owner[sole[keep]], self._sole_rank[sole[keep]],
-                data.contact.pos[:count][keep], np.flatnonzero(keep))
+        self.touching = bool((own[:, 0] & ground[:, 1]).any() or (own[:, 1] & ground[:, 0]).any())
+        mine = np.where(own[:, 0] & ground[:, 1], pairs[:, 0],
+                        np.where(own[:, 1] & ground[:, 0], pairs[:, 1], -1))
+        hits = np.flatnonzero(mine >= 0)
+        geoms = mine[hits]
+        positions = data.contact.pos[:count][hits]
+        sole = self._sole_owner[geoms] >= 0
+        limb = self._limb_of_geom[geoms] >= 0
+        return ((self._sole_owner[geoms[sole]], self._sole_rank[geoms[sole]], positions[sole],
+                 hits[sole]),
+                (self._limb_of_geom[geoms[limb]], positions[limb], hits[limb]))
 
     def update(self, target, next_target):
-        """Set the stance legs' springs for the coming frame from the state now, and return
-        the joint torques (nb-1, 3) that turn the pelvis toward its target (zeros in the air).
+        """Set the supports for the coming frame from the state now (the stance legs'
+        springs, the grounded limbs' vertical servos), and return the joint torques
+        (nb-1, 3) that turn the pelvis toward its target and pull the body along its path
+        (zeros in the air).
 
         Args:
             target, next_target: one-frame TargetPoses the frame tracks from and to.
         """
         self.torque[:] = 0.0
-        legs, ranks, positions, contacts = self._ground_contacts()
+        (legs, ranks, positions, contacts), limb_contacts = self._ground_contacts()
         self.airborne_s = 0.0 if self.touching else (
             self.airborne_s + self.simulation.ragdoll.frame_dt_s)
         stance = np.zeros(len(self.legs), dtype=bool)
         stance[legs] = True
         self.stance = stance
-        if self.share <= 0.0 or not stance.any():
+        limb_points = (self._grounded_limbs(next_target, *limb_contacts[:2])
+                       if self.simulation.help_limit is None else [None] * len(self.limbs))
+        self.limb_stance = np.array([point is not None for point in limb_points], dtype=bool)
+        if self.share <= 0.0 or not (stance.any() or self.limb_stance.any()):
             self._write_springs(np.zeros(len(self.legs)), 0.0)
+            self._write_limbs(np.zeros(len(self.limbs)), 0.0)
             return self.torque
         model, data = self.simulation.model, self.simulation.data
         mujoco.mj_comPos(model, data)
         mass, com = self._centre_of_mass()
         soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
-        shares = self._leg_shares(soles, com, stance)
-        self._write_springs(shares * self.share, mass)
+        if self.limb_stance.any():
+            shares = self._lever_shares([sole and sole[0] for sole in soles] + limb_points, com)
+            leg_shares, limb_shares = shares[:len(self.legs)], shares[len(self.legs):]
+        else:
+            leg_shares = self._leg_shares(soles, com, stance)
+            limb_shares = np.zeros(len(self.limbs))
+        self._write_springs(leg_shares * self.share, mass)
+        self._write_limbs(limb_shares * self.share, mass)
         if self.pull_share > 0.0:
-            self._add_pull(target, next_target, shares, soles, legs, contacts)
+            supports = [(share, sole, self._leg_dofs[leg], self._leg_joints[leg])
+                        for leg, (share, sole) in enumerate(zip(leg_shares, soles)) if share > 0]
+            supports += [(share, (point, int(self.simulation.ragdoll.body_ids[self.limbs[limb]])),
+                          self._limb_dofs[limb], self._limb_joints[limb])
+                         for limb, (share, point) in enumerate(zip(limb_shares, limb_points))
+                         if share > 0]
+            self._add_pull(target, next_target, supports, (legs, contacts), limb_contacts)
         if self.turn_share <= 0.0:
             return self.torque
         turn = self.turn_share * self._pelvis_torque(target, next_target)
-        for leg, leg_share in enumerate(shares):
+        for leg, leg_share in enumerate(leg_shares):
             if leg_share <= 0.0:
                 continue
             point, sole = soles[leg]
@@ -227,6 +288,24 @@ class LegSupport:
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
 
+    def _grounded_limbs(self, next_target, limbs, positions):
+        """[(mean contact point (3,)) or None] per limb support body: the point where it
+        touches the ground now, where the animation has it, or a body below it on its limb
+        (a knee's foot, an elbow's hand), on the ground too: that body's lowest point within
+        LIMB_GROUND_MARGIN_M of the contact's height. A body that sagged onto its knee is
+        pushed up from it until its foot is down."""
+        points = [None] * len(self.limbs)
+        if not len(limbs):
+            return points
+        data, ids = self.simulation.data, self.simulation.ragdoll.body_ids
+        axis_z = np.abs(data.xmat[ids].reshape(-1, 3, 3)[:, 2, 1])
+        lowest = next_target.com_pos[:, 2] - axis_z * self._half_length - self._radius
+        for limb in np.unique(limbs):
+            point = positions[limbs == limb].mean(axis=0)
+            if lowest[self._limb_subtrees[limb]].min() - point[2] <= LIMB_GROUND_MARGIN_M:
+                points[limb] = point
+        return points
+
     def lost_contact_assist(self):
         """The root pin's share (0..1) while nothing of the body touches the ground or a
         collider: LOST_CONTACT_ASSIST for LONGEST_FLIGHT_S in the air, then fading to none
@@ -234,21 +313,28 @@ class LegSupport:
         fading = (self.airborne_s - LONGEST_FLIGHT_S) / FLIGHT_FADE_S
         return LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
 
-    def _leg_normal_forces(self, legs, contacts):
-        """(legs,) normal force, N, of each leg's sole contacts now."""
+    def _normal_forces(self, owners, contacts, count):
+        """(count,) normal force, N, of the contacts ``contacts`` (k,) summed by their
+        ``owners`` (k,): a leg's or a limb's index."""
         model, data = self.simulation.model, self.simulation.data
-        normals = np.zeros(len(self.legs))
-        for leg, contact in zip(legs, contacts):
+        normals = np.zeros(count)
+        for owner, contact in zip(owners, contacts):
             mujoco.mj_contactForce(model, data, int(contact), self._contact_force)
-            normals[leg] += self._contact_force[0]
+            normals[owner] += self._contact_force[0]
         return normals
 
-    def _add_pull(self, target, next_target, shares, soles, legs, contacts):
-        """Add to ``torque`` the stance legs' joint torques that push the body's centre of
-        mass horizontally toward the animation's (a PULL_HZ spring and damper on the body's
-        mass, times ``pull_share`` and the lag's gate): each leg its share of it, within
-        PULL_FRICTION_SHARE of its sole's normal force (measured only while the gate is
-        open), from the sole contacts ``legs`` (k,) and ``contacts`` (k,) of _ground_contacts."""
+    def _add_pull(self, target, next_target, supports, sole_contacts, limb_contacts):
+        """Add to ``torque`` the supports' joint torques that push the body's centre of mass
+        horizontally toward the animation's (a PULL_HZ spring and damper on the body's mass,
+        times ``pull_share`` and the lag's gate): each support its share of it, within
+        PULL_FRICTION_SHARE of its normal force (measured only while the gate is open).
+
+        Args:
+            supports: [(share, (point (3,), body id), dofs (n,), joints (n/3,))] of the legs
+                in stance, then the grounded limbs.
+            sole_contacts: (leg (k,), contact index (k,)) of the soles' contacts.
+            limb_contacts: (limb (j,), position (j, 3), contact index (j,)) of the limbs'.
+        """
         model, data = self.simulation.model, self.simulation.data
         frame_dt = self.simulation.ragdoll.frame_dt_s
         goal = self._body_fraction @ next_target.com_pos
@@ -262,7 +348,11 @@ class LegSupport:
                                        / PULL_GATE_WIDTH_M, 0.0, 1.0))
         if self.pull_gate <= 0.0:
             return
-        normals = self._leg_normal_forces(legs, contacts)
+        leg_normals = self._normal_forces(*sole_contacts, len(self.legs))
+        limb_normals = self._normal_forces(limb_contacts[0], limb_contacts[2], len(self.limbs))
+        normal_of = {id(self._leg_dofs[leg]): leg_normals[leg] for leg in range(len(self.legs))}
+        normal_of.update({id(self._limb_dofs[limb]): limb_normals[limb]
+                          for limb in range(len(self.limbs))})
         mujoco.mj_subtreeVel(model, data)
         offset = goal - com
         velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
@@ -270,18 +360,15 @@ class LegSupport:
         pull = self.pull_gate * self.pull_share * self.mass_kg * (
             omega**2 * offset + 2.0 * omega * velocity_error)
         pull[2] = 0.0
-        for leg, leg_share in enumerate(shares):
-            if leg_share <= 0.0:
-                continue
-            force = leg_share * pull
-            most = PULL_FRICTION_SHARE * normals[leg]
+        for share, (point, body), dofs, joints in supports:
+            force = share * pull
+            most = PULL_FRICTION_SHARE * normal_of[id(dofs)]
             size = float(np.linalg.norm(force))
             if size > most:
                 force *= most / size
-            point, sole = soles[leg]
-            mujoco.mj_jac(model, data, self._jacp, None, point, sole)
-            tau = -self._jacp[:, self._leg_dofs[leg]].T @ force
-            self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
+            mujoco.mj_jac(model, data, self._jacp, None, point, body)
+            tau = -self._jacp[:, dofs].T @ force
+            self.torque[joints] += tau.reshape(-1, 3)
 
     def _pelvis_torque(self, target, next_target):
         """(3,) world torque of the root pin's orientation servo at full strength and
@@ -324,6 +411,43 @@ class LegSupport:
             model.actuator_gainprm[spring, 0] = kp
             model.actuator_biasprm[spring, 0:3] = (push, -kp, -kv)
 
+    def _write_limbs(self, shares, mass):
+        """Set each limb support's vertical servo for its ``shares`` (limbs,) of the body:
+        turned to the world's vertical (its gear is in the pelvis site's frame), the legs'
+        spring stiffness and damping on that share of the body's mass, and a push that
+        carries that share of the weight of ``mass`` kg."""
+        model, data = self.simulation.model, self.simulation.data
+        down = -data.site_xmat[self._root_site].reshape(3, 3)[2]
+        omega = 2.0 * np.pi * LEG_SPRING_HZ
+        damping = 2.0 * LEG_SPRING_DAMPING_RATIO * omega
+        for actuator, gear, limb_share in zip(self._limb_actuators, self._limb_gear, shares):
+            kp, kv = limb_share * self.mass_kg * omega**2, limb_share * self.mass_kg * damping
+            model.actuator_gear[gear, :3] = down
+            model.actuator_gainprm[actuator, 0] = kp
+            model.actuator_biasprm[actuator, 0:3] = (limb_share * mass * cfg.GRAVITY_MS2,
+                                                     -kp, -kv)
+
+    @staticmethod
+    def _lever_shares(points, com):
+        """(n,) share of the weight of each support at ``points`` [(3,) or None], none for a
+        None: the shares, summing to 1, whose weighted mean of the points lies nearest
+        ``com`` (3,) horizontally (so the supports' pushes turn the body as little as they
+        can), kept near shares in inverse proportion to each point's distance from it (the
+        lever rule for two), negative ones dropped."""
+        used = [index for index, point in enumerate(points) if point is not None]
+        at = np.array([points[index][:2] for index in used])
+        nearness = 1.0 / np.maximum(np.linalg.norm(at - com[:2], axis=1), NEAREST_SUPPORT_M)
+        prior = nearness / nearness.sum()
+        count = len(used)
+        system = np.zeros((count + 1, count + 1))
+        system[:count, :count] = at @ at.T + NEAREST_SUPPORT_M**2 * np.eye(count)
+        system[:count, count] = system[count, :count] = 1.0
+        goal = np.append(at @ com[:2] + NEAREST_SUPPORT_M**2 * prior, 1.0)
+        solved = np.clip(np.linalg.lstsq(system, goal, rcond=None)[0][:count], 0.0, None)
+        shares = np.zeros(len(points))
+        shares[used] = solved / solved.sum() if solved.sum() > 0.0 else prior
+        return shares
+
     def _centre_of_mass(self):
         """(mass kg, centre of mass (3,)) of the body plus the load its hands carry."""
         simulation, data = self.simulation, self.simulation.data
@@ -353,6 +477,35 @@ def sole_geoms(ragdoll, body):
     """Geom ids that a foot or toe body stands on: its capsule, and a foot's heel sphere."""
     heel = ragdoll.heel_geoms.get(body)
     return [int(ragdoll.geoms[body])] + ([int(heel)] if heel is not None else [])
+
+
+def limb_support_bodies(layout):
+    """Layout body indices of the bodies besides the soles that can carry the body's weight
+    on the ground (hands, elbows, knees, hips, a back): those of LIMB_SUPPORT_ROLES in a
+    humanoid, none otherwise."""
+    if not layout.humanoid:
+        return []
+    return [body for body, role in enumerate(layout.roles)
+            if body > 0 and role in LIMB_SUPPORT_ROLES]
+
+
+def subtree(layout, body):
+    """(n,) layout body indices of ``body`` and every body below it."""
+    inside = np.zeros(len(layout.parents), dtype=bool)
+    inside[body] = True
+    for child in range(body + 1, len(layout.parents)):
+        inside[child] = layout.parents[child] >= 0 and inside[layout.parents[child]]
+    return np.flatnonzero(inside)
+
+
+def chain_joints(layout, body):
+    """(n,) joint indices (body - 1) from the pelvis's child down to layout body ``body``:
+    the joints a push at that body goes through to reach the pelvis."""
+    chain = []
+    while body > 0:
+        chain.append(body - 1)
+        body = int(layout.parents[body])
+    return np.array(chain[::-1], dtype=int)
 
 
 def find_legs(layout):
