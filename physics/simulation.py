@@ -5,7 +5,7 @@ import numpy as np
 from . import config as cfg
 from . import segments
 from .support import (ASSIST_SETTLE_PER_S, LEG_JOINT_DAMPING, LEG_JOINT_STIFFNESS,
-                      LEG_SPRING_LEAD_S, LegSupport, find_legs)
+                      LEG_SPRING_LEAD_S, GroundSupport, find_legs)
 from .transforms import (matrix_from_quat, quat_conjugate, quat_exp, quat_from_matrix,
                          quat_log, quat_multiply, quat_nlerp, rigid)
 from .targets import TargetPose, target_from_bodies, target_from_world
@@ -61,7 +61,7 @@ class Simulation:
         self.help_limit = None
         self._reach_m = None
         legs = find_legs(ragdoll.layout) if ragdoll.layout.humanoid else []
-        self.support = LegSupport(self, legs) if legs else None
+        self.support = GroundSupport(self, legs) if legs else None
         self.apply_gains(config)
 
     @property

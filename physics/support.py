@@ -39,6 +39,8 @@ collider the pin takes over (LOST_CONTACT_ASSIST) for as long as a flight lasts
 the get-ups need.
 """
 
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 
@@ -127,9 +129,29 @@ LEG_JOINT_STIFFNESS = 1.0 / 9.0
 LEG_JOINT_DAMPING = 1.0 / 3.0
 
 
-class LegSupport:
-    """The stance legs' share of the root's balance for one ragdoll: their springs' gains and
-    the joint torques that turn the pelvis, set once per animation frame.
+LEGS, LIMBS = "legs", "limbs"
+
+
+class PullingSupport(NamedTuple):
+    """One support the pull toward the animation goes through: its ``share`` of the pull,
+    where the ground holds it (``point`` (3,), on MuJoCo body ``body``), the joints between
+    it and the pelvis (``dofs`` (n,), ``joints`` (n/3,)), and whose it is (``kind`` LEGS or
+    LIMBS, ``index`` among them)."""
+
+    share: float
+    point: np.ndarray
+    body: int
+    dofs: np.ndarray
+    joints: np.ndarray
+    kind: str
+    index: int
+
+
+class GroundSupport:
+    """The share of the root's balance the ground carries for one ragdoll, through the stance
+    legs and the limbs on the ground: the legs' springs' and the limbs' servos' gains, and the
+    joint torques that turn the pelvis and pull the body along its path, set once per
+    animation frame.
 
     Args:
         simulation: physics.simulation.Simulation (its ragdoll has two legs with a foot).
@@ -261,7 +283,8 @@ class LegSupport:
         mass, com = self._centre_of_mass()
         soles = [self._sole_point(leg, legs, ranks, positions) for leg in range(len(self.legs))]
         if self.limb_stance.any():
-            shares = self._lever_shares([sole and sole[0] for sole in soles] + limb_points, com)
+            shares = lever_shares([None if sole is None else sole[0] for sole in soles]
+                                  + limb_points, com)
             leg_shares, limb_shares = shares[:len(self.legs)], shares[len(self.legs):]
         else:
             leg_shares = self._leg_shares(soles, com, stance)
@@ -269,12 +292,14 @@ class LegSupport:
         self._write_springs(leg_shares * self.share, mass)
         self._write_limbs(limb_shares * self.share, mass)
         if self.pull_share > 0.0:
-            supports = [(share, sole, self._leg_dofs[leg], self._leg_joints[leg])
-                        for leg, (share, sole) in enumerate(zip(leg_shares, soles)) if share > 0]
-            supports += [(share, (point, int(self.simulation.ragdoll.body_ids[self.limbs[limb]])),
-                          self._limb_dofs[limb], self._limb_joints[limb])
-                         for limb, (share, point) in enumerate(zip(limb_shares, limb_points))
-                         if share > 0]
+            ids = self.simulation.ragdoll.body_ids
+            supports = [PullingSupport(share, *soles[leg], self._leg_dofs[leg],
+                                       self._leg_joints[leg], LEGS, leg)
+                        for leg, share in enumerate(leg_shares) if share > 0]
+            supports += [PullingSupport(share, limb_points[limb], int(ids[self.limbs[limb]]),
+                                        self._limb_dofs[limb], self._limb_joints[limb], LIMBS,
+                                        limb)
+                         for limb, share in enumerate(limb_shares) if share > 0]
             self._add_pull(target, next_target, supports, (legs, contacts), limb_contacts)
         if self.turn_share <= 0.0:
             return self.torque
@@ -330,8 +355,7 @@ class LegSupport:
         PULL_FRICTION_SHARE of its normal force (measured only while the gate is open).
 
         Args:
-            supports: [(share, (point (3,), body id), dofs (n,), joints (n/3,))] of the legs
-                in stance, then the grounded limbs.
+            supports: [PullingSupport] of the legs in stance, then the grounded limbs.
             sole_contacts: (leg (k,), contact index (k,)) of the soles' contacts.
             limb_contacts: (limb (j,), position (j, 3), contact index (j,)) of the limbs'.
         """
@@ -348,11 +372,9 @@ class LegSupport:
                                        / PULL_GATE_WIDTH_M, 0.0, 1.0))
         if self.pull_gate <= 0.0:
             return
-        leg_normals = self._normal_forces(*sole_contacts, len(self.legs))
-        limb_normals = self._normal_forces(limb_contacts[0], limb_contacts[2], len(self.limbs))
-        normal_of = {id(self._leg_dofs[leg]): leg_normals[leg] for leg in range(len(self.legs))}
-        normal_of.update({id(self._limb_dofs[limb]): limb_normals[limb]
-                          for limb in range(len(self.limbs))})
+        normals = {LEGS: self._normal_forces(*sole_contacts, len(self.legs)),
+                   LIMBS: self._normal_forces(limb_contacts[0], limb_contacts[2],
+                                              len(self.limbs))}
         mujoco.mj_subtreeVel(model, data)
         offset = goal - com
         velocity_error = goal_velocity - data.subtree_linvel[self._root_body]
@@ -360,15 +382,15 @@ class LegSupport:
         pull = self.pull_gate * self.pull_share * self.mass_kg * (
             omega**2 * offset + 2.0 * omega * velocity_error)
         pull[2] = 0.0
-        for share, (point, body), dofs, joints in supports:
-            force = share * pull
-            most = PULL_FRICTION_SHARE * normal_of[id(dofs)]
+        for support in supports:
+            force = support.share * pull
+            most = PULL_FRICTION_SHARE * normals[support.kind][support.index]
             size = float(np.linalg.norm(force))
             if size > most:
                 force *= most / size
-            mujoco.mj_jac(model, data, self._jacp, None, point, body)
-            tau = -self._jacp[:, dofs].T @ force
-            self.torque[joints] += tau.reshape(-1, 3)
+            mujoco.mj_jac(model, data, self._jacp, None, support.point, support.body)
+            tau = -self._jacp[:, support.dofs].T @ force
+            self.torque[support.joints] += tau.reshape(-1, 3)
 
     def _pelvis_torque(self, target, next_target):
         """(3,) world torque of the root pin's orientation servo at full strength and
@@ -427,27 +449,6 @@ class LegSupport:
             model.actuator_biasprm[actuator, 0:3] = (limb_share * mass * cfg.GRAVITY_MS2,
                                                      -kp, -kv)
 
-    @staticmethod
-    def _lever_shares(points, com):
-        """(n,) share of the weight of each support at ``points`` [(3,) or None], none for a
-        None: the shares, summing to 1, whose weighted mean of the points lies nearest
-        ``com`` (3,) horizontally (so the supports' pushes turn the body as little as they
-        can), kept near shares in inverse proportion to each point's distance from it (the
-        lever rule for two), negative ones dropped."""
-        used = [index for index, point in enumerate(points) if point is not None]
-        at = np.array([points[index][:2] for index in used])
-        nearness = 1.0 / np.maximum(np.linalg.norm(at - com[:2], axis=1), NEAREST_SUPPORT_M)
-        prior = nearness / nearness.sum()
-        count = len(used)
-        system = np.zeros((count + 1, count + 1))
-        system[:count, :count] = at @ at.T + NEAREST_SUPPORT_M**2 * np.eye(count)
-        system[:count, count] = system[count, :count] = 1.0
-        goal = np.append(at @ com[:2] + NEAREST_SUPPORT_M**2 * prior, 1.0)
-        solved = np.clip(np.linalg.lstsq(system, goal, rcond=None)[0][:count], 0.0, None)
-        shares = np.zeros(len(points))
-        shares[used] = solved / solved.sum() if solved.sum() > 0.0 else prior
-        return shares
-
     def _centre_of_mass(self):
         """(mass kg, centre of mass (3,)) of the body plus the load its hands carry."""
         simulation, data = self.simulation, self.simulation.data
@@ -487,6 +488,27 @@ def limb_support_bodies(layout):
         return []
     return [body for body, role in enumerate(layout.roles)
             if body > 0 and role in LIMB_SUPPORT_ROLES]
+
+
+def lever_shares(points, com):
+    """(n,) share of the weight of each support at ``points`` [(3,) or None], none for a
+    None: the shares, summing to 1, whose weighted mean of the points lies nearest
+    ``com`` (3,) horizontally (so the supports' pushes turn the body as little as they
+    can), kept near shares in inverse proportion to each point's distance from it (the
+    lever rule for two), negative ones dropped."""
+    used = [index for index, point in enumerate(points) if point is not None]
+    at = np.array([points[index][:2] for index in used])
+    nearness = 1.0 / np.maximum(np.linalg.norm(at - com[:2], axis=1), NEAREST_SUPPORT_M)
+    prior = nearness / nearness.sum()
+    count = len(used)
+    system = np.zeros((count + 1, count + 1))
+    system[:count, :count] = at @ at.T + NEAREST_SUPPORT_M**2 * np.eye(count)
+    system[:count, count] = system[count, :count] = 1.0
+    goal = np.append(at @ com[:2] + NEAREST_SUPPORT_M**2 * prior, 1.0)
+    solved = np.clip(np.linalg.lstsq(system, goal, rcond=None)[0][:count], 0.0, None)
+    shares = np.zeros(len(points))
+    shares[used] = solved / solved.sum() if solved.sum() > 0.0 else prior
+    return shares
 
 
 def subtree(layout, body):

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from active_ragdoll.physics.config import GRAVITY_MS2
-from active_ragdoll.physics.support import LIMB_SUPPORT_ROLES, LegSupport, limb_support_bodies
+from active_ragdoll.physics.support import LIMB_SUPPORT_ROLES, lever_shares, limb_support_bodies
 from physics_helpers import standing_simulation
 
 
@@ -44,11 +44,11 @@ def test_every_limb_support_compiles_as_a_vertical_servo_from_the_pelvis():
 def test_the_supports_share_the_weight_so_their_mean_lies_under_the_centre_of_mass():
     com = np.array([0.25, 0.0, 0.9])
     hand, knee, foot = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), None
-    shares = LegSupport._lever_shares([hand, foot, knee], com)
+    shares = lever_shares([hand, foot, knee], com)
     np.testing.assert_allclose(shares, [0.75, 0.0, 0.25], atol=1e-3)
     triangle = [np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])]
-    shares = LegSupport._lever_shares(triangle, np.array([0.25, 0.25, 0.9]))
+    shares = lever_shares(triangle, np.array([0.25, 0.25, 0.9]))
     np.testing.assert_allclose(shares @ np.array(triangle)[:, :2], [0.25, 0.25], atol=2e-3)
     assert abs(shares.sum() - 1.0) < 1e-12 and (shares >= 0.0).all()
-    beyond = LegSupport._lever_shares([hand, knee], np.array([2.0, 0.0, 0.9]))
+    beyond = lever_shares([hand, knee], np.array([2.0, 0.0, 0.9]))
     np.testing.assert_allclose(beyond, [0.0, 1.0], err_msg="a centre of mass past the knee")
