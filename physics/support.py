@@ -34,8 +34,8 @@ touch the ground:
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more; with a limb down, the shares put the supports' mean under the
 centre of mass. While nothing of the body touches the ground or a
-collider the pin takes over (LOST_CONTACT_ASSIST) for as long as a flight lasts
-(LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
+collider, and the animation has no foot still, the pin takes over (LOST_CONTACT_ASSIST) for as
+long as a flight lasts (LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
 the get-ups need.
 """
 
@@ -60,6 +60,14 @@ LOST_CONTACT_ASSIST = 0.5
 # 0.52, the dances' by a fifth (docs/DESIGN.md, "Motion capture").
 LONGEST_FLIGHT_S = 0.15
 FLIGHT_FADE_S = 0.1
+# Nor does it take over while the animation has a foot still (a foot or toe body's centre of
+# mass moving less than this horizontally over the frame: the planted-foot detection's own
+# speed, physics/feet/planted_feet.py): a body off the ground then bounced off a heel strike,
+# and comes down onto that foot by itself. Only the animation's own flights (a run's, a
+# jump's, where both feet move) and a foot that missed its step are held. Those bounces made
+# most of the walks' pin force: on the corpus walk 34 of its 152 frames, 62% of the mean
+# (docs/DESIGN.md, "Motion capture").
+ANIMATED_STILL_STEP_M = 0.01
 # How fast the pin's share falls back to the assist once a sole touches again (per second):
 # at once, it would drop the body the moment a toe grazes the ground.
 ASSIST_SETTLE_PER_S = 10.0
@@ -184,6 +192,9 @@ class GroundSupport:
                 self._sole_owner[geoms] = index
                 self._sole_rank[geoms] = rank
         self.feet = np.array([leg["foot"] for leg in legs], dtype=int)
+        self._soles = np.array([leg[role] for leg in legs for role in ("foot", "toe")
+                                if role in leg], dtype=int)
+        self.animation_planted = False
         self._springs = ragdoll.leg_springs
         # The other bodies that carry on the ground (physics.model_builder.limb_support_bodies):
         # their vertical servos, capsule geoms, chains of joints up to the pelvis.
@@ -265,6 +276,9 @@ class GroundSupport:
             target, next_target: one-frame TargetPoses the frame tracks from and to.
         """
         self.torque[:] = 0.0
+        steps = (next_target.com_pos[self._soles, :2] - target.com_pos[self._soles, :2])
+        self.animation_planted = bool((np.linalg.norm(steps, axis=1)
+                                       < ANIMATED_STILL_STEP_M).any())
         (legs, ranks, positions, contacts), limb_contacts = self._ground_contacts()
         self.airborne_s = 0.0 if self.touching else (
             self.airborne_s + self.simulation.ragdoll.frame_dt_s)

@@ -11,7 +11,9 @@ import pytest
 from active_ragdoll.physics import RagdollConfig, Simulation, build_model, plan_bodies
 from active_ragdoll.physics import TargetPose, target_from_world
 from active_ragdoll.physics.config import GRAVITY_MS2
-from active_ragdoll.physics.support import FLIGHT_FADE_S, LONGEST_FLIGHT_S, LOST_CONTACT_ASSIST
+from active_ragdoll.physics.feet.planted_feet import PLANTED_SPEED_M_PER_FRAME
+from active_ragdoll.physics.support import (ANIMATED_STILL_STEP_M, FLIGHT_FADE_S,
+                                            LONGEST_FLIGHT_S, LOST_CONTACT_ASSIST)
 from active_ragdoll.physics.tracking import TrackingLog
 from humanoid_data import make_skeleton
 from physics_helpers import FPS, standing_simulation
@@ -85,27 +87,49 @@ def test_a_body_lying_on_the_floor_is_touching_so_the_pin_keeps_only_the_assist(
     assert simulation._root_assist == pytest.approx(config.assist)
 
 
-def test_a_body_held_in_the_air_by_the_pin_is_let_down_after_a_flights_length():
-    """An animation that floats 30 cm above the floor: the pin takes over while nothing
-    touches, for as long as a flight lasts (LONGEST_FLIGHT_S), then lets go, and the body
-    comes down and stands on the floor with the pin back at the assist. Measured: down at
-    0.42 s; held at LOST_CONTACT_ASSIST it sank 1 cm per frame and touched at 1.04 s."""
+def floating_run(shift_per_frame_m):
+    """(assist per frame, touching per frame, times s) of the test humanoid animated standing
+    30 cm above the floor, moved by ``shift_per_frame_m`` (3,) each frame, for 2 s."""
     config = RagdollConfig()
     simulation, rest = standing_simulation(config)
     lift = np.array([0.0, 0.0, 0.3])
-    floating = TargetPose(rest.joint_quat.copy(), rest.root_pos + lift, rest.root_quat.copy(),
-                          rest.com_pos + lift)
-    simulation.reset(1, floating)
+
+    def floating(frame):
+        move = lift + frame * np.asarray(shift_per_frame_m)
+        return TargetPose(rest.joint_quat.copy(), rest.root_pos + move, rest.root_quat.copy(),
+                          rest.com_pos + move)
+
+    simulation.reset(1, floating(0))
     held, touched = [], []
-    for _ in range(2 * FPS):
-        simulation.step_frame(floating, floating)
+    for frame in range(2 * FPS):
+        simulation.step_frame(floating(frame), floating(frame + 1))
         held.append(simulation._root_assist)
         touched.append(simulation.support.touching)
-    frames = np.arange(1, len(held) + 1) / FPS
+    return held, touched, np.arange(1, len(held) + 1) / FPS, config
+
+
+def test_a_body_in_an_animated_flight_is_held_by_the_pin_for_a_flights_length():
+    """An animation that floats 30 cm above the floor, moving on at 1 m/s (its feet move, as in
+    a run's flight): the pin takes over while nothing touches, for as long as a flight lasts
+    (LONGEST_FLIGHT_S), then lets go, and the body comes down onto the floor with the pin back
+    at the assist. Measured: down at 0.46 s; held at LOST_CONTACT_ASSIST it sank 1 cm per
+    frame and touched at 1.04 s."""
+    held, touched, times, config = floating_run([1.0 / FPS, 0.0, 0.0])
     assert max(held) == pytest.approx(LOST_CONTACT_ASSIST), "the pin takes over at first"
     assert not any(touched[:int(LONGEST_FLIGHT_S * FPS)]), "in the air"
     assert any(touched), "it comes down"
-    first_touch = frames[touched.index(True)]
-    assert first_touch < LONGEST_FLIGHT_S + FLIGHT_FADE_S + 0.25
+    assert times[touched.index(True)] < LONGEST_FLIGHT_S + FLIGHT_FADE_S + 0.25
     assert all(touched[-FPS // 2:]), "and stays down"
     assert held[-1] == pytest.approx(config.assist)
+
+
+def test_a_body_whose_animation_stands_still_in_the_air_is_not_held():
+    """The same animation standing still: its feet do not move, so the body is off the ground
+    for no flight of the animation's (a bounce, a foot that has not come down yet) and the pin
+    keeps its assist: the body falls the 30 cm at once (free fall 0.25 s; measured 0.33 s, the
+    assist's spring pulling it back toward the animation)."""
+    assert ANIMATED_STILL_STEP_M == PLANTED_SPEED_M_PER_FRAME, "still as a planted foot"
+    held, touched, times, config = floating_run([0.0, 0.0, 0.0])
+    assert max(held) == pytest.approx(config.assist), "the pin never takes over"
+    assert times[touched.index(True)] < 0.4, "it falls at once"
+    assert all(touched[-FPS // 2:]), "and stays down"
