@@ -33,10 +33,10 @@ touch the ground:
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more; with a limb down, the shares put the supports' mean under the
-centre of mass. While nothing of the body touches the ground or a
-collider, and the animation has no foot still, the pin takes over (LOST_CONTACT_ASSIST) for as
-long as a flight lasts (LONGEST_FLIGHT_S); hands, knees or a back on the ground count as touching, as the crawl and
-the get-ups need.
+centre of mass. While nothing of the body touches the ground or a collider, and no foot of
+the animation is still (a flight of its own), the pin takes over (LOST_CONTACT_ASSIST) for
+as long as a flight lasts (LONGEST_FLIGHT_S); hands, knees or a back on the ground count as
+touching, as the crawl and the get-ups need.
 """
 
 from typing import NamedTuple

@@ -148,10 +148,10 @@ def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
         assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip 2-7x the capture's own; on "
-                   "the walk 30% of the animation's planted foot-frames have the baked foot "
-                   "off the ground (it lifts early or lands late), and those slip 2-3 cm per "
-                   "frame against 0.2-0.3 where it touches")
+@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 13x the capture's "
+                   "own; on the walk 30% of the animation's planted foot-frames have the baked "
+                   "foot off the ground (it lifts early or lands late), and those slip 2-3 cm "
+                   "per frame against 0.2-0.3 where it touches")
 def test_planted_feet_slip_at_most_twice_the_captures_own(reports):
     for report in reports.values():
         feet = report["feet"]
