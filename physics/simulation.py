@@ -319,8 +319,7 @@ class Simulation:
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return
-            held = self.support.touching or self.support.animation_planted
-            wanted = self.config.assist if held else max(
+            wanted = self.config.assist if self.support.touching else max(
                 self.config.assist, self.support.lost_contact_assist())
             settle = ASSIST_SETTLE_PER_S * self.ragdoll.frame_dt_s
             self.write_root_pin(max(wanted, self._root_assist - settle))

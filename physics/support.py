@@ -33,10 +33,11 @@ touch the ground:
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more; with a limb down, the shares put the supports' mean under the
-centre of mass. While nothing of the body touches the ground or a collider, and no foot of
-the animation is still (a flight of its own), the pin takes over (LOST_CONTACT_ASSIST) for
-as long as a flight lasts (LONGEST_FLIGHT_S); hands, knees or a back on the ground count as
-touching, as the crawl and the get-ups need.
+centre of mass. While nothing of the body touches the ground or a collider the pin takes
+over (LOST_CONTACT_ASSIST) for as long as a flight lasts (LONGEST_FLIGHT_S), less of it
+(BOUNCE_TAKE_OVER) while a foot of the animation is still (a bounce, not a flight of its
+own); hands, knees or a back on the ground count as touching, as the crawl and the get-ups
+need.
 """
 
 from typing import NamedTuple
@@ -60,14 +61,17 @@ LOST_CONTACT_ASSIST = 0.5
 # 0.52, the dances' by a fifth (docs/DESIGN.md, "Motion capture").
 LONGEST_FLIGHT_S = 0.15
 FLIGHT_FADE_S = 0.1
-# Nor does it take over while the animation has a foot still (a foot or toe body's centre of
-# mass moving less than this horizontally over the frame: the planted-foot detection's own
-# speed, physics/feet/planted_feet.py): a body off the ground then bounced off a heel strike,
-# and comes down onto that foot by itself. Only the animation's own flights (a run's, a
-# jump's, where both feet move) and a foot that missed its step are held. Those bounces made
-# most of the walks' pin force: on the corpus walk 34 of its 152 frames, 62% of the mean
-# (docs/DESIGN.md, "Motion capture").
+# While the animation has a foot still (a foot or toe body's centre of mass moving less than
+# ANIMATED_STILL_STEP_M horizontally over the frame: the planted-foot detection's own speed,
+# physics/feet/planted_feet.py), a body off the ground has bounced off a heel strike and
+# comes down onto that foot by itself: the pin takes over only BOUNCE_TAKE_OVER of its share
+# then. The animation's own flights (a run's, a jump's, where both feet move) and a foot that
+# missed its step keep it all. The bounces made most of the walks' pin force (on the corpus
+# walk 34 of its 152 frames, 62% of the mean); with no take-over in them at all, a walk at
+# the top gains (kp 100000, kd 10000), whose stiff joints kick the body into hops, left its
+# path by 27 and 21 cm (6 and 9 before), at 0.3 by 11 and 8 (docs/DESIGN.md, "Motion capture").
 ANIMATED_STILL_STEP_M = 0.01
+BOUNCE_TAKE_OVER = 0.3
 # How fast the pin's share falls back to the assist once a sole touches again (per second):
 # at once, it would drop the body the moment a toe grazes the ground.
 ASSIST_SETTLE_PER_S = 10.0
@@ -348,9 +352,11 @@ class GroundSupport:
     def lost_contact_assist(self):
         """The root pin's share (0..1) while nothing of the body touches the ground or a
         collider: LOST_CONTACT_ASSIST for LONGEST_FLIGHT_S in the air, then fading to none
-        over FLIGHT_FADE_S (the caller keeps at least the assist)."""
+        over FLIGHT_FADE_S (the caller keeps at least the assist); BOUNCE_TAKE_OVER of that
+        while the animation has a foot still."""
         fading = (self.airborne_s - LONGEST_FLIGHT_S) / FLIGHT_FADE_S
-        return LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
+        bounce = BOUNCE_TAKE_OVER if self.animation_planted else 1.0
+        return bounce * LOST_CONTACT_ASSIST * float(np.clip(1.0 - fading, 0.0, 1.0))
 
     def _normal_forces(self, owners, contacts, count):
         """(count,) normal force, N, of the contacts ``contacts`` (k,) summed by their

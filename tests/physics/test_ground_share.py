@@ -12,8 +12,9 @@ from active_ragdoll.physics import RagdollConfig, Simulation, build_model, plan_
 from active_ragdoll.physics import TargetPose, target_from_world
 from active_ragdoll.physics.config import GRAVITY_MS2
 from active_ragdoll.physics.feet.planted_feet import PLANTED_SPEED_M_PER_FRAME
-from active_ragdoll.physics.support import (ANIMATED_STILL_STEP_M, FLIGHT_FADE_S,
-                                            LONGEST_FLIGHT_S, LOST_CONTACT_ASSIST)
+from active_ragdoll.physics.support import (ANIMATED_STILL_STEP_M, BOUNCE_TAKE_OVER,
+                                            FLIGHT_FADE_S, LONGEST_FLIGHT_S,
+                                            LOST_CONTACT_ASSIST)
 from active_ragdoll.physics.tracking import TrackingLog
 from humanoid_data import make_skeleton
 from physics_helpers import FPS, standing_simulation
@@ -123,13 +124,15 @@ def test_a_body_in_an_animated_flight_is_held_by_the_pin_for_a_flights_length():
     assert held[-1] == pytest.approx(config.assist)
 
 
-def test_a_body_whose_animation_stands_still_in_the_air_is_not_held():
+def test_a_body_whose_animation_stands_still_in_the_air_is_held_less():
     """The same animation standing still: its feet do not move, so the body is off the ground
-    for no flight of the animation's (a bounce, a foot that has not come down yet) and the pin
-    keeps its assist: the body falls the 30 cm at once (free fall 0.25 s; measured 0.33 s, the
-    assist's spring pulling it back toward the animation)."""
+    in no flight of the animation's (a bounce, a foot that has not come down yet), and the pin
+    takes over only BOUNCE_TAKE_OVER of its share: the body comes down sooner than in the
+    flight above. Measured: down at 0.33 s (0.46 in the animated flight; free fall 0.25)."""
     assert ANIMATED_STILL_STEP_M == PLANTED_SPEED_M_PER_FRAME, "still as a planted foot"
     held, touched, times, config = floating_run([0.0, 0.0, 0.0])
-    assert max(held) == pytest.approx(config.assist), "the pin never takes over"
-    assert times[touched.index(True)] < 0.4, "it falls at once"
+    assert max(held) == pytest.approx(BOUNCE_TAKE_OVER * LOST_CONTACT_ASSIST)
+    _, flying, flight_times, _ = floating_run([1.0 / FPS, 0.0, 0.0])
+    assert times[touched.index(True)] < flight_times[flying.index(True)], "down sooner"
     assert all(touched[-FPS // 2:]), "and stays down"
+    assert held[-1] == pytest.approx(config.assist)
