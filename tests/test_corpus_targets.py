@@ -96,15 +96,16 @@ def test_no_clip_needs_more_pin_than_before(reports):
 
 @pytest.mark.xfail(strict=True, reason="issue 24: the leg pull pitches the body (a horizontal "
                    "ground force below its centre of mass) and the pin's orientation servo "
-                   "takes the moment: turn left1's pin torque is 211 N*m against 168")
+                   "takes the moment: turn left1's pin torque is 209 N*m against 168")
 def test_the_walks_need_less_pin_torque_than_before(reports):
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
 
 
 def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
-    """Without the pull the walks fall 15-25 cm behind; pushed by the feet, 4-11 cm, for no
-    more of the pin's force (within 0.01 of the weight: turn left1 0.237 against 0.234)."""
+    """Without the pull the walks fall 15-25 cm behind; pushed by the feet, 4-12 cm, for no
+    more of the pin's force (within 0.01 of the weight: the pull's gain in pin force went
+    with the bounces the pin no longer holds)."""
     for clip, report in reports.items():
         if clip not in unpulled:
             continue
@@ -115,9 +116,9 @@ def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
     assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: turn left1 is 10.7 cm behind its animation on "
-                   "average, the walk 5.0 cm (the friction-limited push of the feet does not make "
-                   "up all a stride loses)")
+@pytest.mark.xfail(strict=True, reason="issue 24: turn left1 is 11.7 cm behind its animation on "
+                   "average, the forward walk 5.8 cm (the friction-limited push of the feet does "
+                   "not make up all a stride loses)")
 def test_every_walk_follows_within_5_cm(reports):
     for clip in WALKS:
         assert reports[clip]["pelvis"]["mean_error_cm"] <= 5.0, clip
@@ -132,7 +133,7 @@ def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(s
             assert report["fall_frame"] is not None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.17-0.34 of the weight "
+@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.18-0.34 of the weight "
                    "(its assist's spring, stretched by the pelvis's lag and sag; the crawl's "
                    "animated hands never reach the ground)")
 def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
@@ -140,8 +141,8 @@ def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert np.median([pin(report) for report in reports.values()]) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: turn left1, the crawl and dance_b are 8-11 "
-                   "cm from their animation")
+@pytest.mark.xfail(strict=True, reason="issue 24: turn left1, the crawl, dance_b and the forward "
+                   "walk are 6-12 cm from their animation")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
