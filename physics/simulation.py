@@ -401,19 +401,17 @@ class Simulation:
             pins = self.ragdoll.pin_bodies
             rows[..., self._pin_ctrl] = com[..., pins, :] + lead[..., pins, :]
         if self.support is not None:
-            feet = self.support.feet
-            length = np.linalg.norm(com[..., feet, :] - com[..., :1, :], axis=-1)
-            change = np.linalg.norm(next_target.com_pos[..., feet, :]
-                                    - next_target.com_pos[..., :1, :], axis=-1) - np.linalg.norm(
-                target.com_pos[..., feet, :] - target.com_pos[..., :1, :], axis=-1)
-            rows[..., self._leg_ctrl] = length + (LEG_SPRING_LEAD_S / frame_dt) * change[
-                ..., None, :]
-            limbs = self.support.limbs
-            height = com[..., :1, 2] - com[..., limbs, 2]
-            change = ((next_target.com_pos[..., :1, 2] - next_target.com_pos[..., limbs, 2])
-                      - (target.com_pos[..., :1, 2] - target.com_pos[..., limbs, 2]))
-            rows[..., self._limb_ctrl] = height + (LEG_SPRING_LEAD_S / frame_dt) * change[
-                ..., None, :]
+            feet, limbs = self.support.feet, self.support.limbs
+
+            def led(measure):
+                """``measure`` of the centres of mass at each substep, led by the supports'
+                lead times its change over the frame."""
+                change = measure(next_target.com_pos) - measure(target.com_pos)
+                return measure(com) + (LEG_SPRING_LEAD_S / frame_dt) * change[..., None, :]
+
+            rows[..., self._leg_ctrl] = led(lambda at: np.linalg.norm(
+                at[..., feet, :] - at[..., :1, :], axis=-1))
+            rows[..., self._limb_ctrl] = led(lambda at: at[..., :1, 2] - at[..., limbs, 2])
         return rows
 
     def step_controls(self, rows, after_substep=None):

@@ -178,30 +178,30 @@ class GroundSupport:
         self._root_site = model.site(f"{ragdoll.prefix}{ragdoll.layout.names[0]}_legs").id
         self._root_dof = ragdoll.root_dof_adr
         self.mass_kg = float(model.body_mass[ragdoll.body_ids].sum())
-        # Each leg's joint dofs and joint indices, thigh to toe.
-        self._leg_dofs = [np.concatenate([ragdoll.joint_dof_adr[leg[role] - 1] + np.arange(3)
-                                          for role in LEG_ROLES if role in leg]) for leg in legs]
+        # Each leg's joint indices and dofs, thigh to toe.
         self._leg_joints = [np.array([leg[role] - 1 for role in LEG_ROLES if role in leg])
                             for leg in legs]
+        self._leg_dofs = [joint_dofs(ragdoll, joints) for joints in self._leg_joints]
         self.leg_joints = np.concatenate(self._leg_joints)
         # Each sole geom's leg, and its rank: 0 on the foot (capsule, heel), 1 on the toe.
         self._sole_owner = np.full(model.ngeom, -1)
         self._sole_rank = np.zeros(model.ngeom, dtype=int)
         self._sole_body = []
+        soles = []
         for index, leg in enumerate(legs):
             roles = [role for role in ("foot", "toe") if role in leg]
+            soles += [leg[role] for role in roles]
             self._sole_body.append([int(ragdoll.body_ids[leg[role]]) for role in roles])
             for rank, role in enumerate(roles):
                 geoms = sole_geoms(ragdoll, leg[role])
                 self._sole_owner[geoms] = index
                 self._sole_rank[geoms] = rank
         self.feet = np.array([leg["foot"] for leg in legs], dtype=int)
-        self._soles = np.array([leg[role] for leg in legs for role in ("foot", "toe")
-                                if role in leg], dtype=int)
+        self._soles = np.array(soles, dtype=int)
         self.animation_planted = False
         self._springs = ragdoll.leg_springs
-        # The other bodies that carry on the ground (physics.model_builder.limb_support_bodies):
-        # their vertical servos, capsule geoms, chains of joints up to the pelvis.
+        # The other bodies that carry on the ground (limb_support_bodies): their vertical
+        # servos, capsule geoms, chains of joints up to the pelvis.
         self.limbs = np.array(limb_support_bodies(ragdoll.layout), dtype=int)
         self._limb_actuators = ragdoll.limb_supports
         self._limb_gear = model.actuator_outadr[ragdoll.limb_supports]
@@ -211,8 +211,7 @@ class GroundSupport:
         self._radius = ragdoll.layout.radii_m
         self._limb_subtrees = [subtree(ragdoll.layout, body) for body in self.limbs]
         self._limb_joints = [chain_joints(ragdoll.layout, body) for body in self.limbs]
-        self._limb_dofs = [np.concatenate([ragdoll.joint_dof_adr[j] + np.arange(3)
-                                           for j in joints]) for joints in self._limb_joints]
+        self._limb_dofs = [joint_dofs(ragdoll, joints) for joints in self._limb_joints]
         self.limb_stance = np.zeros(len(self.limbs), dtype=bool)
         self._jacr = np.zeros((3, model.nv))
         self._jacp = np.zeros((3, model.nv))
@@ -439,19 +438,15 @@ class GroundSupport:
         """Set each leg's axial spring for its ``shares`` (legs,) of the body: the root pin's
         stiffness and damping on that share of the body's mass, and a push that carries that
         share of the weight of ``mass`` kg (body and carried load) along the leg."""
-        model, data = self.simulation.model, self.simulation.data
+        data = self.simulation.data
         pelvis = data.site_xpos[self._root_site]
-        omega = 2.0 * np.pi * LEG_SPRING_HZ
-        damping = 2.0 * LEG_SPRING_DAMPING_RATIO * omega
         for leg, (spring, leg_share) in enumerate(zip(self._springs, shares)):
-            kp, kv = leg_share * self.mass_kg * omega**2, leg_share * self.mass_kg * damping
             push = 0.0
             if leg_share > 0.0:
                 line = pelvis - data.site_xpos[self._foot_sites[leg]]
                 upright = max(line[2] / max(np.linalg.norm(line), 1e-6), MIN_LEG_UPRIGHT)
                 push = leg_share * mass * cfg.GRAVITY_MS2 / upright
-            model.actuator_gainprm[spring, 0] = kp
-            model.actuator_biasprm[spring, 0:3] = (push, -kp, -kv)
+            self._write_servo(spring, leg_share, push)
 
     def _write_limbs(self, shares, mass):
         """Set each limb support's vertical servo for its ``shares`` (limbs,) of the body:
@@ -460,14 +455,20 @@ class GroundSupport:
         carries that share of the weight of ``mass`` kg."""
         model, data = self.simulation.model, self.simulation.data
         down = -data.site_xmat[self._root_site].reshape(3, 3)[2]
+        for actuator, gear, limb_share in zip(self._limb_actuators, self._limb_gear, shares):
+            model.actuator_gear[gear, :3] = down
+            self._write_servo(actuator, limb_share, limb_share * mass * cfg.GRAVITY_MS2)
+
+    def _write_servo(self, actuator, share, push):
+        """Give a support's servo (a leg spring or a limb's) the stiffness and damping of a
+        LEG_SPRING_HZ, LEG_SPRING_DAMPING_RATIO spring on ``share`` of the body's mass, and a
+        constant ``push``, N."""
         omega = 2.0 * np.pi * LEG_SPRING_HZ
         damping = 2.0 * LEG_SPRING_DAMPING_RATIO * omega
-        for actuator, gear, limb_share in zip(self._limb_actuators, self._limb_gear, shares):
-            kp, kv = limb_share * self.mass_kg * omega**2, limb_share * self.mass_kg * damping
-            model.actuator_gear[gear, :3] = down
-            model.actuator_gainprm[actuator, 0] = kp
-            model.actuator_biasprm[actuator, 0:3] = (limb_share * mass * cfg.GRAVITY_MS2,
-                                                     -kp, -kv)
+        kp, kv = share * self.mass_kg * omega**2, share * self.mass_kg * damping
+        model = self.simulation.model
+        model.actuator_gainprm[actuator, 0] = kp
+        model.actuator_biasprm[actuator, 0:3] = (push, -kp, -kv)
 
     def _centre_of_mass(self):
         """(mass kg, centre of mass (3,)) of the body plus the load its hands carry."""
@@ -538,6 +539,11 @@ def subtree(layout, body):
     for child in range(body + 1, len(layout.parents)):
         inside[child] = layout.parents[child] >= 0 and inside[layout.parents[child]]
     return np.flatnonzero(inside)
+
+
+def joint_dofs(ragdoll, joints):
+    """(3n,) dof addresses of the ball joints ``joints`` (n,) (joint index: body - 1)."""
+    return np.concatenate([ragdoll.joint_dof_adr[joint] + np.arange(3) for joint in joints])
 
 
 def chain_joints(layout, body):
