@@ -43,8 +43,8 @@ def test_two_characters_bake_together_and_collide():
     # The walker runs into the bystander, which is pushed well off the spot it holds; the
     # walker's toe catches the bystander's shin, and it stumbles and is held back off its
     # walk: both only after they touch. Held back, the walker is pushed on by its own feet
-    # (the leg pull) and falls over the bystander (frame 83), which goes down under it (frame
-    # 92); without the pull the walker only stumbled, to 60% of its height, and the
+    # (the leg pull) and falls over the bystander (frame 78), which goes down under it (frame
+    # 96); without the pull the walker only stumbled, to 60% of its height, and the
     # bystander stood. The bystander never falls before the walker does.
     first_touch = min(impact["frame"] for impact in walker_report["impacts"])
     for report, pushed in ((walker_report, 0.2), (bystander_report, 0.2)):
