@@ -312,10 +312,14 @@ class Simulation:
 
     def add_leg_support(self, rows, target, next_target):
         """Set the stance legs' springs for the coming frame from the state now, add their
-        joint torques to its control ``rows`` (substeps, nu), and set the root pin's share of
-        the balance; see physics.support."""
+        joint torques to its control ``rows`` (substeps, nu), turn the swing legs' hip targets
+        by the pelvis's tilt error, and set the root pin's share of the balance; see
+        physics.support."""
         if self.legs_carry:
             rows[:, self._motor_ctrl] += self.support.update(target, next_target)
+            for joint, turn in self.support.swing_hip_turns(target):
+                hip = self._joint_ctrl[joint]
+                rows[:, hip] = quat_multiply(turn, rows[:, hip])
             if self.help_limit is not None:
                 self.write_root_pin(self.help_limit)
                 return

@@ -31,6 +31,14 @@ touch the ground:
   and the pin's held share lift the body there, and the limbs' push on top of them popped a
   generated Rigify rig's pelvis up at 1.58 m/s (1.41 without).
 
+- **the swing legs' tilt**: a leg off the ground swings as the animation's does in the world,
+  not relative to a pelvis that has tilted away from the animation's (``swing_hip_turns``):
+  its hip's target is turned by the pelvis's tilt error, in the pelvis's own heading. A
+  pelvis pitched back by the pull swung the landing foot ahead with it, the heel strike
+  braked the body, and it fell further behind (the controllers of Yin, Loken and van de
+  Panne, "SIMBICON: simple biped locomotion control", SIGGRAPH 2007, hold the swing hip in
+  the world frame for this reason).
+
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more; with a limb down, the shares put the supports' mean under the
 centre of mass. While nothing of the body touches the ground or a collider the pin takes
@@ -48,6 +56,7 @@ import numpy as np
 from . import config as cfg
 from .environment import ENVIRONMENT_GROUP
 from .segments import bone_side
+from .transforms import quat_conjugate, quat_multiply
 
 # The root pin's share while no sole touches the ground (a flight phase, a foot that missed
 # its step): the legs cannot hold the body then. Half of the old pin: the full pin (1)
@@ -330,6 +339,30 @@ class GroundSupport:
             self.torque[self._leg_joints[leg]] += tau.reshape(-1, 3)
         return self.torque
 
+    def swing_hip_turns(self, target):
+        """[(hip joint index, unit quaternion (4,))] for each leg off the ground: the turn to
+        put before its hip's target (in the hip's parent frame) so that its thigh has the
+        animation's tilt in the world, at the pelvis's real heading (``heading_tilt``). None
+        while the legs carry nothing (a limp body) or during a get-up, whose pelvis lies far
+        from its target on purpose.
+
+        Args:
+            target: one-frame TargetPoses at the frame's start.
+        """
+        if self.share <= 0.0 or self.simulation.help_limit is not None:
+            return []
+        model, data = self.simulation.model, self.simulation.data
+        ids = self.simulation.ragdoll.body_ids
+        tilt = heading_tilt(data.xquat[self._root_body], target.root_quat)
+        turns = []
+        for leg, standing in zip(self.legs, self.stance):
+            if standing:
+                continue
+            rest = model.body_quat[ids[leg["thigh"]]]
+            turns.append((leg["thigh"] - 1,
+                          quat_multiply(quat_conjugate(rest), quat_multiply(tilt, rest))))
+        return turns
+
     def _grounded_limbs(self, next_target, limbs, positions):
         """[(mean contact point (3,)) or None] per limb support body: the point where it
         touches the ground now, where the animation has it, or a body below it on its limb
@@ -493,6 +526,22 @@ class GroundSupport:
                 np.clip((com[:2] - first) @ between / length, 0.0, 1.0))
             shares = np.array([1.0 - along, along])
         return shares
+
+
+def heading_tilt(actual, wanted):
+    """(4,) unit quaternion in ``actual``'s own frame that gives it ``wanted``'s tilt from
+    the world's vertical (Z) and keeps its heading: ``actual * heading_tilt(actual, wanted)``
+    is ``wanted`` turned about the vertical by the heading between them (a swing-twist
+    split of the world rotation from ``actual`` to ``wanted``).
+
+    Args:
+        actual, wanted: (4,) unit quaternions (w, x, y, z), body to world.
+    """
+    world = quat_multiply(wanted, quat_conjugate(actual))
+    twist = np.array([world[0], 0.0, 0.0, world[3]])
+    size = float(np.linalg.norm(twist))
+    tilt = world if size < 1e-9 else quat_multiply(quat_conjugate(twist / size), world)
+    return quat_multiply(quat_conjugate(actual), quat_multiply(tilt, actual))
 
 
 def sole_geoms(ragdoll, body):

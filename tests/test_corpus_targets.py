@@ -94,31 +94,30 @@ def test_no_clip_needs_more_pin_than_before(reports):
         assert pin(report) <= BEFORE[clip][0] + 0.03, clip
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the leg pull pitches the body (a horizontal "
-                   "ground force below its centre of mass) and the pin's orientation servo "
-                   "takes the moment: turn left1's pin torque is 209 N*m against 168")
 def test_the_walks_need_less_pin_torque_than_before(reports):
+    """The leg pull pitches the body back (a horizontal ground force below its centre of
+    mass) and the pin's orientation servo takes the moment; with the swing legs at the
+    animation's world tilt the body keeps up with less pull: turn left1 99 N*m (168 before,
+    209 with the pull alone)."""
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
 
 
 def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
-    """Without the pull the walks fall 15-25 cm behind; pushed by the feet, 4-12 cm, for no
-    more of the pin's force (within 0.01 of the weight: the pull's gain in pin force went
-    with the bounces the pin no longer holds)."""
+    """Without the pull the walks fall 4-7 cm behind (15-25 cm before the swing legs kept
+    the animation's world tilt); pushed by the feet, 3-4 cm, for no more of the pin's force
+    (within 0.01 of the weight: the pull's gain in pin force went with the bounces the pin
+    no longer holds)."""
     for clip, report in reports.items():
         if clip not in unpulled:
             continue
         error = report["pelvis"]["mean_error_cm"]
-        assert error <= 0.7 * unpulled[clip]["pelvis"]["mean_error_cm"], clip
+        assert error <= unpulled[clip]["pelvis"]["mean_error_cm"] - 0.5, clip
         assert pin(report) <= pin(unpulled[clip]) + 0.01, clip
         assert report["tracking"]["mean_joint_error_rad"] <= 0.05, clip
     assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: turn left1 is 11.7 cm behind its animation on "
-                   "average, the forward walk 5.8 cm (the friction-limited push of the feet does "
-                   "not make up all a stride loses)")
 def test_every_walk_follows_within_5_cm(reports):
     for clip in WALKS:
         assert reports[clip]["pelvis"]["mean_error_cm"] <= 5.0, clip
@@ -133,26 +132,26 @@ def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(s
             assert report["fall_frame"] is not None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.18-0.34 of the weight "
+@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.17-0.51 of the weight "
                    "(its assist's spring, stretched by the pelvis's lag and sag; the crawl's "
-                   "animated hands never reach the ground)")
+                   "animated hands never reach the ground; the run's flights are its own)")
 def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert max(pin(report) for report in reports.values()) <= 0.2
     assert np.median([pin(report) for report in reports.values()]) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: turn left1, the crawl, dance_b and the forward "
-                   "walk are 6-12 cm from their animation")
+@pytest.mark.xfail(strict=True, reason="issue 24: dance_b is 7.5 cm from its animation on average "
+                   "(dance_a 11.0, the spin 6.1, turn right0, the kick and punch 5.4)")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
         assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 13x the capture's "
-                   "own; on the walk 30% of the animation's planted foot-frames have the baked "
-                   "foot off the ground (it lifts early or lands late), and those slip 2-3 cm "
-                   "per frame against 0.2-0.3 where it touches")
+@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 8x the capture's "
+                   "own (0.53 cm per frame on the walk against its 0.15); where the baked foot "
+                   "is off the ground in the animation's planted foot-frames (it lifts early or "
+                   "lands late) it slips 2-3 cm per frame against 0.2-0.3 where it touches")
 def test_planted_feet_slip_at_most_twice_the_captures_own(reports):
     for report in reports.values():
         feet = report["feet"]
