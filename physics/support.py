@@ -31,11 +31,11 @@ touch the ground:
   and the pin's held share lift the body there, and the limbs' push on top of them popped a
   generated Rigify rig's pelvis up at 1.58 m/s (1.41 without).
 
-- **the swing legs' tilt**: a leg off the ground swings as the animation's does in the world,
-  not relative to a pelvis that has tilted away from the animation's (``swing_hip_turns``):
-  its hip's target is turned by the pelvis's tilt error, in the pelvis's own heading. A
-  pelvis pitched back by the pull swung the landing foot ahead with it, the heel strike
-  braked the body, and it fell further behind (the controllers of Yin, Loken and van de
+- **the swing legs' tilt**, while the pull acts: a leg off the ground swings as the
+  animation's does in the world, not relative to a pelvis that has tilted away from the
+  animation's (``swing_hip_turns``): its hip's target is turned by the pelvis's tilt error,
+  in the pelvis's own heading. A pelvis pitched back by the pull swung the landing foot
+  ahead with it, the heel strike braked the body, and it fell further behind (the controllers of Yin, Loken and van de
   Panne, "SIMBICON: simple biped locomotion control", SIGGRAPH 2007, hold the swing hip in
   the world frame for this reason).
 
@@ -56,7 +56,7 @@ import numpy as np
 from . import config as cfg
 from .environment import ENVIRONMENT_GROUP
 from .segments import bone_side
-from .transforms import quat_conjugate, quat_multiply
+from .transforms import quat_conjugate, quat_exp, quat_log, quat_multiply
 
 # The root pin's share while no sole touches the ground (a flight phase, a foot that missed
 # its step): the legs cannot hold the body then. Half of the old pin: the full pin (1)
@@ -135,6 +135,14 @@ PULL_FRICTION_SHARE = 0.6
 PULL_GATE_START_M = 0.02
 PULL_GATE_WIDTH_M = 0.03
 PULL_GATE_TIME_S = 0.5
+# The swing legs keep the animation's tilt in the world (``swing_hip_turns``) while the pull
+# acts, fully once its gate is this far open (the body 2.6 cm behind): it is the pull's push
+# below the centre of mass that pitches the pelvis back. Ungated, on every body, it did more
+# for the corpus (the walk 3.3 cm, its slip 0.53 cm per frame), but it also changed the
+# samples that keep up, and 7 of 17 falls of the stairs sample (the heavy ball at frames
+# 56-67, 9-12 m/s) got up with a foot off its tread, against 2 of 17 without it and 4 of 16
+# gated (docs/DESIGN.md, "Motion capture").
+SWING_TILT_GATE = 0.2
 # Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
 # carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
 # at assist 1, where the pin carries the body and the joints hold the legs under it. At full
@@ -342,18 +350,22 @@ class GroundSupport:
     def swing_hip_turns(self, target):
         """[(hip joint index, unit quaternion (4,))] for each leg off the ground: the turn to
         put before its hip's target (in the hip's parent frame) so that its thigh has the
-        animation's tilt in the world, at the pelvis's real heading (``heading_tilt``). None
-        while the legs carry nothing (a limp body) or during a get-up, whose pelvis lies far
-        from its target on purpose.
+        animation's tilt in the world, at the pelvis's real heading (``heading_tilt``), while
+        the pull acts (its gate's share, SWING_TILT_GATE). None while the body keeps up, while
+        the legs carry nothing (a limp body) or during a get-up, whose pelvis lies far from its
+        target on purpose.
 
         Args:
             target: one-frame TargetPoses at the frame's start.
         """
-        if self.share <= 0.0 or self.simulation.help_limit is not None:
+        share = min(1.0, self.pull_gate / SWING_TILT_GATE)
+        if share <= 0.0 or self.share <= 0.0 or self.simulation.help_limit is not None:
             return []
         model, data = self.simulation.model, self.simulation.data
         ids = self.simulation.ragdoll.body_ids
         tilt = heading_tilt(data.xquat[self._root_body], target.root_quat)
+        if share < 1.0:
+            tilt = quat_exp(share * quat_log(tilt))
         turns = []
         for leg, standing in zip(self.legs, self.stance):
             if standing:

@@ -97,22 +97,22 @@ def test_no_clip_needs_more_pin_than_before(reports):
 def test_the_walks_need_less_pin_torque_than_before(reports):
     """The leg pull pitches the body back (a horizontal ground force below its centre of
     mass) and the pin's orientation servo takes the moment; with the swing legs at the
-    animation's world tilt the body keeps up with less pull: turn left1 99 N*m (168 before,
+    animation's world tilt the body keeps up with less pull: turn left1 117 N*m (168 before,
     209 with the pull alone)."""
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
 
 
 def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
-    """Without the pull the walks fall 4-7 cm behind (15-25 cm before the swing legs kept
-    the animation's world tilt); pushed by the feet, 3-4 cm, for no more of the pin's force
-    (within 0.01 of the weight: the pull's gain in pin force went with the bounces the pin
-    no longer holds)."""
+    """Without the pull the walks fall 15-25 cm behind; pushed by the feet (and, while the
+    pull acts, swinging the legs at the animation's tilt in the world), 4-5 cm, for no more
+    of the pin's force (within 0.01 of the weight: the pull's gain in pin force went with
+    the bounces the pin no longer holds)."""
     for clip, report in reports.items():
         if clip not in unpulled:
             continue
         error = report["pelvis"]["mean_error_cm"]
-        assert error <= unpulled[clip]["pelvis"]["mean_error_cm"] - 0.5, clip
+        assert error <= 0.7 * unpulled[clip]["pelvis"]["mean_error_cm"], clip
         assert pin(report) <= pin(unpulled[clip]) + 0.01, clip
         assert report["tracking"]["mean_joint_error_rad"] <= 0.05, clip
     assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
