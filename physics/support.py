@@ -135,14 +135,6 @@ PULL_FRICTION_SHARE = 0.6
 PULL_GATE_START_M = 0.02
 PULL_GATE_WIDTH_M = 0.03
 PULL_GATE_TIME_S = 0.5
-# The swing legs keep the animation's tilt in the world (``swing_hip_turns``) while the pull
-# acts, fully once its gate is this far open (the body 2.6 cm behind): it is the pull's push
-# below the centre of mass that pitches the pelvis back. Ungated, on every body, it did more
-# for the corpus (the walk 3.3 cm, its slip 0.53 cm per frame), but it also changed the
-# samples that keep up, and 7 of 17 falls of the stairs sample (the heavy ball at frames
-# 56-67, 9-12 m/s) got up with a foot off its tread, against 2 of 17 without it and 4 of 16
-# gated (docs/DESIGN.md, "Motion capture").
-SWING_TILT_GATE = 0.2
 # Share of the leg joints' stiffness (kp) and damping (kd) kept while the stance legs' springs
 # carry the whole weight (assist 0); they rise in proportion to the assist, to the full gains
 # at assist 1, where the pin carries the body and the joints hold the legs under it. At full
@@ -351,14 +343,18 @@ class GroundSupport:
         """[(hip joint index, unit quaternion (4,))] for each leg off the ground: the turn to
         put before its hip's target (in the hip's parent frame) so that its thigh has the
         animation's tilt in the world, at the pelvis's real heading (``heading_tilt``), while
-        the pull acts (its gate's share, SWING_TILT_GATE). None while the body keeps up, while
-        the legs carry nothing (a limp body) or during a get-up, whose pelvis lies far from its
-        target on purpose.
+        the pull acts (as far as its gate is open: the pull's push below the centre of mass
+        is what pitches the pelvis back). None while the body keeps up, while the legs carry
+        nothing (a limp body) or during a get-up, whose pelvis lies far from its target on
+        purpose. Ungated it did more for the corpus (the walk 3.3 cm from its animation, its
+        slip 0.53 cm per frame) but changed the samples that keep up too: 7 of 17 falls of the
+        stairs sample got up with a foot off its tread, 2 of 17 without it (docs/DESIGN.md,
+        "Motion capture").
 
         Args:
             target: one-frame TargetPoses at the frame's start.
         """
-        share = min(1.0, self.pull_gate / SWING_TILT_GATE)
+        share = self.pull_gate
         if share <= 0.0 or self.share <= 0.0 or self.simulation.help_limit is not None:
             return []
         model, data = self.simulation.model, self.simulation.data

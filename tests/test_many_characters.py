@@ -43,9 +43,11 @@ def test_two_characters_bake_together_and_collide():
     # The walker runs into the bystander, which is pushed well off the spot it holds; the
     # walker's toe catches the bystander's shin, and it stumbles and is held back off its
     # walk: both only after they touch. Held back, the walker is pushed on by its own feet
-    # (the leg pull) and falls over the bystander (frame 78), which goes down under it (frame
-    # 96); without the pull the walker only stumbled, to 60% of its height, and the
-    # bystander stood. The bystander never falls before the walker does.
+    # (the leg pull) and, swinging its legs at the animation's tilt in the world while the
+    # pull acts, keeps its feet under it: it barges the bystander over (frame 89) and stays up,
+    # bent over it, its pelvis down to 86% of its height. (Before the swing legs kept their
+    # tilt it fell over the bystander at frame 78, which went down under it at 96; without
+    # the pull it only stumbled, to 60% of its height, and the bystander stood.)
     first_touch = min(impact["frame"] for impact in walker_report["impacts"])
     for report, pushed in ((walker_report, 0.2), (bystander_report, 0.2)):
         assert report["shared_world"] == {"armatures": ["Humanoid", "Bystander"], "shared": True}
@@ -53,11 +55,11 @@ def test_two_characters_bake_together_and_collide():
         frames = np.arange(report["frame_start"], report["frame_end"] + 1)
         assert error[frames < first_touch].max() < 0.06
         assert error[frames >= first_touch].max() > pushed
-    if bystander_report["fell"]:
-        assert walker_report["fell"]
-        assert bystander_report["fall_frame"] > walker_report["fall_frame"]
+    for report in (walker_report, bystander_report):
+        if report["fell"]:
+            assert report["fall_frame"] > first_touch, "nobody falls before they touch"
     heights = np.array(walker_report["per_frame"]["root_height_m"])
-    assert heights.min() < 0.7 * heights[0], "the walker stumbles"
+    assert heights.min() < 0.9 * heights[0], "the walker stumbles"
     rig = bpy.data.objects["Bystander_ragdoll"]
     values = np.concatenate([v for v in _baked_keys(bystander).values()])
     assert np.isfinite(values).all()

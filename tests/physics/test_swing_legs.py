@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from active_ragdoll.physics.support import SWING_TILT_GATE, heading_tilt
+from active_ragdoll.physics.support import heading_tilt
 from active_ragdoll.physics.transforms import quat_conjugate, quat_exp, quat_log, quat_multiply
 from physics_helpers import standing_simulation
 
@@ -44,7 +44,7 @@ def test_a_swing_thigh_keeps_the_animations_world_tilt_and_a_stance_thigh_moves_
     data.qpos[root + 3:root + 7] = quat_multiply(pitched_back, target.root_quat)
     mujoco.mj_kinematics(model, data)
     support.stance = np.array([True, False])
-    support.pull_gate = 0.5 * SWING_TILT_GATE
+    support.pull_gate = 0.5
     half = dict(support.swing_hip_turns(target))
     support.pull_gate = 1.0
     turns = dict(support.swing_hip_turns(target))
