@@ -35,9 +35,9 @@ touch the ground:
   animation's does in the world, not relative to a pelvis that has tilted away from the
   animation's (``swing_hip_turns``): its hip's target is turned by the pelvis's tilt error,
   in the pelvis's own heading. A pelvis pitched back by the pull swung the landing foot
-  ahead with it, the heel strike braked the body, and it fell further behind (the controllers of Yin, Loken and van de
-  Panne, "SIMBICON: simple biped locomotion control", SIGGRAPH 2007, hold the swing hip in
-  the world frame for this reason).
+  ahead with it, the heel strike braked the body, and it fell further behind (Yin, Loken and
+  van de Panne, "SIMBICON: simple biped locomotion control", SIGGRAPH 2007, hold the swing
+  hip in the world frame for this reason).
 
 Stance comes from the contacts at the frame's start; in double stance the foot nearer the
 centre of mass carries more; with a limb down, the shares put the supports' mean under the

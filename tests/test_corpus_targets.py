@@ -135,7 +135,7 @@ def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(s
             assert report["fall_frame"] is not None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.17-0.51 of the weight "
+@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.17-0.49 of the weight "
                    "(its assist's spring, stretched by the pelvis's lag and sag; the crawl's "
                    "animated hands never reach the ground; the run's flights are its own)")
 def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
@@ -143,8 +143,8 @@ def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert np.median([pin(report) for report in reports.values()]) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: dance_b is 7.5 cm from its animation on average "
-                   "(dance_a 11.0, the spin 6.1, turn right0, the kick and punch 5.4)")
+@pytest.mark.xfail(strict=True, reason="issue 24: dance_b is 8.7 cm from its animation on average, "
+                   "the crawl 6.8, turn left1 5.6 (dance_a 10.3 and the kick 7.4 in CORPUS.md)")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
@@ -152,7 +152,7 @@ def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 8x the capture's "
-                   "own (0.53 cm per frame on the walk against its 0.15); where the baked foot "
+                   "own (0.89 cm per frame on the walk against its 0.15); where the baked foot "
                    "is off the ground in the animation's planted foot-frames (it lifts early or "
                    "lands late) it slips 2-3 cm per frame against 0.2-0.3 where it touches")
 def test_planted_feet_slip_at_most_twice_the_captures_own(reports):
