@@ -146,14 +146,18 @@ def test_after_a_get_up_on_the_stairs_the_feet_are_placed_where_it_stands():
     its animation is moved there, and its feet are placed again on the treads where it now
     stands (placed where the animation was, they hung 16-18 cm above them). Measured from the
     baked rig's ankles, by ray casts into the steps, from 2.5 s after standing (the blend
-    back and the catch-up step)."""
+    back and the catch-up step). One hit of a chaotic outcome: tools/probe_stairs_get_up.py
+    measures the same over 17 hits (2 of them end with a foot off its tread)."""
     import os
+    import sys
 
     import bpy
-    import mathutils
 
     from active_ragdoll.addon.bake import bake
     from conftest import REPO
+
+    sys.path.insert(0, os.path.join(REPO, "tools"))
+    from probe_stairs_get_up import ankles_over_treads
 
     bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))
     source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
@@ -166,17 +170,6 @@ def test_after_a_get_up_on_the_stairs_the_feet_are_placed_where_it_stands():
     (event,) = report["get_up"]
     assert event["standing_frame"] is not None and not event["failed"]
     rig = bpy.data.objects[report["physics_rig"]]
-    ankles = [rig.pose.bones[name] for name in ("foot.L", "foot.R")]
-    heights = []
-    for frame in range(event["standing_frame"] + 60, 331, 4):
-        scene.frame_set(frame)
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        rig.hide_set(True)
-        for ankle in ankles:
-            head = rig.matrix_world @ ankle.head
-            hit, location, *_ = scene.ray_cast(depsgraph, head + mathutils.Vector((0, 0, 0.5)),
-                                               (0.0, 0.0, -1.0))
-            assert hit
-            heights.append(head.z - location.z)
-        rig.hide_set(False)
+    heights = ankles_over_treads(scene, rig, range(event["standing_frame"] + 60, 331, 4))
+    assert None not in heights, "a step under each ankle"
     assert max(heights) < 0.10, "each ankle within 10 cm of the tread under it"

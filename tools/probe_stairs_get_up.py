@@ -31,9 +31,10 @@ LAST_FRAME = 330
 
 ONE_HIT = """
 import json, sys
-import bpy, mathutils
+import bpy
 import active_ragdoll
 from active_ragdoll.addon.bake import bake
+from probe_stairs_get_up import ankles_over_treads
 active_ragdoll.register()
 bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
 source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
@@ -47,8 +48,23 @@ standing = [event["standing_frame"] for event in report["get_up"] if event["stan
 heights = []
 if standing:
     rig = bpy.data.objects[report["physics_rig"]]
+    frames = range(standing[-1] + 60, int(sys.argv[4]) + 1, 4)
+    heights = [h for h in ankles_over_treads(scene, rig, frames) if h is not None]
+print("RESULT " + json.dumps({"standing": standing[-1] if standing else None,
+                              "highest_ankle_m": max(heights) if heights else None}))
+"""
+
+
+def ankles_over_treads(scene, rig, frames):
+    """[height (m) or None] of each baked ankle (the heads of foot.L and foot.R) above the
+    surface under it, at each of ``frames``: a ray cast down from 0.5 m above the ankle with
+    the rig hidden (None where it hits nothing). Needs bpy (run inside Blender)."""
+    import bpy
+    import mathutils
+
     ankles = [rig.pose.bones[name] for name in ("foot.L", "foot.R")]
-    for frame in range(standing[-1] + 60, int(sys.argv[4]) + 1, 4):
+    heights = []
+    for frame in frames:
         scene.frame_set(frame)
         depsgraph = bpy.context.evaluated_depsgraph_get()
         rig.hide_set(True)
@@ -56,19 +72,21 @@ if standing:
             head = rig.matrix_world @ ankle.head
             hit, location, *_ = scene.ray_cast(depsgraph, head + mathutils.Vector((0, 0, 0.5)),
                                                (0.0, 0.0, -1.0))
-            if hit:
-                heights.append(head.z - location.z)
+            heights.append(head.z - location.z if hit else None)
         rig.hide_set(False)
-print("RESULT " + json.dumps({"standing": standing[-1] if standing else None,
-                              "highest_ankle_m": max(heights) if heights else None}))
-"""
+    return heights
 
 
 def probe(hit):
     """{"standing", "highest_ankle_m"} of the stairs sample hit at ``hit`` (frame, m/s)."""
     frame, speed = hit
+    environment = dict(os.environ)
+    environment["PYTHONPATH"] = os.pathsep.join(
+        [os.path.dirname(os.path.abspath(__file__))]
+        + [path for path in environment.get("PYTHONPATH", "").split(os.pathsep) if path])
     done = subprocess.run([sys.executable, "-c", ONE_HIT, STAIRS, str(frame), str(speed),
-                           str(LAST_FRAME)], capture_output=True, text=True, cwd=ROOT)
+                           str(LAST_FRAME)], capture_output=True, text=True, cwd=ROOT,
+                          env=environment)
     lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
     if done.returncode or not lines:
         raise SystemExit(f"the bake of the hit at frame {frame}, {speed} m/s failed:\n"
