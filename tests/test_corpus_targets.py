@@ -97,7 +97,7 @@ def test_no_clip_needs_more_pin_than_before(reports):
 def test_the_walks_need_less_pin_torque_than_before(reports):
     """The leg pull pitches the body back (a horizontal ground force below its centre of
     mass) and the pin's orientation servo takes the moment; with the swing legs at the
-    animation's world tilt the body keeps up with less pull: turn left1 117 N*m (168 before,
+    animation's world tilt the body keeps up with less pull: turn left1 121 N*m (168 before,
     209 with the pull alone)."""
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip

@@ -2,6 +2,7 @@
 10 kg ball at 10 m/s, the timeline stepped forward frame by frame to frame 300."""
 
 import os
+import sys
 
 import bpy
 import numpy as np
@@ -70,7 +71,8 @@ def test_live_preview_falls_and_gets_up_as_the_bake_does():
 def test_live_preview_places_the_feet_where_it_got_up_on_the_stairs():
     """As the bake does (test_fallen): after a get-up on the stairs each ankle ends within
     10 cm of the tread under it, measured on the live physics rig by ray casts."""
-    import mathutils
+    sys.path.insert(0, os.path.join(REPO, "tools"))
+    from probe_stairs_get_up import ankles_over_treads
 
     bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))
     scene, source = bpy.context.scene, bpy.data.objects["Humanoid"]
@@ -84,16 +86,9 @@ def test_live_preview_places_the_feet_where_it_got_up_on_the_stairs():
         rig = bpy.data.objects[f"{source.name}_ragdoll"]
         heights = {}
         for frame in range(2, 331):
-            scene.frame_set(frame)
+            heights[frame] = [np.inf if height is None else height
+                              for height in ankles_over_treads(scene, rig, [frame])]
             assert source.active_ragdoll.live, source.active_ragdoll.live_error
-            depsgraph = bpy.context.evaluated_depsgraph_get()
-            rig.hide_set(True)
-            for name in ("foot.L", "foot.R"):
-                head = rig.matrix_world @ rig.pose.bones[name].head
-                hit, location, *_ = scene.ray_cast(
-                    depsgraph, head + mathutils.Vector((0, 0, 0.5)), (0.0, 0.0, -1.0))
-                heights.setdefault(frame, []).append(head.z - location.z if hit else np.inf)
-            rig.hide_set(False)
         (event,) = balance_of(live.live_session(source.name).simulation).get_up.report()
     finally:
         source.active_ragdoll.live = False

@@ -2,6 +2,7 @@
 
     .venv/bin/python tools/probe_stairs_get_up.py              # 17 hits, 2 bakes at a time
     .venv/bin/python tools/probe_stairs_get_up.py --jobs 1
+    .venv/bin/python tools/probe_stairs_get_up.py --hit 60 10   # one hit, in this process
 
 tests/test_fallen.py checks one hit (the heavy ball at the chest at frame 60, 10 m/s), and
 the end of a fall is chaotic: a change that moves the walk by millimetres before the hit
@@ -10,7 +11,8 @@ at other frames and speeds and measures, as that test does, how high each baked 
 above the tread under it from 2.5 s after the body stands (the blend back and the catch-up
 step) to the end. A get-up that ends in another stance than the held pose's cannot step to
 it, so some feet end on a step's edge or hanging over a lower tread (docs/DESIGN.md,
-"Motion capture"). Prints one line per hit and the count over 10 cm.
+"Motion capture"). Each hit bakes in a process of its own (``--hit``); prints one line per
+hit and the count over 10 cm.
 """
 
 import argparse
@@ -29,30 +31,34 @@ HITS = ((60, 10.0), (56, 10.0), (57, 10.0), (58, 10.0), (59, 10.0), (61, 10.0), 
 OFF_TREAD_M = 0.10
 LAST_FRAME = 330
 
-ONE_HIT = """
-import json, sys
-import bpy
-import active_ragdoll
-from active_ragdoll.addon.bake import bake
-from probe_stairs_get_up import ankles_over_treads
-active_ragdoll.register()
-bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
-source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
-settings = source.active_ragdoll
-settings.bake_to = "PHYSICS"
-ball = settings.ball
-ball.enabled, ball.target_bone = True, "chest"
-ball.ball_mass_kg, ball.ball_launch_frame, ball.ball_speed_ms = 10.0, int(sys.argv[2]), float(sys.argv[3])
-report = bake(source, scene, 1, int(sys.argv[4]))
-standing = [event["standing_frame"] for event in report["get_up"] if event["standing_frame"]]
-heights = []
-if standing:
+
+
+def bake_hit(frame, speed):
+    """{"standing", "highest_ankle_m"} of the stairs sample hit by the heavy ball launched at
+    ``frame`` at ``speed`` m/s, baked in this process (needs bpy): the frame the body stood
+    after its get-up (None if it never did) and the highest its ankles stood over a surface
+    from 60 frames after that to LAST_FRAME."""
+    import bpy
+
+    import active_ragdoll
+    from active_ragdoll.addon.bake import bake
+
+    active_ragdoll.register()
+    bpy.ops.wm.open_mainfile(filepath=STAIRS)
+    source, scene = bpy.data.objects["Humanoid"], bpy.context.scene
+    settings = source.active_ragdoll
+    settings.bake_to = "PHYSICS"
+    ball = settings.ball
+    ball.enabled, ball.target_bone = True, "chest"
+    ball.ball_mass_kg, ball.ball_launch_frame, ball.ball_speed_ms = 10.0, frame, speed
+    report = bake(source, scene, 1, LAST_FRAME)
+    standing = [event["standing_frame"] for event in report["get_up"] if event["standing_frame"]]
+    if not standing:
+        return {"standing": None, "highest_ankle_m": None}
     rig = bpy.data.objects[report["physics_rig"]]
-    frames = range(standing[-1] + 60, int(sys.argv[4]) + 1, 4)
-    heights = [h for h in ankles_over_treads(scene, rig, frames) if h is not None]
-print("RESULT " + json.dumps({"standing": standing[-1] if standing else None,
-                              "highest_ankle_m": max(heights) if heights else None}))
-"""
+    heights = [height for height in ankles_over_treads(
+        scene, rig, range(standing[-1] + 60, LAST_FRAME + 1, 4)) if height is not None]
+    return {"standing": standing[-1], "highest_ankle_m": max(heights) if heights else None}
 
 
 def ankles_over_treads(scene, rig, frames):
@@ -80,13 +86,8 @@ def ankles_over_treads(scene, rig, frames):
 def probe(hit):
     """{"standing", "highest_ankle_m"} of the stairs sample hit at ``hit`` (frame, m/s)."""
     frame, speed = hit
-    environment = dict(os.environ)
-    environment["PYTHONPATH"] = os.pathsep.join(
-        [os.path.dirname(os.path.abspath(__file__))]
-        + [path for path in environment.get("PYTHONPATH", "").split(os.pathsep) if path])
-    done = subprocess.run([sys.executable, "-c", ONE_HIT, STAIRS, str(frame), str(speed),
-                           str(LAST_FRAME)], capture_output=True, text=True, cwd=ROOT,
-                          env=environment)
+    done = subprocess.run([sys.executable, os.path.abspath(__file__), "--hit", str(frame),
+                           str(speed)], capture_output=True, text=True, cwd=ROOT)
     lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
     if done.returncode or not lines:
         raise SystemExit(f"the bake of the hit at frame {frame}, {speed} m/s failed:\n"
@@ -97,7 +98,12 @@ def probe(hit):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2, help="bakes at a time (default 2)")
+    parser.add_argument("--hit", nargs=2, type=float, metavar=("FRAME", "SPEED"),
+                        help="bake one hit in this process and print its RESULT line")
     args = parser.parse_args(argv)
+    if args.hit:
+        print("RESULT " + json.dumps(bake_hit(int(args.hit[0]), args.hit[1])))
+        return
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         results = list(pool.map(probe, HITS))
     off = 0
