@@ -69,6 +69,8 @@ class RagdollModel:
         joint_actuators: (nb-1,) actuator id of each joint servo.
         joint_motors: (nb-1, 3) actuator ids of each joint's feed-forward motors (x, y, z).
         root_rotation_actuator: actuator id of the root orientation servo.
+        root_spin_motors: (3,) actuator ids of the motors that feed the animation's angular
+            velocity forward on the root (world x, y, z torque).
         root_position_actuators: (3,) actuator ids of the root position servos (x, y, z).
         pin_bodies: (k,) layout body index of each pinned non-root body.
         pin_actuators: (k, 3) actuator ids of their position servos.
@@ -105,6 +107,7 @@ class RagdollModel:
     joint_actuators: np.ndarray
     joint_motors: np.ndarray
     root_rotation_actuator: int
+    root_spin_motors: np.ndarray
     root_position_actuators: np.ndarray
     pin_bodies: np.ndarray
     pin_actuators: np.ndarray
@@ -285,6 +288,9 @@ def _locate_character(spec, model, inertia, character, pinned, ranges, substeps,
         joint_motors=np.array([[model.actuator(f"{n}_feedforward_{axis}").id for axis in "xyz"]
                                for n in names[1:]], dtype=int).reshape(-1, 3),
         root_rotation_actuator=model.actuator(f"{prefix}root_orientation_pin").id,
+        root_spin_motors=np.array(
+            [model.actuator(f"{prefix}root_spin_feedforward_{axis}").id for axis in "xyz"],
+            dtype=int),
         root_position_actuators=np.array(
             [model.actuator(f"{prefix}root_pin_{axis}").id for axis in "xyz"], dtype=int),
         pin_bodies=np.array(pinned, dtype=int),
@@ -426,6 +432,11 @@ def _add_actuators(spec, bone_names, pinned, prefix):
     servo.set_to_orientation(kp=1.0, kv=0.0, ctrlspec=quat_chart)
     servo.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     servo.forcerange = [0.0, 1.0]
+    for axis_index, axis in enumerate("xyz"):
+        gear = [0.0] * 6
+        gear[3 + axis_index] = 1.0
+        spec.add_actuator(name=f"{prefix}root_spin_feedforward_{axis}", target=root_site,
+                          trntype=mujoco.mjtTrn.mjTRN_SITE, refsite=WORLD_SITE, gear=gear)
     for label, body in [(f"{prefix}root", 0)] + [(names[b], b) for b in pinned]:
         for axis_index, axis in enumerate("xyz"):
             gear = [0.0] * 6

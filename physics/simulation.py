@@ -50,6 +50,7 @@ class Simulation:
         self._motor_ctrl = self.model.actuator_ctrladr[ragdoll.joint_motors]
         self._root_quat_ctrl = self.model.actuator_ctrladr[ragdoll.root_rotation_actuator] + np.arange(4)
         self._root_pos_ctrl = self.model.actuator_ctrladr[ragdoll.root_position_actuators]
+        self._root_spin_ctrl = self.model.actuator_ctrladr[ragdoll.root_spin_motors]
         self._pin_ctrl = self.model.actuator_ctrladr[ragdoll.pin_actuators]
         self._leg_ctrl = self.model.actuator_ctrladr[ragdoll.leg_springs]
         self._limb_ctrl = self.model.actuator_ctrladr[ragdoll.limb_supports]
@@ -179,7 +180,15 @@ class Simulation:
         self._set_servo([ragdoll.root_rotation_actuator], k_rot, 0.0, 0.0,
                         k_rot * cfg.PIN_MAX_TORQUE_ERROR_RAD)
         model.dof_damping[ragdoll.root_dof_adr + 3:ragdoll.root_dof_adr + 6] = c_rot
-        self._root_rot_feedforward = c_rot / k_rot if k_rot > 0 else 0.0
+        # The animation's spin is fed forward as the joints' is: motors outside the servo's
+        # clamp, by the damping (which acts on the root's absolute spin). A lead on the
+        # setpoint, inside the clamp, let no spin faster than the clamp over the damping
+        # (3.9 rad/s) be followed: the corpus's dance_a lagged 135 degrees and unwound. In a
+        # get-up the lead stays inside the clamp: fed forward, the turn from sitting onto
+        # hands and knees popped the generated Rigify rig's pelvis up at 1.65 m/s (1.5 allowed).
+        getting_up = self.help_limit is not None
+        self._root_rot_feedforward = c_rot / k_rot if getting_up and k_rot > 0 else 0.0
+        self._root_spin_damping = 0.0 if getting_up else c_rot
         k_lin = pin * mass * omega**2
         c_lin = pin * 2.0 * cfg.PIN_DAMPING_RATIO * mass * omega
         f_max = pin * cfg.PIN_MAX_FORCE_BODY_WEIGHTS * mass * cfg.GRAVITY_MS2
@@ -370,7 +379,8 @@ class Simulation:
         """What control_rows reads besides the targets (the joints' damping, the pins'
         feed-forward leads), as bytes: equal bytes plan equal controls."""
         return (self.joint_kd.tobytes()
-                + np.array([self._root_rot_feedforward, self._pin_feedforward]).tobytes())
+                + np.array([self._root_rot_feedforward, self._root_spin_damping,
+                           self._pin_feedforward]).tobytes())
 
     def control_rows(self, target, next_target, out=None):
         """(..., substeps, nu) actuator controls for the frame(s) from ``target`` to ``next_target``.
@@ -396,6 +406,9 @@ class Simulation:
                                        / frame_dt)[..., None, :, :]
         lead = quat_exp(omega[..., -1:, :] * self._root_rot_feedforward / frame_dt)
         rows[..., self._root_quat_ctrl] = quat_multiply(blend[..., -1, :], lead)
+        spin = quat_log(quat_multiply(q1[..., -1, :], quat_conjugate(q0[..., -1, :])))
+        rows[..., self._root_spin_ctrl] = (self._root_spin_damping / frame_dt
+                                           * spin)[..., None, :]
 
         step = next_target.com_pos - target.com_pos
         com = target.com_pos[..., None, :, :] + fractions * step[..., None, :, :]

@@ -5,7 +5,7 @@ default settings, the walks once more with ``leg_pull`` 0 (no pull). The targets
 ones the control does not meet yet are strict xfails, so the day one is met it says so.
 docs/CORPUS.md has every clip's figures (``make corpus``); this file bakes a cross-section:
 two straight walks and a turn, the crawl and a get-up (carried by hands, knees and back),
-a dance that pivots on its feet, and a backflip.
+a dance that pivots on its feet, a dance that spins, and a backflip.
 """
 
 import os
@@ -28,13 +28,15 @@ pytestmark = pytest.mark.slow
 
 WALKS = ("humanoid3d_walk", "walker_0walk_forward", "walker_turn_left1")
 ON_THE_GROUND = ("humanoid3d_crawl", "humanoid3d_getup_faceup")
-EVERYDAY = WALKS + ON_THE_GROUND + ("humanoid3d_dance_b",)
+SPINNING = "humanoid3d_dance_a"
+EVERYDAY = WALKS + ON_THE_GROUND + ("humanoid3d_dance_b", SPINNING)
 ACROBATIC = ("humanoid3d_backflip",)
 # The pin's mean force / weight and mean torque (N*m) at 1d40407, before this control
 # (docs/CORPUS.md's first table, the same converter).
 BEFORE = {"humanoid3d_walk": (0.34, 178), "walker_0walk_forward": (0.29, 167),
           "walker_turn_left1": (0.29, 168), "humanoid3d_crawl": (0.96, 121),
-          "humanoid3d_getup_faceup": (0.43, 83), "humanoid3d_dance_b": (0.52, 179)}
+          "humanoid3d_getup_faceup": (0.43, 83), "humanoid3d_dance_b": (0.52, 179),
+          SPINNING: (0.41, 226)}
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +127,18 @@ def test_every_walk_follows_within_5_cm(reports):
     for clip in WALKS:
         assert reports[clip]["pelvis"]["mean_error_cm"] <= 5.0, clip
         assert abs(reports[clip]["pelvis"]["drift_cm"]) <= 5.0, clip
+
+
+def test_a_dance_that_spins_turns_with_its_animation(reports):
+    """dance_a spins at up to 5 rad/s. The root's orientation servo fed the animation's spin
+    forward inside its torque clamp, against a damping of the absolute spin, so it could
+    follow no more than 3.9 rad/s: the body fell 135 degrees behind the animation's turn and
+    then unwound the other way (pelvis 10.3 cm off on average, joint error 0.038 rad). Fed
+    forward outside the clamp, as the joints' velocity is: 5.9 cm and 0.016 rad."""
+    report = reports[SPINNING]
+    assert report["pelvis"]["mean_error_cm"] <= 7.5
+    assert report["tracking"]["mean_joint_error_rad"] <= 0.025
+    assert report["external_help"]["mean_torque_nm"] < BEFORE[SPINNING][1]
 
 
 def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(scenes):
