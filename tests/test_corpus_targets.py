@@ -99,7 +99,7 @@ def test_no_clip_needs_more_pin_than_before(reports):
 def test_the_walks_need_less_pin_torque_than_before(reports):
     """The leg pull pitches the body back (a horizontal ground force below its centre of
     mass) and the pin's orientation servo takes the moment; with the swing legs at the
-    animation's world tilt the body keeps up with less pull: turn left1 121 N*m (168 before,
+    animation's world tilt the body keeps up with less pull: turn left1 116 N*m (168 before,
     209 with the pull alone)."""
     for clip in WALKS:
         assert reports[clip]["external_help"]["mean_torque_nm"] < BEFORE[clip][1], clip
@@ -120,9 +120,9 @@ def test_the_leg_pull_keeps_the_walks_nearer_their_animation(reports, unpulled):
     assert reports["humanoid3d_walk"]["pelvis"]["mean_error_cm"] <= 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: turn left1 is 5.6 cm behind its animation on "
+@pytest.mark.xfail(strict=True, reason="issue 24: turn left1 is 5.2 cm behind its animation on "
                    "average (11.7 before the swing legs kept their tilt in the world while the "
-                   "pull acts), the walk 4.5 and the forward walk 4.7")
+                   "pull acts), the walk 4.5 and the forward walk 4.6")
 def test_every_walk_follows_within_5_cm(reports):
     for clip in WALKS:
         assert reports[clip]["pelvis"]["mean_error_cm"] <= 5.0, clip
@@ -149,7 +149,7 @@ def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(s
             assert report["fall_frame"] is not None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.17-0.49 of the weight "
+@pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.18-0.54 of the weight "
                    "(its assist's spring, stretched by the pelvis's lag and sag; the crawl's "
                    "animated hands never reach the ground; the run's flights are its own)")
 def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
@@ -157,16 +157,17 @@ def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert np.median([pin(report) for report in reports.values()]) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: dance_b is 8.7 cm from its animation on average, "
-                   "the crawl 6.8, turn left1 5.6 (dance_a 10.3 and the kick 7.4 in CORPUS.md)")
+@pytest.mark.xfail(strict=True, reason="issue 24: dance_b is 8.0 cm from its animation on average, "
+                   "dance_a 5.9, turn left1 5.2 (turn right0 6.0, punch 5.6 and the kick 5.4 "
+                   "in CORPUS.md)")
 def test_by_default_the_pelvis_follows_the_animation_within_5_cm(reports):
     for clip, report in reports.items():
         assert report["pelvis"]["mean_error_cm"] <= 5.0, clip
         assert abs(report["pelvis"]["drift_cm"]) <= 5.0, clip
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 8x the capture's "
-                   "own (0.89 cm per frame on the walk against its 0.15); where the baked foot "
+@pytest.mark.xfail(strict=True, reason="issue 24: planted feet slip up to 9x the capture's "
+                   "own (0.88 cm per frame on the walk against its 0.15); where the baked foot "
                    "is off the ground in the animation's planted foot-frames (it lifts early or "
                    "lands late) it slips 2-3 cm per frame against 0.2-0.3 where it touches")
 def test_planted_feet_slip_at_most_twice_the_captures_own(reports):
