@@ -111,7 +111,8 @@ def main(argv=None):
         height = result["highest_ankle_m"]
         failed = result["standing"] is None or height is None or height >= OFF_TREAD_M
         off += failed
-        shown = "never stood" if result["standing"] is None else f"{height:.2f} m"
+        shown = ("never stood" if result["standing"] is None else
+                 "no surface under its ankles" if height is None else f"{height:.2f} m")
         print(f"ball at frame {frame}, {speed:4.1f} m/s: stood at frame {result['standing']}, "
               f"highest ankle over its tread {shown}{'  OFF' if failed else ''}")
     print(f"{off} of {len(HITS)} falls got up with a foot {OFF_TREAD_M:.2f} m or more off its "
