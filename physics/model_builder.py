@@ -386,7 +386,6 @@ def heel_position(layout, body):
     heel = ankle - forward * HEEL_BACK_FRACTION * length
     heel += (min(sole + radius, float(ankle @ up)) - heel @ up) * up
     return rest[body, :3, :3].T @ (heel - ankle)
-    return rest[:3, :3].T @ (heel - ankle)
 
 
 def _capsule_bottom(layout, body, up):
