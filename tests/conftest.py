@@ -10,6 +10,7 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="ragdoll
 TESTS = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(TESTS)
 sys.path.insert(0, TESTS)
+sys.path.append(os.path.join(REPO, "tools"))  # the corpus converter, the stairs probe
 
 import bpy  # noqa: E402
 import addon_utils  # noqa: E402

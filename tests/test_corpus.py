@@ -7,8 +7,6 @@ role recognised with no hints.
 """
 
 import math
-import os
-import sys
 
 import bpy
 import numpy as np
@@ -16,12 +14,10 @@ import pytest
 
 from active_ragdoll.addon.armature_io import ArmatureBridge
 from active_ragdoll.physics.recognition import recognise
-from conftest import REPO
 
-sys.path.insert(0, os.path.join(REPO, "tools"))
-import mocap_corpus  # noqa: E402
-from corpus import deepmimic  # noqa: E402
-from corpus.scene import ARMATURE_NAME  # noqa: E402
+import mocap_corpus  # tools/, on the path from conftest
+from corpus import deepmimic
+from corpus.scene import ARMATURE_NAME
 
 pytestmark = pytest.mark.slow
 

@@ -8,21 +8,16 @@ two straight walks and a turn, the crawl and a get-up (carried by hands, knees a
 a dance that pivots on its feet, a dance that spins, and a backflip.
 """
 
-import os
-import sys
-
 import bpy
 import numpy as np
 import pytest
 
 from active_ragdoll.addon.bake import bake
 from active_ragdoll.addon.settings_io import write_setting
-from conftest import REPO
 
-sys.path.insert(0, os.path.join(REPO, "tools"))
-import mocap_corpus  # noqa: E402
-from corpus import deepmimic  # noqa: E402
-from corpus.scene import ARMATURE_NAME  # noqa: E402
+import mocap_corpus  # tools/, on the path from conftest
+from corpus import deepmimic
+from corpus.scene import ARMATURE_NAME
 
 pytestmark = pytest.mark.slow
 

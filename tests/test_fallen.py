@@ -149,15 +149,12 @@ def test_after_a_get_up_on_the_stairs_the_feet_are_placed_where_it_stands():
     back and the catch-up step). One hit of a chaotic outcome: tools/probe_stairs_get_up.py
     measures the same over 17 hits (2 of them end with a foot off its tread)."""
     import os
-    import sys
 
     import bpy
+    from probe_stairs_get_up import ankles_over_treads
 
     from active_ragdoll.addon.bake import bake
     from conftest import REPO
-
-    sys.path.insert(0, os.path.join(REPO, "tools"))
-    from probe_stairs_get_up import ankles_over_treads
 
     bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))
     source, scene = bpy.data.objects["Humanoid"], bpy.context.scene

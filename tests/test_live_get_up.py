@@ -2,7 +2,6 @@
 10 kg ball at 10 m/s, the timeline stepped forward frame by frame to frame 300."""
 
 import os
-import sys
 
 import bpy
 import numpy as np
@@ -71,7 +70,6 @@ def test_live_preview_falls_and_gets_up_as_the_bake_does():
 def test_live_preview_places_the_feet_where_it_got_up_on_the_stairs():
     """As the bake does (test_fallen): after a get-up on the stairs each ankle ends within
     10 cm of the tread under it, measured on the live physics rig by ray casts."""
-    sys.path.insert(0, os.path.join(REPO, "tools"))
     from probe_stairs_get_up import ankles_over_treads
 
     bpy.ops.wm.open_mainfile(filepath=os.path.join(REPO, "sample_scenes", "stairs.blend"))

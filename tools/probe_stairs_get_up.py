@@ -32,7 +32,6 @@ OFF_TREAD_M = 0.10
 LAST_FRAME = 330
 
 
-
 def bake_hit(frame, speed):
     """{"standing", "highest_ankle_m"} of the stairs sample hit by the heavy ball launched at
     ``frame`` at ``speed`` m/s, baked in this process (needs bpy): the frame the body stood
