@@ -41,6 +41,13 @@ def heading_lag_rad(run, targets):
     return 2.0 * np.arccos(np.clip(np.abs((quats * wanted).sum(axis=1)), 0.0, 1.0))
 
 
+def turned_about_vertical(target, angle_rad):
+    """``target`` with its root turned by ``angle_rad`` about the world's vertical."""
+    return TargetPose(target.joint_quat, target.root_pos,
+                      quat_multiply(quat_exp([0.0, 0.0, angle_rad]), target.root_quat),
+                      target.com_pos)
+
+
 def setpoint_turn(simulation, rows, target):
     """Angle, radians, of the root servo's setpoint at the frame's first step from ``target``'s
     root orientation."""
@@ -79,8 +86,7 @@ def test_the_spin_motors_turn_the_root_about_the_worlds_axes_by_the_damping_time
     world = data.xmat[ragdoll.body_ids[0]].reshape(3, 3) @ (generalized[1] - generalized[0])
     assert np.allclose(world, [0.0, 0.0, 1.0], atol=1e-9), "1 N*m about the world's Z"
 
-    turned = TargetPose(target.joint_quat, target.root_pos,
-                              quat_multiply(quat_exp([0.0, 0.0, 0.1]), target.root_quat), target.com_pos)
+    turned = turned_about_vertical(target, 0.1)
     rows = simulation.control_rows(target, turned)
     damping = model.dof_damping[dofs]
     assert np.allclose(damping, damping[0]) and damping[0] > 0.0
@@ -94,8 +100,7 @@ def test_the_spin_motors_turn_the_root_about_the_worlds_axes_by_the_damping_time
 def test_during_a_get_up_the_spin_stays_inside_the_servos_clamp():
     simulation, target = standing_simulation()
     simulation.set_help_limit(0.1)
-    turned = TargetPose(target.joint_quat, target.root_pos,
-                              quat_multiply(quat_exp([0.0, 0.0, 0.1]), target.root_quat), target.com_pos)
+    turned = turned_about_vertical(target, 0.1)
     rows = simulation.control_rows(target, turned)
     motors = simulation.model.actuator_ctrladr[simulation.ragdoll.root_spin_motors]
     assert not rows[:, motors].any(), "no feed-forward outside the clamp"
