@@ -136,6 +136,16 @@ def test_a_dance_that_spins_turns_with_its_animation(reports):
     assert report["external_help"]["mean_torque_nm"] < BEFORE[SPINNING][1]
 
 
+def test_the_report_finds_where_the_captures_feet_hover_above_the_floor(reports):
+    """Measured with the ragdoll's own soles, the walks' planted feet stand within 1.5 cm of
+    the floor (median 0.7-0.9 cm), dance_b's 5.8 cm above it: its baked pelvis sags 5.8 cm
+    below the animation's, held up by the pin (0.24 of the weight vertically)."""
+    for clip in WALKS:
+        assert reports[clip]["feet"]["animation_sole_height_cm"]["median"] < 1.5, clip
+    dance = reports["humanoid3d_dance_b"]
+    assert dance["feet"]["animation_sole_height_cm"]["median"] > 3.0
+
+
 def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(scenes):
     for clip in ACROBATIC:
         report, keys = baked(scenes, clip)

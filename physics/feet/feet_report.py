@@ -60,6 +60,8 @@ class PlantedFeet:
         sole_geoms: per leg, the geom ids of its sole points (two points per geom).
         point_masks: per leg, (F, P) which sole point is planted.
         animated_points: per leg, (F, P, 3) the animation's sole points, m.
+        animated_heights: per leg, (F, P) those points' heights above the animation's
+            floor, m.
     """
 
     mask: np.ndarray
@@ -68,6 +70,7 @@ class PlantedFeet:
     sole_geoms: list = ()
     point_masks: list = ()
     animated_points: list = ()
+    animated_heights: list = ()
 
 
 def planted_feet(log, targets, surface_below=None, animated_world=None):
@@ -110,7 +113,7 @@ def planted_feet(log, targets, surface_below=None, animated_world=None):
         leg_geoms.append(geoms)
     mask, point_masks = detect_planted(points, heights, ragdoll.frame_dt_s)
     ankles = world[:, [leg["foot"] for leg in legs]][..., :3, 3]
-    return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points)
+    return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points, heights)
 
 
 def _surface(points, surface_below):
@@ -162,6 +165,11 @@ def feet_figures(log, planted, surface_below=None):
     planted at that frame and the one before; ``net_slide_cm_max``: the largest displacement of a
     simulated sole point over one run of frames it is planted, beyond the animation's own
     displacement of that point (``animation_net_slide_cm_max``: the largest of those);
+    ``animation_sole_height_cm``: how high the animation's planted feet stand above its
+    floor, measured with the ragdoll's own soles: the lowest planted sole point's height at
+    each frame with a foot planted (median, 10th and 90th percentiles; 0 where the animation
+    stands on its floor, the height of the hover where it stands above it: the pin then
+    holds the body up toward feet the ground cannot reach);
     ``floating_share``: share of planted foot-frames whose lowest sole point is more than
     FLOAT_HEIGHT_M above the surface under it; ``frames_without_contact``: frames with a
     foot planted in the animation and no sole touching anything.
@@ -199,12 +207,26 @@ def feet_figures(log, planted, surface_below=None):
             "mean": float(ankle_slips.mean()), "max": float(ankle_slips.max())},
         "net_slide_cm_max": float(max(slides) * 100.0) if slides else 0.0,
         "animation_net_slide_cm_max": float(max(own_slides) * 100.0) if own_slides else 0.0,
+        "animation_sole_height_cm": _animation_sole_height(planted),
         "floating_share": float(floating.mean()) if floating.size else 0.0,
         "frames_without_contact": int((any_planted & ~sole_any).sum()),
         "feet": [layout.names[leg["foot"]] for leg in legs],
         "per_frame_gap_m": [[round(float(g), 4) for g in row] for row in gap],
         "per_frame_planted": mask.tolist(),
     }
+
+
+def _animation_sole_height(planted):
+    """{median, p10, p90} cm of the animation's lowest planted sole point above its floor,
+    over the frames with a foot planted (None without one)."""
+    lowest = np.full(len(planted.mask), np.inf)
+    for point_mask, heights in zip(planted.point_masks, planted.animated_heights):
+        lowest = np.minimum(lowest, np.where(point_mask, heights, np.inf).min(axis=1))
+    lowest = lowest[np.isfinite(lowest)] * 100.0
+    if not lowest.size:
+        return None
+    p10, median, p90 = np.percentile(lowest, [10, 50, 90])
+    return {"median": float(median), "p10": float(p10), "p90": float(p90)}
 
 
 def _simulated_sole_points(log, geoms):
