@@ -386,6 +386,9 @@ def physics_report(record, config):
     report.update(record.feature_reports())
     for feature in simulation.features:
         warnings += feature.warnings(simulation, record.frames, report)
+    for kind in feature_kinds():
+        if kind.warnings is not None:
+            warnings += kind.warnings(report)
     return report, warnings
 
 

@@ -157,6 +157,8 @@ class FeatureKind:
         report: callable(simulation, log, targets, frames) -> {report key: section}, run for
             every character with or without the feature (the feet's figures, the falls), or
             None.
+        warnings: callable(report) -> [str], run on every character's finished report
+            (the feet: an animation that stands above its floor), or None.
         build: callable({setting name: checked value}) -> list of Feature, for a feature
             made from its settings alone (drag, wind); None where its Blender package makes
             them from more than settings (an object, actions).
@@ -169,5 +171,6 @@ class FeatureKind:
     name: str
     settings: tuple = ()
     report: object = None
+    warnings: object = None
     build: object = None
     needs: tuple = ()

@@ -136,14 +136,18 @@ def test_a_dance_that_spins_turns_with_its_animation(reports):
     assert report["external_help"]["mean_torque_nm"] < BEFORE[SPINNING][1]
 
 
-def test_the_report_finds_where_the_captures_feet_hover_above_the_floor(reports):
-    """Measured with the ragdoll's own soles, the walks' planted feet stand within 1.5 cm of
-    the floor (median 0.7-0.9 cm), dance_b's 5.8 cm above it: its baked pelvis sags 5.8 cm
-    below the animation's, held up by the pin (0.24 of the weight vertically)."""
+def test_the_report_finds_where_the_capture_stands_above_its_floor(reports):
+    """Measured with the ragdoll's own capsules, the walks stand within 1.5 cm of the floor
+    where they have a foot planted (median 0.7-0.8 cm), dance_b 5.6 cm above it, the crawl
+    10.8: their baked pelvis sags 5.8 and 12.9 cm below the animation's, held up by the pin.
+    The bake says so, with the height to move the armature by."""
     for clip in WALKS:
-        assert reports[clip]["feet"]["animation_sole_height_cm"]["median"] < 1.5, clip
-    dance = reports["humanoid3d_dance_b"]
-    assert dance["feet"]["animation_sole_height_cm"]["median"] > 3.0
+        assert reports[clip]["feet"]["animation_height_above_floor_cm"]["median"] < 1.5, clip
+        assert not [warning for warning in reports[clip]["warnings"] if "floor" in warning]
+    for clip, above in (("humanoid3d_dance_b", 3.0), ("humanoid3d_crawl", 8.0)):
+        assert reports[clip]["feet"]["animation_height_above_floor_cm"]["median"] > above
+        assert [warning for warning in reports[clip]["warnings"]
+                if "above its floor" in warning], clip
 
 
 def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(scenes):
@@ -155,8 +159,9 @@ def test_an_acrobatic_clip_bakes_cleanly_and_a_fall_is_reported_with_its_frame(s
 
 
 @pytest.mark.xfail(strict=True, reason="issue 24: the pin still carries 0.18-0.54 of the weight "
-                   "(its assist's spring, stretched by the pelvis's lag and sag; the crawl's "
-                   "animated hands never reach the ground; the run's flights are its own)")
+                   "(its assist's spring, stretched by the pelvis's lag, and held up where the "
+                   "animation stands above its floor: the crawl 10.8 cm, dance_b 5.6, the run "
+                   "4.6; the run's flights are its own)")
 def test_the_pin_carries_at_most_a_fifth_of_the_weight_on_every_clip(reports):
     assert max(pin(report) for report in reports.values()) <= 0.2
     assert np.median([pin(report) for report in reports.values()]) <= 0.10

@@ -85,7 +85,7 @@ def figures(report, bake_s):
     """The corpus figures of one bake report."""
     help_, feet, pelvis = report["external_help"], report["feet"] or {}, report["pelvis"]
     slip, own = feet.get("slip_cm_per_frame"), feet.get("animation_slip_cm_per_frame")
-    hover = feet.get("animation_sole_height_cm")
+    hover = feet.get("animation_height_above_floor_cm")
     return {
         "frames": report["frames"],
         "fps": round(1.0 / (report["substeps"] * report["physics_dt_s"])),
@@ -100,7 +100,7 @@ def figures(report, bake_s):
         "slip_cm_per_frame_mean": slip["mean"] if slip else None,
         "animation_slip_cm_per_frame_mean": own["mean"] if own else None,
         "frames_without_foot_down": feet.get("frames_without_contact"),
-        "animation_sole_height_cm_median": hover["median"] if hover else None,
+        "animation_height_above_floor_cm_median": hover["median"] if hover else None,
         "fell": bool(report["fell"]),
         "fall_frame": report["fall_frame"],
         "bake_seconds": round(bake_s, 1),
@@ -115,7 +115,7 @@ def table(results):
     """A Markdown table of CORPUS.md, everyday clips first."""
     lines = ["| clip | frames (fps) | pin force / weight | pin torque, N·m | pelvis error, cm: "
              "mean / max / drift | joint error, rad | planted-foot slip, cm/frame (the "
-             "clip's own) | frames with no foot down | animated feet above the floor, cm | fell |",
+             "clip's own) | frames with no foot down | animation above the floor, cm | fell |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for clip in [c for c in EVERYDAY + ACROBATIC if c in results]:
         f = results[clip]
@@ -130,7 +130,7 @@ def table(results):
             f"| {_number(f['slip_cm_per_frame_mean'], 2)} "
             f"({_number(f['animation_slip_cm_per_frame_mean'], 2)}) "
             f"| {f['frames_without_foot_down']} "
-            f"| {_number(f.get('animation_sole_height_cm_median'), 1)} | {fell} |")
+            f"| {_number(f.get('animation_height_above_floor_cm_median'), 1)} | {fell} |")
     return "\n".join(lines)
 
 
@@ -183,11 +183,11 @@ baked once with default settings by `make corpus` (`tools/corpus_report.py`), at
   hysteresis); in brackets the animation's own slip over the same frames.
 - **Frames with no foot down**: frames where the animation has a foot planted and no baked
   sole touches anything.
-- **Animated feet above the floor**: how high the animation's planted feet stand above its
-  floor, measured with the ragdoll's own soles (the median over the frames with a foot
-  planted of the lowest planted sole point's height). The baked body stands on the floor,
-  so the pin holds it up toward feet that hover: raised 5 cm, the sample walk's pin force
-  goes from 0.10 to 0.20 of the weight.
+- **Animation above the floor**: how high the animation stands above its floor where it
+  has a foot planted, measured with the ragdoll's own capsules (the median of the animated
+  body's lowest point over those frames). The baked body stands on the floor, so the pin
+  holds it up toward an animation that hovers (raised 5 cm, the sample walk's pin force goes
+  from 0.10 to 0.20 of the weight), and the bake warns above 2 cm.
 
 The everyday clips come first, the acrobatic ones (spinkick, cartwheel, backflip, roll) last.
 A looping clip (all but kick, punch and the get-ups) is baked over its 4 cycles. Median pin

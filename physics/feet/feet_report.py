@@ -21,6 +21,9 @@ from .planted_feet import planted_feet as detect_planted
 
 # A simulated planted foot "floats" when its lowest sole point is this far above the surface.
 FLOAT_HEIGHT_M = 0.01
+# The bake warns when the animation stands this far above or below its floor: each cm of it
+# costs the pin about 0.025 of the weight (the sample walk raised 5 cm: 0.10 -> 0.20).
+FLOOR_GAP_WARNING_M = 0.02
 # A foot is in stance when its lowest point is this close to the surface below it (m); a
 # point far below the surface straight under it is a toe against a riser, not a stance.
 STANCE_HEIGHT_M = 0.03
@@ -60,8 +63,8 @@ class PlantedFeet:
         sole_geoms: per leg, the geom ids of its sole points (two points per geom).
         point_masks: per leg, (F, P) which sole point is planted.
         animated_points: per leg, (F, P, 3) the animation's sole points, m.
-        animated_heights: per leg, (F, P) those points' heights above the animation's
-            floor, m.
+        animated_lowest: (F,) the animated body's lowest point (every capsule and heel)
+            above the animation's floor, m.
     """
 
     mask: np.ndarray
@@ -70,7 +73,7 @@ class PlantedFeet:
     sole_geoms: list = ()
     point_masks: list = ()
     animated_points: list = ()
-    animated_heights: list = ()
+    animated_lowest: np.ndarray = None
 
 
 def planted_feet(log, targets, surface_below=None, animated_world=None):
@@ -113,7 +116,9 @@ def planted_feet(log, targets, surface_below=None, animated_world=None):
         leg_geoms.append(geoms)
     mask, point_masks = detect_planted(points, heights, ragdoll.frame_dt_s)
     ankles = world[:, [leg["foot"] for leg in legs]][..., :3, 3]
-    return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points, heights)
+    return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points,
+                       _lowest_body_points(ragdoll, model, world, animated_world,
+                                           surface_below))
 
 
 def _surface(points, surface_below):
@@ -165,11 +170,11 @@ def feet_figures(log, planted, surface_below=None):
     planted at that frame and the one before; ``net_slide_cm_max``: the largest displacement of a
     simulated sole point over one run of frames it is planted, beyond the animation's own
     displacement of that point (``animation_net_slide_cm_max``: the largest of those);
-    ``animation_sole_height_cm``: how high the animation's planted feet stand above its
-    floor, measured with the ragdoll's own soles: the lowest planted sole point's height at
-    each frame with a foot planted (median, 10th and 90th percentiles; 0 where the animation
-    stands on its floor, the height of the hover where it stands above it: the pin then
-    holds the body up toward feet the ground cannot reach);
+    ``animation_height_above_floor_cm``: how high the animation stands above its floor,
+    measured with the ragdoll's own capsules: the animated body's lowest point at each frame
+    with a foot planted (median, 10th and 90th percentiles; 0 where the animation stands on
+    its floor, the height of the hover where it stands above it: the baked body stands on
+    the floor, and the pin holds it up toward the animation);
     ``floating_share``: share of planted foot-frames whose lowest sole point is more than
     FLOAT_HEIGHT_M above the surface under it; ``frames_without_contact``: frames with a
     foot planted in the animation and no sole touching anything.
@@ -207,7 +212,7 @@ def feet_figures(log, planted, surface_below=None):
             "mean": float(ankle_slips.mean()), "max": float(ankle_slips.max())},
         "net_slide_cm_max": float(max(slides) * 100.0) if slides else 0.0,
         "animation_net_slide_cm_max": float(max(own_slides) * 100.0) if own_slides else 0.0,
-        "animation_sole_height_cm": _animation_sole_height(planted),
+        "animation_height_above_floor_cm": _height_above_floor(planted),
         "floating_share": float(floating.mean()) if floating.size else 0.0,
         "frames_without_contact": int((any_planted & ~sole_any).sum()),
         "feet": [layout.names[leg["foot"]] for leg in legs],
@@ -216,17 +221,49 @@ def feet_figures(log, planted, surface_below=None):
     }
 
 
-def _animation_sole_height(planted):
-    """{median, p10, p90} cm of the animation's lowest planted sole point above its floor,
-    over the frames with a foot planted (None without one)."""
-    lowest = np.full(len(planted.mask), np.inf)
-    for point_mask, heights in zip(planted.point_masks, planted.animated_heights):
-        lowest = np.minimum(lowest, np.where(point_mask, heights, np.inf).min(axis=1))
-    lowest = lowest[np.isfinite(lowest)] * 100.0
-    if not lowest.size:
+def _height_above_floor(planted):
+    """{median, p10, p90} cm of the animated body's lowest point above its floor over the
+    frames with a foot planted (None without one)."""
+    standing = planted.mask.any(axis=1)
+    if planted.animated_lowest is None or not standing.any():
         return None
-    p10, median, p90 = np.percentile(lowest, [10, 50, 90])
+    p10, median, p90 = np.percentile(planted.animated_lowest[standing] * 100.0, [10, 50, 90])
     return {"median": float(median), "p10": float(p10), "p90": float(p90)}
+
+
+def _lowest_body_points(ragdoll, model, world, animated_world, surface_below):
+    """(F,) the lowest point of the ragdoll's capsules and heels posed at the bodies' world
+    frames ``world`` (F, nb, 4, 4), above the animation's floor (z = 0 for the animation
+    before foot placement, else ``surface_below``), m."""
+    model = ragdoll.model
+    geoms = np.concatenate([np.asarray(ragdoll.geoms, dtype=int),
+                            np.asarray(list(ragdoll.heel_geoms.values()), dtype=int)])
+    body_of = {int(body_id): body for body, body_id in enumerate(ragdoll.body_ids)}
+    frames = world[:, [body_of[int(model.geom_bodyid[geom])] for geom in geoms]]
+    local_axes = np.stack([matrix_from_quat(model.geom_quat[geom])[:, 2] for geom in geoms])
+    centres = (np.einsum("fgij,gj->fgi", frames[..., :3, :3], model.geom_pos[geoms])
+               + frames[..., :3, 3])
+    axes = np.einsum("fgij,gj->fgi", frames[..., :3, :3], local_axes)
+    half = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    model.geom_size[geoms, 1], 0.0)
+    points = capsule_sole_points(centres, axes, half, model.geom_size[geoms, 0])
+    floor = 0.0 if animated_world is not None else _surface(points, surface_below)
+    return (points[..., 2] - floor).min(axis=1)
+
+
+def height_warnings(report):
+    """A warning when the animation stands more than FLOOR_GAP_WARNING_M above or below its
+    floor (``animation_height_above_floor_cm`` of the report's feet)."""
+    height = ((report.get("feet") or {}).get("animation_height_above_floor_cm") or {})
+    median = height.get("median")
+    if median is None or abs(median) <= FLOOR_GAP_WARNING_M * 100.0:
+        return []
+    where = "above" if median > 0 else "below"
+    return [f"The animation stands {abs(median):.1f} cm {where} its floor where it has a foot "
+            "planted (its lowest point, median): the baked body stands on the floor, "
+            f"{'held up toward the animation by the pin' if median > 0 else 'pushed up by it'}"
+            f"; move the armature {'down' if median > 0 else 'up'} by {abs(median):.1f} cm, "
+            "or the floor to where its feet are"]
 
 
 def _simulated_sole_points(log, geoms):
