@@ -102,14 +102,7 @@ def planted_feet(log, targets, surface_below=None, animated_world=None):
     for leg in legs:
         geoms = [geom for role in ("foot", "toe") if role in leg
                  for geom in sole_geoms(ragdoll, leg[role])]
-        frames = world[:, [body_of[int(model.geom_bodyid[geom])] for geom in geoms]]
-        local_axes = np.stack([matrix_from_quat(model.geom_quat[geom])[:, 2] for geom in geoms])
-        centres = (np.einsum("fgij,gj->fgi", frames[..., :3, :3], model.geom_pos[geoms])
-                   + frames[..., :3, 3])
-        axes = np.einsum("fgij,gj->fgi", frames[..., :3, :3], local_axes)
-        half = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
-                        model.geom_size[geoms, 1], 0.0)
-        sole = capsule_sole_points(centres, axes, half, model.geom_size[geoms, 0])
+        sole = _posed_sole_points(model, world, body_of, geoms)
         floor = 0.0 if animated_world is not None else _surface(sole, surface_below)
         points.append(sole)
         heights.append(sole[..., 2] - floor)
@@ -235,10 +228,18 @@ def _lowest_body_points(ragdoll, model, world, animated_world, surface_below):
     """(F,) the lowest point of the ragdoll's capsules and heels posed at the bodies' world
     frames ``world`` (F, nb, 4, 4), above the animation's floor (z = 0 for the animation
     before foot placement, else ``surface_below``), m."""
-    model = ragdoll.model
     geoms = np.concatenate([np.asarray(ragdoll.geoms, dtype=int),
                             np.asarray(list(ragdoll.heel_geoms.values()), dtype=int)])
     body_of = {int(body_id): body for body, body_id in enumerate(ragdoll.body_ids)}
+    points = _posed_sole_points(model, world, body_of, geoms)
+    floor = 0.0 if animated_world is not None else _surface(points, surface_below)
+    return (points[..., 2] - floor).min(axis=1)
+
+
+def _posed_sole_points(model, world, body_of, geoms):
+    """(F, 2G, 3) the lowest surface points under both ends of each of ``geoms`` (G,)
+    (capsule_sole_points), their bodies posed at the world frames ``world`` (F, nb, 4, 4);
+    ``body_of`` maps a MuJoCo body id to its index in ``world``."""
     frames = world[:, [body_of[int(model.geom_bodyid[geom])] for geom in geoms]]
     local_axes = np.stack([matrix_from_quat(model.geom_quat[geom])[:, 2] for geom in geoms])
     centres = (np.einsum("fgij,gj->fgi", frames[..., :3, :3], model.geom_pos[geoms])
@@ -246,9 +247,7 @@ def _lowest_body_points(ragdoll, model, world, animated_world, surface_below):
     axes = np.einsum("fgij,gj->fgi", frames[..., :3, :3], local_axes)
     half = np.where(model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE,
                     model.geom_size[geoms, 1], 0.0)
-    points = capsule_sole_points(centres, axes, half, model.geom_size[geoms, 0])
-    floor = 0.0 if animated_world is not None else _surface(points, surface_below)
-    return (points[..., 2] - floor).min(axis=1)
+    return capsule_sole_points(centres, axes, half, model.geom_size[geoms, 0])
 
 
 def height_warnings(report):
