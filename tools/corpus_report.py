@@ -85,7 +85,7 @@ def figures(report, bake_s):
     """The corpus figures of one bake report."""
     help_, feet, pelvis = report["external_help"], report["feet"] or {}, report["pelvis"]
     slip, own = feet.get("slip_cm_per_frame"), feet.get("animation_slip_cm_per_frame")
-    hover = feet.get("animation_height_above_floor_cm")
+    height = feet.get("animation_height_above_floor_cm")
     return {
         "frames": report["frames"],
         "fps": round(1.0 / (report["substeps"] * report["physics_dt_s"])),
@@ -100,7 +100,7 @@ def figures(report, bake_s):
         "slip_cm_per_frame_mean": slip["mean"] if slip else None,
         "animation_slip_cm_per_frame_mean": own["mean"] if own else None,
         "frames_without_foot_down": feet.get("frames_without_contact"),
-        "animation_height_above_floor_cm_median": hover["median"] if hover else None,
+        "animation_height_above_floor_cm_median": height["median"] if height else None,
         "fell": bool(report["fell"]),
         "fall_frame": report["fall_frame"],
         "bake_seconds": round(bake_s, 1),

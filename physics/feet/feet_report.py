@@ -257,12 +257,13 @@ def height_warnings(report):
     median = height.get("median")
     if median is None or abs(median) <= FLOOR_GAP_WARNING_M * 100.0:
         return []
-    where = "above" if median > 0 else "below"
-    return [f"The animation stands {abs(median):.1f} cm {where} its floor where it has a foot "
-            "planted (its lowest point, median): the baked body stands on the floor, "
-            f"{'held up toward the animation by the pin' if median > 0 else 'pushed up by it'}"
-            f"; move the armature {'down' if median > 0 else 'up'} by {abs(median):.1f} cm, "
-            "or the floor to where its feet are"]
+    above = median > 0
+    return [f"The animation stands {abs(median):.1f} cm {'above' if above else 'below'} its "
+            "floor where it has a foot planted (its lowest point, median): the baked body "
+            "stands on the floor, "
+            f"{'held up toward the animation' if above else 'pulled down toward it'} by the "
+            f"pin; move the armature {'down' if above else 'up'} by {abs(median):.1f} cm, or "
+            "the floor to where its feet are"]
 
 
 def _simulated_sole_points(log, geoms):
