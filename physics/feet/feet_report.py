@@ -103,15 +103,21 @@ def planted_feet(log, targets, surface_below=None, animated_world=None):
         geoms = [geom for role in ("foot", "toe") if role in leg
                  for geom in sole_geoms(ragdoll, leg[role])]
         sole = _posed_sole_points(model, world, body_of, geoms)
-        floor = 0.0 if animated_world is not None else _surface(sole, surface_below)
         points.append(sole)
-        heights.append(sole[..., 2] - floor)
+        heights.append(_above_floor(sole, animated_world, surface_below))
         leg_geoms.append(geoms)
     mask, point_masks = detect_planted(points, heights, ragdoll.frame_dt_s)
     ankles = world[:, [leg["foot"] for leg in legs]][..., :3, 3]
     return PlantedFeet(mask, legs, ankles, leg_geoms, point_masks, points,
-                       _lowest_body_points(ragdoll, model, world, animated_world,
+                       _lowest_body_points(ragdoll, model, world, body_of, animated_world,
                                            surface_below))
+
+
+def _above_floor(points, animated_world, surface_below):
+    """(...) heights of the animation's ``points`` (..., 3) above its floor: z = 0 for the
+    animation before foot placement (``animated_world`` given), else ``surface_below``."""
+    floor = 0.0 if animated_world is not None else _surface(points, surface_below)
+    return points[..., 2] - floor
 
 
 def _surface(points, surface_below):
@@ -224,16 +230,13 @@ def _height_above_floor(planted):
     return {"median": float(median), "p10": float(p10), "p90": float(p90)}
 
 
-def _lowest_body_points(ragdoll, model, world, animated_world, surface_below):
+def _lowest_body_points(ragdoll, model, world, body_of, animated_world, surface_below):
     """(F,) the lowest point of the ragdoll's capsules and heels posed at the bodies' world
-    frames ``world`` (F, nb, 4, 4), above the animation's floor (z = 0 for the animation
-    before foot placement, else ``surface_below``), m."""
+    frames ``world`` (F, nb, 4, 4), above the animation's floor (``_above_floor``), m."""
     geoms = np.concatenate([np.asarray(ragdoll.geoms, dtype=int),
                             np.asarray(list(ragdoll.heel_geoms.values()), dtype=int)])
-    body_of = {int(body_id): body for body, body_id in enumerate(ragdoll.body_ids)}
     points = _posed_sole_points(model, world, body_of, geoms)
-    floor = 0.0 if animated_world is not None else _surface(points, surface_below)
-    return (points[..., 2] - floor).min(axis=1)
+    return _above_floor(points, animated_world, surface_below).min(axis=1)
 
 
 def _posed_sole_points(model, world, body_of, geoms):
